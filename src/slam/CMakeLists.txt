@@ -1,0 +1,23 @@
+# slam: cameras, rigs, sequences, evaluation (and later tracking and mapping).
+add_library(mcoo_slam
+  camera/camera_model.cc
+  camera/pinhole_camera.cc
+  camera/kannala_brandt_camera.cc
+  camera/unified_camera.cc
+  camera/double_sphere_camera.cc
+  camera/eucm_camera.cc
+  rig/rig.cc
+  rig/rig_io.cc
+  rig/rig_report.cc
+  sequence/perception.cc
+  sequence/sequence.cc
+  sequence/native_sequence.cc
+  sequence/euroc_sequence.cc
+  sequence/kitti_sequence.cc
+  eval/trajectory_eval.cc
+)
+target_include_directories(mcoo_slam PUBLIC ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(mcoo_slam
+  PUBLIC mcoo_graph Eigen3::Eigen
+  PRIVATE yaml-cpp opencv_core opencv_imgproc opencv_imgcodecs spdlog::spdlog)
+target_compile_options(mcoo_slam PRIVATE ${MCOO_WARNINGS})
