@@ -34,3 +34,22 @@ std::string RigToYaml(const Rig& rig, const std::filesystem::path& base_dir = {}
 RigCamera ReadEurocSensorYaml(const std::filesystem::path& path, const std::string& name);
 
 }  // namespace mcoo
+
+namespace mcoo {
+
+// Reads one camera from an OpenCV calibration file (cv::FileStorage YAML/XML
+// with `camera_matrix`, `dist_coeffs` and optional `xi`, `resolution` or
+// `image_width`/`image_height`). Four coefficients mean cv::fisheye
+// (Kannala-Brandt) unless `distortion_model` overrides, five or more mean the
+// plumb-bob model (k3 and beyond must be zero); `xi` means cv::omnidir (MEI).
+// The camera sits at the body origin: such files carry no extrinsics.
+RigCamera ReadOpenCvCameraYaml(const std::filesystem::path& path, const std::string& name,
+                               std::optional<DistortionType> distortion_model = std::nullopt);
+
+// Loads a rig from whatever the user points at: a camchain/rig YAML, a single
+// EuRoC sensor.yaml, a folder holding rig.yaml, or a EuRoC/ASL folder (mav0 or
+// its parent) whose camK/sensor.yaml files become cameras K, or a single
+// OpenCV calibration file.
+Rig LoadRig(const std::filesystem::path& path);
+
+}  // namespace mcoo
