@@ -11,6 +11,7 @@
 #include "graph/util/error.h"
 #include "graph/util/string_util.h"
 #include "slam/rig/rig_io.h"
+#include "slam/rig/rig_presets.h"
 #include "slam/rig/rig_report.h"
 
 namespace mcoo::cli {
@@ -256,6 +257,35 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
     out << "bearing " << FormatVector(*bearing, 6) << "  (incidence "
         << Fixed(CameraModel::IncidenceAngle(*bearing) * kRadToDeg, 3) << "°)\n";
     out << "in body " << FormatVector(camera.body_from_cam.rotation * *bearing, 6) << "\n";
+  });
+
+  auto preset_options = std::make_shared<RigPresetOptions>();
+  CLI::App* preset = rig->add_subcommand(
+      "preset", "Write a built-in rig (surround4, surround6, stereo, mono) as rig.yaml");
+  AddCommonFlags(preset, &context);
+  preset->add_option("name", preset_options->preset, "surround4 | surround6 | stereo | mono")
+      ->required();
+  preset->add_option("--out", options->out_path, "Output rig.yaml")->required();
+  preset->add_option("--model", preset_options->model,
+                     "Lens model: mei | kb | ds | eucm | pinhole (default: mei for surround, "
+                     "pinhole otherwise)");
+  preset->add_option("--width", preset_options->width, "Image width in pixels");
+  preset->add_option("--height", preset_options->height, "Image height in pixels");
+  preset->add_option("--fov", preset_options->horizontal_fov_deg,
+                     "Horizontal FOV per camera in degrees (default per preset)");
+  preset->add_option("--cameras", preset_options->camera_count,
+                     "Camera count for surround presets (spread evenly in yaw)");
+  preset->add_option("--baseline", preset_options->stereo_baseline_m, "Stereo baseline in metres");
+  preset->callback([&context, options, preset_options]() {
+    const Rig rig = MakeRigPreset(*preset_options);
+    WriteRigYaml(rig, options->out_path);
+    if (context.json) {
+      context.PrintJson({{"rig", options->out_path}, {"preset", preset_options->preset},
+                         {"cameras", rig.size()}});
+    } else {
+      context.Out() << "wrote " << options->out_path << " (" << preset_options->preset << ", "
+                    << rig.size() << " cameras, " << rig.camera(0).model->Name() << ")\n";
+    }
   });
 
   CLI::App* convert = rig->add_subcommand(

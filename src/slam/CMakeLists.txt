@@ -9,6 +9,7 @@ add_library(mcoo_slam
   rig/rig.cc
   rig/rig_io.cc
   rig/rig_report.cc
+  rig/rig_presets.cc
   sequence/perception.cc
   sequence/sequence.cc
   sequence/native_sequence.cc
