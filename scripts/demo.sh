@@ -11,9 +11,10 @@ echo
 "$MCOO" rig preset surround4 --out "$OUT/rig.yaml"
 "$MCOO" rig check --rig "$OUT/rig.yaml"
 echo
-echo "A point 5 m ahead, 1 m left, seen by the front camera; back through the pixel:"
+echo "Camera frames: x right, y down, z along the optical axis."
+echo "A point 5 m in front of the front camera, 1 m right, 0.5 m down:"
 "$MCOO" rig project --rig "$OUT/rig.yaml" --camera front --point=1,0.5,5
+echo "The ray through pixel (420, 300) of the front camera:"
 "$MCOO" rig unproject --rig "$OUT/rig.yaml" --camera front --pixel 420,300
-echo
-echo "A point behind the front camera's image plane (110 degrees off-axis):"
-"$MCOO" rig project --rig "$OUT/rig.yaml" --camera front --point=-2.75,0,-1
+echo "A point 98 degrees off the front camera's axis (behind its image plane) still projects:"
+"$MCOO" rig project --rig "$OUT/rig.yaml" --camera front --point=2,0.3,-0.3

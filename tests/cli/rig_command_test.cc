@@ -1,7 +1,9 @@
+#include <algorithm>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 

@@ -6,7 +6,7 @@
 #include <map>
 #include <sstream>
 
-#include <opencv2/core/persistence.hpp>
+#include <opencv2/core.hpp>
 #include <yaml-cpp/yaml.h>
 
 #include "graph/util/error.h"
