@@ -16,6 +16,7 @@ foreach(test_source ${MCOO_TEST_SOURCES})
   target_compile_options(${test_name} PRIVATE ${MCOO_WARNINGS})
   add_dependencies(${test_name} mcoo)
   gtest_discover_tests(${test_name}
+    TEST_PREFIX "${test_name}."
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
     DISCOVERY_TIMEOUT 60
     PROPERTIES TIMEOUT 300)
