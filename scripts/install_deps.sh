@@ -13,6 +13,8 @@ PACKAGES=(
   libcli11-dev
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev
+  librocksdb-dev libflann-dev liboctomap-dev libtinygltf-dev
+  libhnswlib-dev libfaiss-dev
 )
 
 missing=()
