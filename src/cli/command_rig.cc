@@ -12,6 +12,7 @@
 #include "graph/util/string_util.h"
 #include "slam/rig/rig_io.h"
 #include "slam/rig/rig_presets.h"
+#include "slam/sequence/sequence.h"
 #include "slam/rig/rig_report.h"
 
 namespace mcoo::cli {
@@ -51,6 +52,16 @@ std::string DescribeAxis(const Eigen::Vector3d& axis) {
     }
   }
   return std::string("~") + best;
+}
+
+// Any rig file LoadRig reads, or a sequence folder of any supported format
+// (KITTI keeps its calibration in calib.txt plus the image sizes).
+Rig LoadRigOrSequenceRig(const std::string& path) {
+  if (std::filesystem::is_directory(path) &&
+      DetectSequenceFormat(path) == SequenceFormat::kKitti) {
+    return OpenSequence(path)->rig();
+  }
+  return LoadRig(path);
 }
 
 const RigCamera& SelectCamera(const Rig& rig, const std::string& camera, const std::string& source) {
@@ -166,7 +177,8 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
   };
   auto options = std::make_shared<Options>();
   const char* rig_help =
-      "Rig calibration: Kalibr camchain/rig.yaml, EuRoC sensor.yaml, or a sequence folder";
+      "Rig calibration: Kalibr camchain/rig.yaml, EuRoC sensor.yaml, OpenCV YAML, or a "
+      "sequence folder (native, EuRoC, KITTI)";
 
   CLI::App* check = rig->add_subcommand(
       "check", "Print each camera's model, FOV and axis, and each pair's baseline and overlap");
@@ -176,7 +188,7 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
                     "Directions sampled on the sphere for FOV and overlap")
       ->check(CLI::Range(100, 10000000));
   check->callback([&context, options]() {
-    const Rig rig = LoadRig(options->rig_path);
+    const Rig rig = LoadRigOrSequenceRig(options->rig_path);
     RigReportOptions report_options;
     report_options.sphere_samples = options->samples;
     PrintCheck(context, options->rig_path, rig, ComputeRigReport(rig, report_options));
@@ -190,7 +202,7 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
   project->add_option("--point", options->point, "X,Y,Z in the camera frame (e.g. --point=-1,0,2)")
       ->required();
   project->callback([&context, options]() {
-    const Rig rig = LoadRig(options->rig_path);
+    const Rig rig = LoadRigOrSequenceRig(options->rig_path);
     const RigCamera& camera = SelectCamera(rig, options->camera, options->rig_path);
     const std::vector<double> xyz = ParseNumberList(options->point, 3, "--point");
     const Eigen::Vector3d point(xyz[0], xyz[1], xyz[2]);
@@ -230,7 +242,7 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
   unproject->add_option("--camera", options->camera, "Camera name or index")->required();
   unproject->add_option("--pixel", options->pixel, "U,V in pixels")->required();
   unproject->callback([&context, options]() {
-    const Rig rig = LoadRig(options->rig_path);
+    const Rig rig = LoadRigOrSequenceRig(options->rig_path);
     const RigCamera& camera = SelectCamera(rig, options->camera, options->rig_path);
     const std::vector<double> uv = ParseNumberList(options->pixel, 2, "--pixel");
     const Eigen::Vector2d pixel(uv[0], uv[1]);
@@ -294,7 +306,7 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
   convert->add_option("--rig", options->rig_path, rig_help)->required();
   convert->add_option("--out", options->out_path, "Output rig.yaml")->required();
   convert->callback([&context, options]() {
-    const Rig rig = LoadRig(options->rig_path);
+    const Rig rig = LoadRigOrSequenceRig(options->rig_path);
     WriteRigYaml(rig, options->out_path);
     if (context.json) {
       context.PrintJson({{"rig", options->out_path}, {"cameras", rig.size()}});

@@ -29,6 +29,6 @@ add_library(mcoo_slam
 )
 target_include_directories(mcoo_slam PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(mcoo_slam
-  PUBLIC mcoo_graph Eigen3::Eigen
-  PRIVATE yaml-cpp opencv_core opencv_imgproc opencv_imgcodecs spdlog::spdlog)
+  PUBLIC mcoo_graph Eigen3::Eigen opencv_core
+  PRIVATE yaml-cpp opencv_imgproc opencv_imgcodecs spdlog::spdlog)
 target_compile_options(mcoo_slam PRIVATE ${MCOO_WARNINGS})

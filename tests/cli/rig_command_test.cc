@@ -1,4 +1,5 @@
 #include <algorithm>
+#include <cmath>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -140,6 +141,21 @@ TEST_F(RigCommandTest, ConvertWritesAReadableRig) {
   result = RunCli({"rig", "check", "--rig", out, "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   EXPECT_EQ(json::parse(result.out)["cameras"][1]["name"], "back");
+}
+
+TEST(RigCommandRealData, ChecksTheKittiSequenceRig) {
+  MCOO_REQUIRE_SHARED_DATA("kitti07_mono");
+  const Result result = RunCli(
+      {"rig", "check", "--rig", (testing::SharedDataDir() / "kitti07_mono").string(), "--json"});
+  ASSERT_EQ(result.code, 0) << result.err;
+  const json report = json::parse(result.out);
+  ASSERT_EQ(report["cameras"].size(), 1u);
+  EXPECT_EQ(report["cameras"][0]["resolution"], json::array({1226, 370}));
+  // Pinhole, fx = 707.0912, cx = 601.8873: hfov = atan(cx'/fx) + atan((w - cx')/fx).
+  const double fx = 707.0912;
+  const double cx = 601.8873;
+  const double expected = (std::atan((cx + 0.5) / fx) + std::atan((1226 - 0.5 - cx) / fx)) * 180 / M_PI;
+  EXPECT_NEAR(report["cameras"][0]["horizontal_fov_deg"].get<double>(), expected, 0.05);
 }
 
 }  // namespace
