@@ -18,14 +18,6 @@ add_library(mcoo_slam
   sequence/euroc_sequence.cc
   sequence/kitti_sequence.cc
   eval/trajectory_eval.cc
-  synthetic/road_network.cc
-  synthetic/shapes.cc
-  synthetic/bvh.cc
-  synthetic/textures.cc
-  synthetic/object_catalog.cc
-  synthetic/world.cc
-  synthetic/drive.cc
-  synthetic/renderer.cc
 )
 target_include_directories(mcoo_slam PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(mcoo_slam
