@@ -7,7 +7,7 @@ PACKAGES=(
   build-essential cmake pkg-config git
   libeigen3-dev
   libopencv-dev libopencv-contrib-dev
-  libceres-dev
+  libceres-dev libopengv-dev
   libyaml-cpp-dev
   nlohmann-json3-dev
   libcli11-dev
