@@ -64,10 +64,10 @@ inline std::string ReadFile(const std::filesystem::path& path) {
 }  // namespace mcoo::testing
 
 // Skips the current test when a folder under the shared data dir is absent.
-#define MCOO_REQUIRE_SHARED_DATA(relative)                                              \
-  do {                                                                                  \
-    if (!std::filesystem::exists(::mcoo::testing::SharedDataDir() / (relative))) {      \
-      GTEST_SKIP() << "shared data not found: "                                         \
-                   << (::mcoo::testing::SharedDataDir() / (relative)).string();         \
-    }                                                                                   \
+#define MCOO_REQUIRE_SHARED_DATA(relative)                                         \
+  do {                                                                             \
+    if (!std::filesystem::exists(::mcoo::testing::SharedDataDir() / (relative))) { \
+      GTEST_SKIP() << "shared data not found: "                                    \
+                   << (::mcoo::testing::SharedDataDir() / (relative)).string();    \
+    }                                                                              \
   } while (0)

@@ -19,9 +19,9 @@ namespace mcoo::cli {
 struct CommandContext {
   std::ostream* out = nullptr;
   std::ostream* err = nullptr;
-  bool json = false;       // --json: machine output on `out`
-  int verbosity = 0;       // -v (debug), -vv (trace)
-  int exit_code = 0;       // set by a command that wants a non-zero exit without an error
+  bool json = false;                // --json: machine output on `out`
+  int verbosity = 0;                // -v (debug), -vv (trace)
+  int exit_code = 0;                // set by a command that wants a non-zero exit without an error
   bool stderr_is_terminal = false;  // progress bars only draw on a terminal
 
   std::ostream& Out() const { return *out; }

@@ -65,8 +65,8 @@ TrajectoryEvalOptions MakeEvalOptions(const EvalTrajFlags& flags) {
   options.rpe_delta_frames = ParseCount(flags.rpe_delta, "--rpe-delta", 1, "an integer >= 1");
   options.rpe_distance_m =
       ParsePositiveDouble(flags.rpe_distance, "--rpe-distance", true, "metres");
-  options.align_first_n = ParseCount(flags.align_first, "--align-first", 0,
-                                     "0 (all poses) or an integer >= 3");
+  options.align_first_n =
+      ParseCount(flags.align_first, "--align-first", 0, "0 (all poses) or an integer >= 3");
   if (options.align_first_n != 0 && options.align_first_n < 3) {
     ThrowInputError("--align-first",
                     "must be 0 (all poses) or an integer >= 3, got '" + flags.align_first + "'");
@@ -136,8 +136,7 @@ void PrintHuman(std::ostream& out, const TrajectoryEvaluation& result) {
   out << header;
   PrintStatsRow(out, "ATE (m)", result.ate);
   const int delta = result.options.rpe_delta_frames;
-  const std::string frames =
-      "RPE " + std::to_string(delta) + (delta == 1 ? " frame" : " frames");
+  const std::string frames = "RPE " + std::to_string(delta) + (delta == 1 ? " frame" : " frames");
   PrintStatsRow(out, frames + " (m)", result.rpe_frames.translation_m);
   PrintStatsRow(out, frames + " (deg)", result.rpe_frames.rotation_deg);
   if (result.rpe_distance) {
@@ -145,26 +144,26 @@ void PrintHuman(std::ostream& out, const TrajectoryEvaluation& result) {
     distance << "RPE " << result.options.rpe_distance_m << " m";
     PrintStatsRow(out, distance.str() + " (m)", result.rpe_distance->translation_m);
     PrintStatsRow(out, distance.str() + " (deg)", result.rpe_distance->rotation_deg);
-    out << "drift over " << result.options.rpe_distance_m << " m: "
-        << Fixed(result.rpe_distance->translation_drift_percent, 3) << " % translation, "
+    out << "drift over " << result.options.rpe_distance_m
+        << " m: " << Fixed(result.rpe_distance->translation_drift_percent, 3) << " % translation, "
         << Fixed(result.rpe_distance->rotation_drift_deg_per_m, 5) << " deg/m rotation\n";
   }
 }
 
 void RegisterEvalTrajCommand(CLI::App* eval, CommandContext& context) {
   auto flags = std::make_shared<EvalTrajFlags>();
-  CLI::App* command = eval->add_subcommand(
-      "traj", "Compare an estimated trajectory with ground truth (ATE, RPE)");
+  CLI::App* command =
+      eval->add_subcommand("traj", "Compare an estimated trajectory with ground truth (ATE, RPE)");
   AddCommonFlags(command, &context);
   command->add_option("--gt", flags->gt_path, "Ground-truth trajectory file")->required();
   command->add_option("--est", flags->est_path, "Estimated trajectory file")->required();
   command->add_option("--align", flags->align, "Alignment: se3, sim3 or none")
       ->capture_default_str();
-  command->add_option("--max-dt", flags->max_dt,
-                      "Largest time difference (s) for two poses to be associated")
+  command
+      ->add_option("--max-dt", flags->max_dt,
+                   "Largest time difference (s) for two poses to be associated")
       ->capture_default_str();
-  command->add_option("--format", flags->format,
-                      "Format of both files: auto, tum, kitti or euroc")
+  command->add_option("--format", flags->format, "Format of both files: auto, tum, kitti or euroc")
       ->capture_default_str();
   command->add_option("--gt-format", flags->gt_format, "Format of --gt (overrides --format)");
   command->add_option("--est-format", flags->est_format, "Format of --est (overrides --format)");
@@ -172,22 +171,23 @@ void RegisterEvalTrajCommand(CLI::App* eval, CommandContext& context) {
                       "Times file (s, one per line) for a KITTI --gt");
   command->add_option("--est-times", flags->est_times,
                       "Times file (s, one per line) for a KITTI --est");
-  command->add_option("--rpe-delta", flags->rpe_delta, "RPE step in frames")
+  command->add_option("--rpe-delta", flags->rpe_delta, "RPE step in frames")->capture_default_str();
+  command
+      ->add_option("--rpe-distance", flags->rpe_distance,
+                   "Also compute RPE over segments of this ground-truth path length (m); "
+                   "0: off")
       ->capture_default_str();
-  command->add_option("--rpe-distance", flags->rpe_distance,
-                      "Also compute RPE over segments of this ground-truth path length (m); "
-                      "0: off")
-      ->capture_default_str();
-  command->add_option("--align-first", flags->align_first,
-                      "Fit the alignment on the first N associated poses only (0: all)")
+  command
+      ->add_option("--align-first", flags->align_first,
+                   "Fit the alignment on the first N associated poses only (0: all)")
       ->capture_default_str();
 
   command->callback([flags, &context]() {
     const TrajectoryEvalOptions options = MakeEvalOptions(*flags);
-    const Trajectory gt = ReadSide(flags->gt_path, flags->gt_format, "--gt-format", *flags,
-                                   flags->gt_times);
-    const Trajectory est = ReadSide(flags->est_path, flags->est_format, "--est-format", *flags,
-                                    flags->est_times);
+    const Trajectory gt =
+        ReadSide(flags->gt_path, flags->gt_format, "--gt-format", *flags, flags->gt_times);
+    const Trajectory est =
+        ReadSide(flags->est_path, flags->est_format, "--est-format", *flags, flags->est_times);
     const TrajectoryEvaluation result = EvaluateTrajectory(gt, est, options);
     if (context.json) {
       context.PrintJson(result.ToJson());

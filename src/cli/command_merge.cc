@@ -3,8 +3,7 @@
 namespace mcoo::cli {
 
 void RegisterMergeCommand(CLI::App& app, CommandContext& context) {
-  RegisterPlannedCommand(app, context, "merge",
-                         "Fuse maps from several sessions into one",
+  RegisterPlannedCommand(app, context, "merge", "Fuse maps from several sessions into one",
                          "map merging (mcoo merge)");
 }
 

@@ -12,8 +12,8 @@
 #include "graph/util/string_util.h"
 #include "slam/rig/rig_io.h"
 #include "slam/rig/rig_presets.h"
-#include "slam/sequence/sequence.h"
 #include "slam/rig/rig_report.h"
+#include "slam/sequence/sequence.h"
 
 namespace mcoo::cli {
 namespace {
@@ -32,17 +32,17 @@ std::string Fixed(double value, int precision) {
 
 std::string FormatVector(const Eigen::Vector3d& v, int precision) {
   std::ostringstream text;
-  text << std::showpos << std::fixed << std::setprecision(precision) << "[" << v.x() << " "
-       << v.y() << " " << v.z() << "]";
+  text << std::showpos << std::fixed << std::setprecision(precision) << "[" << v.x() << " " << v.y()
+       << " " << v.z() << "]";
   return text.str();
 }
 
 // A direction in words for car/robot body frames (x forward, y left, z up).
 std::string DescribeAxis(const Eigen::Vector3d& axis) {
   static const std::pair<Eigen::Vector3d, const char*> kNames[] = {
-      {Eigen::Vector3d::UnitX(), "+x"},  {-Eigen::Vector3d::UnitX(), "-x"},
-      {Eigen::Vector3d::UnitY(), "+y"},  {-Eigen::Vector3d::UnitY(), "-y"},
-      {Eigen::Vector3d::UnitZ(), "+z"},  {-Eigen::Vector3d::UnitZ(), "-z"}};
+      {Eigen::Vector3d::UnitX(), "+x"}, {-Eigen::Vector3d::UnitX(), "-x"},
+      {Eigen::Vector3d::UnitY(), "+y"}, {-Eigen::Vector3d::UnitY(), "-y"},
+      {Eigen::Vector3d::UnitZ(), "+z"}, {-Eigen::Vector3d::UnitZ(), "-z"}};
   const char* best = "";
   double best_dot = -2.0;
   for (const auto& [direction, name] : kNames) {
@@ -57,14 +57,14 @@ std::string DescribeAxis(const Eigen::Vector3d& axis) {
 // Any rig file LoadRig reads, or a sequence folder of any supported format
 // (KITTI keeps its calibration in calib.txt plus the image sizes).
 Rig LoadRigOrSequenceRig(const std::string& path) {
-  if (std::filesystem::is_directory(path) &&
-      DetectSequenceFormat(path) == SequenceFormat::kKitti) {
+  if (std::filesystem::is_directory(path) && DetectSequenceFormat(path) == SequenceFormat::kKitti) {
     return OpenSequence(path)->rig();
   }
   return LoadRig(path);
 }
 
-const RigCamera& SelectCamera(const Rig& rig, const std::string& camera, const std::string& source) {
+const RigCamera& SelectCamera(const Rig& rig, const std::string& camera,
+                              const std::string& source) {
   const std::optional<size_t> index = rig.FindCamera(camera);
   if (!index) {
     std::string names;
@@ -102,13 +102,14 @@ void PrintCheck(const CommandContext& context, const std::string& source, const 
     }
     document["pairs"] = json::array();
     for (const CameraPairReport& p : report.pairs) {
-      document["pairs"].push_back({{"cameras", {report.cameras[p.first].name, report.cameras[p.second].name}},
-                                   {"baseline_m", p.baseline_m},
-                                   {"axis_angle_deg", p.axis_angle_deg},
-                                   {"overlap_sr", p.overlap_sr},
-                                   {"overlap_fraction", p.overlap_fraction},
-                                   {"overlapping", p.overlapping},
-                                   {"metric_triangulation", p.metric_triangulation}});
+      document["pairs"].push_back(
+          {{"cameras", {report.cameras[p.first].name, report.cameras[p.second].name}},
+           {"baseline_m", p.baseline_m},
+           {"axis_angle_deg", p.axis_angle_deg},
+           {"overlap_sr", p.overlap_sr},
+           {"overlap_fraction", p.overlap_fraction},
+           {"overlapping", p.overlapping},
+           {"metric_triangulation", p.metric_triangulation}});
     }
     document["sphere_coverage"] = report.sphere_coverage;
     document["has_metric_pair"] = report.has_metric_pair;
@@ -127,11 +128,11 @@ void PrintCheck(const CommandContext& context, const std::string& source, const 
   for (size_t i = 0; i < report.cameras.size(); ++i) {
     const CameraReport& c = report.cameras[i];
     const std::string resolution = std::to_string(c.width) + "x" + std::to_string(c.height);
-    std::snprintf(line, sizeof(line), "  %-3zu %-12s %-20s %-10s %6.1f° %6.1f° %6.1f°  %-22s %-10s %s\n",
-                  i, c.name.c_str(), c.model.c_str(), resolution.c_str(), c.horizontal_fov_deg,
-                  c.vertical_fov_deg, c.max_fov_deg, FormatVector(c.optical_axis_in_body, 2).c_str(),
-                  DescribeAxis(c.optical_axis_in_body).c_str(),
-                  FormatVector(c.position_in_body, 3).c_str());
+    std::snprintf(
+        line, sizeof(line), "  %-3zu %-12s %-20s %-10s %6.1f° %6.1f° %6.1f°  %-22s %-10s %s\n", i,
+        c.name.c_str(), c.model.c_str(), resolution.c_str(), c.horizontal_fov_deg,
+        c.vertical_fov_deg, c.max_fov_deg, FormatVector(c.optical_axis_in_body, 2).c_str(),
+        DescribeAxis(c.optical_axis_in_body).c_str(), FormatVector(c.position_in_body, 3).c_str());
     out << line;
     if (c.masked_fraction > 0) {
       out << "      mask ignores " << Fixed(100.0 * c.masked_fraction, 1) << "% of the pixels\n";
@@ -143,7 +144,8 @@ void PrintCheck(const CommandContext& context, const std::string& source, const 
                   "axes", "overlap", "", "metric triangulation");
     out << line;
     for (const CameraPairReport& p : report.pairs) {
-      const std::string names = report.cameras[p.first].name + " - " + report.cameras[p.second].name;
+      const std::string names =
+          report.cameras[p.first].name + " - " + report.cameras[p.second].name;
       std::snprintf(line, sizeof(line), "  %-26s %8.3f m %8.1f° %11.3f sr %6.1f%%  %s\n",
                     names.c_str(), p.baseline_m, p.axis_angle_deg, p.overlap_sr,
                     100.0 * p.overlap_fraction,
@@ -151,7 +153,8 @@ void PrintCheck(const CommandContext& context, const std::string& source, const 
       out << line;
     }
   }
-  out << "\nSphere coverage: " << Fixed(100.0 * report.sphere_coverage, 1) << "% of all directions\n";
+  out << "\nSphere coverage: " << Fixed(100.0 * report.sphere_coverage, 1)
+      << "% of all directions\n";
   if (rig.size() > 1) {
     out << "Metric scale from overlapping cameras: " << (report.has_metric_pair ? "yes" : "no")
         << "\n";
@@ -184,8 +187,9 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
       "check", "Print each camera's model, FOV and axis, and each pair's baseline and overlap");
   AddCommonFlags(check, &context);
   check->add_option("--rig", options->rig_path, rig_help)->required();
-  check->add_option("--samples", options->samples,
-                    "Directions sampled on the sphere for FOV and overlap")
+  check
+      ->add_option("--samples", options->samples,
+                   "Directions sampled on the sphere for FOV and overlap")
       ->check(CLI::Range(100, 10000000));
   check->callback([&context, options]() {
     const Rig rig = LoadRigOrSequenceRig(options->rig_path);
@@ -194,8 +198,8 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
     PrintCheck(context, options->rig_path, rig, ComputeRigReport(rig, report_options));
   });
 
-  CLI::App* project = rig->add_subcommand(
-      "project", "Project a 3D point (in the camera frame) to a pixel");
+  CLI::App* project =
+      rig->add_subcommand("project", "Project a 3D point (in the camera frame) to a pixel");
   AddCommonFlags(project, &context);
   project->add_option("--rig", options->rig_path, rig_help)->required();
   project->add_option("--camera", options->camera, "Camera name or index")->required();
@@ -217,8 +221,9 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
                            {"pixel", {(*pixel)(0), (*pixel)(1)}},
                            {"in_image", camera.model->InImage(*pixel)},
                            {"incidence_deg", incidence_deg},
-                           {"jacobian", {{jacobian(0, 0), jacobian(0, 1), jacobian(0, 2)},
-                                         {jacobian(1, 0), jacobian(1, 1), jacobian(1, 2)}}}});
+                           {"jacobian",
+                            {{jacobian(0, 0), jacobian(0, 1), jacobian(0, 2)},
+                             {jacobian(1, 0), jacobian(1, 1), jacobian(1, 2)}}}});
       }
       return;
     }
@@ -235,8 +240,8 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
     out << "incidence " << Fixed(incidence_deg, 3) << "°\n";
   });
 
-  CLI::App* unproject = rig->add_subcommand(
-      "unproject", "Unproject a pixel to a unit bearing in the camera frame");
+  CLI::App* unproject =
+      rig->add_subcommand("unproject", "Unproject a pixel to a unit bearing in the camera frame");
   AddCommonFlags(unproject, &context);
   unproject->add_option("--rig", options->rig_path, rig_help)->required();
   unproject->add_option("--camera", options->camera, "Camera name or index")->required();
@@ -292,7 +297,8 @@ void RegisterRigCommand(CLI::App& app, CommandContext& context) {
     const Rig rig = MakeRigPreset(*preset_options);
     WriteRigYaml(rig, options->out_path);
     if (context.json) {
-      context.PrintJson({{"rig", options->out_path}, {"preset", preset_options->preset},
+      context.PrintJson({{"rig", options->out_path},
+                         {"preset", preset_options->preset},
                          {"cameras", rig.size()}});
     } else {
       context.Out() << "wrote " << options->out_path << " (" << preset_options->preset << ", "

@@ -3,8 +3,7 @@
 namespace mcoo::cli {
 
 void RegisterRunCommand(CLI::App& app, CommandContext& context) {
-  RegisterPlannedCommand(app, context, "run",
-                         "Run multi-camera SLAM on a sequence and write a map",
+  RegisterPlannedCommand(app, context, "run", "Run multi-camera SLAM on a sequence and write a map",
                          "the SLAM pipeline (mcoo run)");
 }
 

@@ -119,9 +119,9 @@ TEST_F(EvalCommandTest, KittiGroundTruthWithTimesAndForcedFormats) {
   WriteTimestamps(times, gt);
   testing::WriteFile(times_path, times.str());
 
-  const Result timed = RunCli({"eval", "traj", "--gt", kitti_path, "--gt-times", times_path,
-                               "--est", est_path_, "--align", "sim3", "--gt-format", "kitti",
-                               "--est-format", "tum", "--json"});
+  const Result timed =
+      RunCli({"eval", "traj", "--gt", kitti_path, "--gt-times", times_path, "--est", est_path_,
+              "--align", "sim3", "--gt-format", "kitti", "--est-format", "tum", "--json"});
   ASSERT_EQ(timed.code, 0) << timed.err;
   const nlohmann::json json = nlohmann::json::parse(timed.out);
   EXPECT_EQ(json["gt"]["format"], "kitti");

@@ -4,8 +4,8 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
 #include "cli/app.h"
@@ -80,8 +80,8 @@ TEST_F(RigCommandTest, CheckReportsCamerasAndPairs) {
 
 TEST_F(RigCommandTest, ProjectAndUnprojectRoundTrip) {
   // A point behind and to the side: only a >180 degree fisheye sees it.
-  Result result = RunCli({"rig", "project", "--rig", rig(), "--camera", "front",
-                          "--point=-1,0.5,-0.2", "--json"});
+  Result result = RunCli(
+      {"rig", "project", "--rig", rig(), "--camera", "front", "--point=-1,0.5,-0.2", "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   json projected = json::parse(result.out);
   ASSERT_TRUE(projected["valid"].get<bool>()) << result.out;
@@ -97,15 +97,15 @@ TEST_F(RigCommandTest, ProjectAndUnprojectRoundTrip) {
   EXPECT_NEAR(bearing[2].get<double>(), expected.z(), 1e-5);
 
   // A negative value given as a separate argument works too.
-  result = RunCli({"rig", "project", "--rig", rig(), "--camera", "front", "--point",
-                   "-1,0.5,2", "--json"});
+  result = RunCli(
+      {"rig", "project", "--rig", rig(), "--camera", "front", "--point", "-1,0.5,2", "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   EXPECT_TRUE(json::parse(result.out)["valid"].get<bool>());
 }
 
 TEST_F(RigCommandTest, InvalidProjectionSaysSo) {
-  const Result result = RunCli({"rig", "project", "--rig", rig(), "--camera", "front",
-                                "--point=0,0,-1", "--json"});
+  const Result result =
+      RunCli({"rig", "project", "--rig", rig(), "--camera", "front", "--point=0,0,-1", "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   EXPECT_FALSE(json::parse(result.out)["valid"].get<bool>()) << result.out;
 }
@@ -154,7 +154,8 @@ TEST(RigCommandRealData, ChecksTheKittiSequenceRig) {
   // Pinhole, fx = 707.0912, cx = 601.8873: hfov = atan(cx'/fx) + atan((w - cx')/fx).
   const double fx = 707.0912;
   const double cx = 601.8873;
-  const double expected = (std::atan((cx + 0.5) / fx) + std::atan((1226 - 0.5 - cx) / fx)) * 180 / M_PI;
+  const double expected =
+      (std::atan((cx + 0.5) / fx) + std::atan((1226 - 0.5 - cx) / fx)) * 180 / M_PI;
   EXPECT_NEAR(report["cameras"][0]["horizontal_fov_deg"].get<double>(), expected, 0.05);
 }
 

@@ -50,13 +50,13 @@ void ExpectSamePoses(const Trajectory& a, const Trajectory& b, double tolerance)
   ASSERT_EQ(a.size(), b.size());
   for (size_t i = 0; i < a.size(); ++i) {
     EXPECT_EQ(a.poses[i].timestamp_ns, b.poses[i].timestamp_ns) << i;
-    EXPECT_LE((a.poses[i].world_from_body.translation - b.poses[i].world_from_body.translation)
-                  .norm(),
-              tolerance)
+    EXPECT_LE(
+        (a.poses[i].world_from_body.translation - b.poses[i].world_from_body.translation).norm(),
+        tolerance)
         << i;
-    EXPECT_LE(a.poses[i].world_from_body.rotation.angularDistance(
-                  b.poses[i].world_from_body.rotation),
-              tolerance)
+    EXPECT_LE(
+        a.poses[i].world_from_body.rotation.angularDistance(b.poses[i].world_from_body.rotation),
+        tolerance)
         << i;
   }
 }
@@ -88,8 +88,8 @@ TEST(ParseSecondsToNs, RoundsPastTheNinthDecimal) {
 }
 
 TEST(ParseSecondsToNs, RejectsGarbageAndOverflow) {
-  for (const char* text : {"", " ", "abc", "1.2.3", "1e", "1e+", "--1", "nan", "inf", "1,5",
-                           "0x10", "1 2", "9223372036.854775808", "1e20", "1e99999999"}) {
+  for (const char* text : {"", " ", "abc", "1.2.3", "1e", "1e+", "--1", "nan", "inf", "1,5", "0x10",
+                           "1 2", "9223372036.854775808", "1e20", "1e99999999"}) {
     EXPECT_FALSE(ParseSecondsToNs(text).has_value()) << text;
   }
 }
@@ -99,9 +99,9 @@ TEST(FormatNsAsSeconds, WritesNineDecimalsAndRoundTrips) {
   EXPECT_EQ(FormatNsAsSeconds(0), "0.000000000");
   EXPECT_EQ(FormatNsAsSeconds(-1'500'000'000), "-1.500000000");
   EXPECT_EQ(FormatNsAsSeconds(-5), "-0.000000005");
-  for (TimestampNs ns : {TimestampNs{1}, TimestampNs{-999999999}, TimestampNs{123456789012345},
-                         std::numeric_limits<TimestampNs>::max(),
-                         std::numeric_limits<TimestampNs>::min() + 1}) {
+  for (TimestampNs ns :
+       {TimestampNs{1}, TimestampNs{-999999999}, TimestampNs{123456789012345},
+        std::numeric_limits<TimestampNs>::max(), std::numeric_limits<TimestampNs>::min() + 1}) {
     EXPECT_EQ(ParseSecondsToNs(FormatNsAsSeconds(ns)), ns) << ns;
   }
 }
@@ -156,15 +156,16 @@ TEST(ParseTrajectory, ReadsTumWithCommentsBlankLinesCommasAndCrlf) {
   EXPECT_EQ(trajectory.poses[1].timestamp_ns, 1305031102211214000);
   EXPECT_EQ(trajectory.poses[0].world_from_body.translation, Eigen::Vector3d(1, 2, 3));
   // qx qy qz qw order: a 90 degree turn about z.
-  const Eigen::Vector3d turned = trajectory.poses[0].world_from_body.rotation * Eigen::Vector3d::UnitX();
+  const Eigen::Vector3d turned =
+      trajectory.poses[0].world_from_body.rotation * Eigen::Vector3d::UnitX();
   EXPECT_NEAR((turned - Eigen::Vector3d::UnitY()).norm(), 0.0, 1e-12);
   EXPECT_EQ(trajectory.poses[2].world_from_body.translation, Eigen::Vector3d(7, 8, 9));
 }
 
 TEST(ParseTrajectory, ReadsTumWithNanosecondTimes) {
-  const Trajectory trajectory = Parse(
-      "1403636579763555584 0 0 0 0 0 0 1\n1403636579813555584 1 0 0 0 0 0 1\n",
-      TrajectoryFormat::kTum);
+  const Trajectory trajectory =
+      Parse("1403636579763555584 0 0 0 0 0 0 1\n1403636579813555584 1 0 0 0 0 0 1\n",
+            TrajectoryFormat::kTum);
   ASSERT_EQ(trajectory.size(), 2u);
   EXPECT_EQ(trajectory.poses[1].timestamp_ns, 1403636579813555584);
   ExpectInputError(
@@ -219,9 +220,9 @@ TEST(ParseTrajectory, ReadsKittiMatricesWithoutTimestamps) {
 }
 
 TEST(ParseTrajectory, RejectsMalformedLinesNamingFileAndLine) {
-  ExpectInputError([] { Parse("1 0 0 0 0 1 0 0 0 0 1 0\n\n1 0 0 0 0 1 0 0 0 0 1\n",
-                              TrajectoryFormat::kKitti); },
-                   "poses.txt:3: expected 12 numbers, got 11");
+  ExpectInputError(
+      [] { Parse("1 0 0 0 0 1 0 0 0 0 1 0\n\n1 0 0 0 0 1 0 0 0 0 1\n", TrajectoryFormat::kKitti); },
+      "poses.txt:3: expected 12 numbers, got 11");
   ExpectInputError([] { Parse("1 2 3 0 0 0 1\n", TrajectoryFormat::kTum, "est.txt"); },
                    "est.txt:1: expected 8 numbers, got 7");
   ExpectInputError([] { Parse("1 2 3 nan 0 0 0 1\n", TrajectoryFormat::kTum); },
@@ -238,21 +239,19 @@ TEST(ParseTrajectory, RejectsMalformedLinesNamingFileAndLine) {
                    "poses.txt:2: quaternion norm 0 is not close to 1");
   ExpectInputError([] { Parse("1 2 3 4 1 1 0 0\n", TrajectoryFormat::kTum); },
                    "poses.txt:1: quaternion norm 1.41421");
-  ExpectInputError([] { Parse("1 0 0 0 0 1 0 0 0 0 1 0\n2 0 0 0 0 1 0 0 0 0 1 0\n",
-                              TrajectoryFormat::kKitti); },
-                   "poses.txt:2: rotation block is not orthonormal");
+  ExpectInputError(
+      [] { Parse("1 0 0 0 0 1 0 0 0 0 1 0\n2 0 0 0 0 1 0 0 0 0 1 0\n", TrajectoryFormat::kKitti); },
+      "poses.txt:2: rotation block is not orthonormal");
   ExpectInputError([] { Parse("-1 0 0 0 0 1 0 0 0 0 1 0\n", TrajectoryFormat::kKitti); },
                    "poses.txt:1: rotation block has determinant -1");
-  ExpectInputError([] { Parse("# nothing\n\n", TrajectoryFormat::kTum); },
-                   "poses.txt: no poses");
+  ExpectInputError([] { Parse("# nothing\n\n", TrajectoryFormat::kTum); }, "poses.txt: no poses");
   ExpectInputError([] { Parse("", TrajectoryFormat::kKitti); }, "poses.txt: no poses");
   ExpectInputError(
       [] { Parse("2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", TrajectoryFormat::kTum); },
       "poses.txt:2: timestamp 1.000000000 s is not after the previous one (2.000000000 s at "
       "line 1)");
-  ExpectInputError(
-      [] { Parse("1 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", TrajectoryFormat::kTum); },
-      "timestamps must strictly increase");
+  ExpectInputError([] { Parse("1 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", TrajectoryFormat::kTum); },
+                   "timestamps must strictly increase");
 }
 
 TEST(ParseTrajectory, AcceptsSlightlyUnnormalizedQuaternions) {
@@ -273,8 +272,11 @@ TEST(ParseTimestamps, ReadsSecondsAndChecksThem) {
 TEST(AttachTimestamps, RequiresOneTimePerPose) {
   Trajectory trajectory =
       Parse("1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 1 0 1 0 0 0 0 1 0\n", TrajectoryFormat::kKitti);
-  ExpectInputError([&] { AttachTimestamps({1, 2, 3}, "times.txt", &trajectory); },
-                   "times.txt: has 3 times but poses.txt has 2 poses");
+  ExpectInputError(
+      [&] {
+        AttachTimestamps({1, 2, 3}, "times.txt", &trajectory);
+      },
+      "times.txt: has 3 times but poses.txt has 2 poses");
   AttachTimestamps({10, 20}, "times.txt", &trajectory);
   EXPECT_TRUE(trajectory.has_timestamps);
   EXPECT_EQ(trajectory.poses[1].timestamp_ns, 20);

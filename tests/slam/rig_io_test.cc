@@ -110,8 +110,9 @@ cam1:
   const Eigen::Matrix4d product =
       rig.camera(0).body_from_cam.ToMatrix() * rig.camera(0).cam_from_imu->ToMatrix();
   EXPECT_TRUE(product.isApprox(Eigen::Matrix4d::Identity(), 1e-12));
-  EXPECT_NEAR((rig.camera(0).body_from_cam.translation - rig.camera(1).body_from_cam.translation).norm(),
-              0.11, 1e-12);
+  EXPECT_NEAR(
+      (rig.camera(0).body_from_cam.translation - rig.camera(1).body_from_cam.translation).norm(),
+      0.11, 1e-12);
 }
 
 TEST(RigIo, ExplicitBodyFromCamWins) {
@@ -167,7 +168,8 @@ TEST(RigIo, ErrorsNameFileCameraAndField) {
   EXPECT_NE(error.find("cam2.camera_model"), std::string::npos) << error;
   EXPECT_NE(error.find("fancy"), std::string::npos) << error;
 
-  error = ErrorOf(replace(kCamchain, "[1.2, 400.0, 401.0, 320.5, 240.5]", "[400.0, 401.0, 320.5, 240.5]"));
+  error = ErrorOf(
+      replace(kCamchain, "[1.2, 400.0, 401.0, 320.5, 240.5]", "[400.0, 401.0, 320.5, 240.5]"));
   EXPECT_NE(error.find("cam0"), std::string::npos) << error;
   EXPECT_NE(error.find("intrinsics"), std::string::npos) << error;
 
@@ -175,7 +177,8 @@ TEST(RigIo, ErrorsNameFileCameraAndField) {
   EXPECT_NE(error.find("cam2.T_cn_cnm1"), std::string::npos) << error;
   EXPECT_NE(error.find("orthonormal"), std::string::npos) << error;
 
-  error = ErrorOf(replace(kCamchain, "resolution: [640, 480]\n  rostopic", "resolution: [-640, 480]\n  rostopic"));
+  error = ErrorOf(replace(kCamchain, "resolution: [640, 480]\n  rostopic",
+                          "resolution: [-640, 480]\n  rostopic"));
   EXPECT_NE(error.find("cam0.resolution"), std::string::npos) << error;
 
   error = ErrorOf(replace(kCamchain, "distortion_model: none", "distortion_model: radtan"));
@@ -196,7 +199,10 @@ TEST(RigIo, ErrorsNameFileCameraAndField) {
   error = ErrorOf("just a string");
   EXPECT_NE(error.find("rig.yaml"), std::string::npos) << error;
 
-  error = ErrorOf(replace(kCamchain, "  T_cn_cnm1:\n  - [1.0, 0.0, 0.0, -0.5]\n  - [0.0, 1.0, 0.0, 0.0]\n  - [0.0, 0.0, 1.0, 0.0]\n  - [0.0, 0.0, 0.0, 1.0]\n", ""));
+  error = ErrorOf(replace(kCamchain,
+                          "  T_cn_cnm1:\n  - [1.0, 0.0, 0.0, -0.5]\n  - [0.0, 1.0, 0.0, 0.0]\n  - "
+                          "[0.0, 0.0, 1.0, 0.0]\n  - [0.0, 0.0, 0.0, 1.0]\n",
+                          ""));
   EXPECT_NE(error.find("cam1: no extrinsics"), std::string::npos) << error;
 
   try {
@@ -247,8 +253,9 @@ distortion_coefficients: [-0.27, 0.06, 0.0001, 0.00001]
   // A folder loads as a 2-camera rig with an 11 cm baseline.
   const Rig rig = LoadRig(dir.path());
   ASSERT_EQ(rig.size(), 2u);
-  EXPECT_NEAR((rig.camera(0).body_from_cam.translation - rig.camera(1).body_from_cam.translation).norm(),
-              0.11, 1e-12);
+  EXPECT_NEAR(
+      (rig.camera(0).body_from_cam.translation - rig.camera(1).body_from_cam.translation).norm(),
+      0.11, 1e-12);
   // A single sensor.yaml loads as a one-camera rig.
   EXPECT_EQ(LoadRig(dir / "mav0/cam1/sensor.yaml").size(), 1u);
 }

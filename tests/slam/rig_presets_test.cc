@@ -37,15 +37,18 @@ TEST(RigPresets, Surround6StereoAndMonoHaveTheirLayouts) {
   options.preset = "surround6";
   const Rig six = MakeRigPreset(options);
   ASSERT_EQ(six.size(), 6u);
-  const Eigen::Vector3d front_left = six.camera(1).body_from_cam.rotation * Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d front_left =
+      six.camera(1).body_from_cam.rotation * Eigen::Vector3d::UnitZ();
   EXPECT_NEAR(std::atan2(front_left.y(), front_left.x()) * 180 / M_PI, 70.0, 1e-9);
 
   options.preset = "stereo";
   const Rig stereo = MakeRigPreset(options);
   ASSERT_EQ(stereo.size(), 2u);
   EXPECT_EQ(stereo.camera(0).model->Name(), "pinhole-radtan");
-  EXPECT_NEAR((stereo.camera(0).body_from_cam.translation - stereo.camera(1).body_from_cam.translation).norm(),
-              0.5, 1e-12);
+  EXPECT_NEAR(
+      (stereo.camera(0).body_from_cam.translation - stereo.camera(1).body_from_cam.translation)
+          .norm(),
+      0.5, 1e-12);
   const RigReport report = ComputeRigReport(stereo);
   EXPECT_NEAR(report.cameras[0].horizontal_fov_deg, 90.0, 3.0);
   EXPECT_TRUE(report.pairs[0].metric_triangulation);

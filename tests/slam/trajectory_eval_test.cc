@@ -9,9 +9,9 @@
 #include <tuple>
 #include <vector>
 
+#include <gtest/gtest.h>
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
-#include <gtest/gtest.h>
 
 #include "graph/util/error.h"
 #include "test_util.h"
@@ -145,10 +145,10 @@ TEST(Umeyama, AgreesWithEigenAndHornOnRandomData) {
   std::mt19937 random(7);
   std::normal_distribution<double> normal(0.0, 1.0);
   for (int trial = 0; trial < 20; ++trial) {
-    const Sim3d truth = MakeSim3(
-        std::exp(normal(random)),
-        Eigen::Quaterniond(normal(random), normal(random), normal(random), normal(random)),
-        Eigen::Vector3d(normal(random), normal(random), normal(random)) * 10.0);
+    const Sim3d truth =
+        MakeSim3(std::exp(normal(random)),
+                 Eigen::Quaterniond(normal(random), normal(random), normal(random), normal(random)),
+                 Eigen::Vector3d(normal(random), normal(random), normal(random)) * 10.0);
     const int count = 5 + trial * 3;
     std::vector<Eigen::Vector3d> source;
     std::vector<Eigen::Vector3d> target;
@@ -199,8 +199,11 @@ TEST(Umeyama, HandlesPlanarPointsAndRejectsDegenerateOnes) {
   ExpectInputError([&] { UmeyamaAlignment(line, line, true); }, "collinear");
   const std::vector<Eigen::Vector3d> point(4, Eigen::Vector3d(1e6, 2e6, 3e6));
   ExpectInputError([&] { UmeyamaAlignment(point, line, false); }, "coincide");
-  ExpectInputError([&] { UmeyamaAlignment({line[0], line[1]}, {line[0], line[1]}, false); },
-                   "needs at least 3 associated poses, got 2");
+  ExpectInputError(
+      [&] {
+        UmeyamaAlignment({line[0], line[1]}, {line[0], line[1]}, false);
+      },
+      "needs at least 3 associated poses, got 2");
 }
 
 TEST(EvaluateTrajectory, Sim3AlignmentRecoversAKnownSimilarity) {
@@ -285,9 +288,8 @@ TEST(EvaluateTrajectory, RpeOfAConstantPerStepDrift) {
   // gt_{k+1} = gt_k * G, est_{k+1} = est_k * G * D: every relative error is D.
   const Rigid3d step(Eigen::Quaterniond(Eigen::AngleAxisd(5 * kDegrees, Eigen::Vector3d::UnitZ())),
                      Eigen::Vector3d(1, 0, 0.1));
-  const Rigid3d drift(
-      Eigen::Quaterniond(Eigen::AngleAxisd(2 * kDegrees, Eigen::Vector3d::UnitX())),
-      Eigen::Vector3d(0.05, 0.02, 0));
+  const Rigid3d drift(Eigen::Quaterniond(Eigen::AngleAxisd(2 * kDegrees, Eigen::Vector3d::UnitX())),
+                      Eigen::Vector3d(0.05, 0.02, 0));
   std::vector<Rigid3d> gt_poses = {Rigid3d()};
   std::vector<Rigid3d> est_poses = {Rigid3d()};
   for (int k = 0; k < 40; ++k) {
@@ -439,9 +441,9 @@ TEST(AssociateTrajectories, UsesEachPoseAtMostOnceGreedily) {
                                           Stamps({Seconds(0.001), Seconds(0.002)}), 0.01)),
             (Pairs{{0, 1}}));
   // An estimate takes the nearer of two gt poses.
-  EXPECT_EQ(PairsOf(AssociateTrajectories(Stamps({0, Seconds(0.010)}), Stamps({Seconds(0.006)}),
-                                          0.01)),
-            (Pairs{{1, 0}}));
+  EXPECT_EQ(
+      PairsOf(AssociateTrajectories(Stamps({0, Seconds(0.010)}), Stamps({Seconds(0.006)}), 0.01)),
+      (Pairs{{1, 0}}));
   // The closest pair (gt 1, est 1) goes first; gt 0 then takes est 0 although
   // est 0 is nearer to gt 1.
   EXPECT_EQ(PairsOf(AssociateTrajectories(Stamps({0, Seconds(0.010)}),
@@ -485,12 +487,12 @@ TEST(AssociateTrajectories, FallsBackToIndicesWithoutTimestamps) {
 
 TEST(AssociateTrajectories, KeepsNanosecondPrecisionAcrossFormats) {
   // EuRoC ground truth in ns against a TUM estimate in seconds.
-  const Trajectory gt = ParseTrajectory(
-      "1403636579763555584,0,0,0,1,0,0,0\n1403636579768555520,1,0,0,1,0,0,0\n",
-      TrajectoryFormat::kEuroc, "gt.csv");
-  const Trajectory est = ParseTrajectory(
-      "1403636579.763555585 0 0 0 0 0 0 1\n1403636579.768555520 1 0 0 0 0 0 1\n",
-      TrajectoryFormat::kTum, "est.txt");
+  const Trajectory gt =
+      ParseTrajectory("1403636579763555584,0,0,0,1,0,0,0\n1403636579768555520,1,0,0,1,0,0,0\n",
+                      TrajectoryFormat::kEuroc, "gt.csv");
+  const Trajectory est =
+      ParseTrajectory("1403636579.763555585 0 0 0 0 0 0 1\n1403636579.768555520 1 0 0 0 0 0 1\n",
+                      TrajectoryFormat::kTum, "est.txt");
   const Association association = AssociateTrajectories(gt, est, 1e-9);
   ASSERT_EQ(association.pairs.size(), 2u);
   EXPECT_EQ(association.pairs[0].dt_ns, 1);

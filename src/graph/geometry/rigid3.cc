@@ -12,9 +12,7 @@ Eigen::Matrix4d Rigid3d::ToMatrix() const {
   return matrix;
 }
 
-Eigen::Matrix<double, 3, 4> Rigid3d::ToMatrix3x4() const {
-  return ToMatrix().topRows<3>();
-}
+Eigen::Matrix<double, 3, 4> Rigid3d::ToMatrix3x4() const { return ToMatrix().topRows<3>(); }
 
 Rigid3d Rigid3d::Inverse() const {
   const Eigen::Quaterniond inverse_rotation = rotation.conjugate();

@@ -174,9 +174,9 @@ class MonotonicCheck {
     if (has_previous_ && timestamp_ns <= previous_ns_) {
       ThrowInputError(Location(source_, line_number),
                       "timestamp " + FormatNsAsSeconds(timestamp_ns) +
-                          " s is not after the previous one (" +
-                          FormatNsAsSeconds(previous_ns_) + " s at line " +
-                          std::to_string(previous_line_) + "); timestamps must strictly increase");
+                          " s is not after the previous one (" + FormatNsAsSeconds(previous_ns_) +
+                          " s at line " + std::to_string(previous_line_) +
+                          "); timestamps must strictly increase");
     }
     has_previous_ = true;
     previous_ns_ = timestamp_ns;
@@ -326,8 +326,8 @@ TrajectoryFormat ParseTrajectoryFormat(std::string_view name, const std::string&
 
 void TrajectoryReadOptions::Check() const {
   if (!(quaternion_norm_tolerance > 0.0 && quaternion_norm_tolerance < 1.0)) {
-    ThrowInputError("quaternion_norm_tolerance", "must be in (0, 1), got " +
-                                                     std::to_string(quaternion_norm_tolerance));
+    ThrowInputError("quaternion_norm_tolerance",
+                    "must be in (0, 1), got " + std::to_string(quaternion_norm_tolerance));
   }
   if (!(kitti_rotation_tolerance > 0.0 && kitti_rotation_tolerance <= 0.1)) {
     ThrowInputError("kitti_rotation_tolerance",
@@ -357,8 +357,8 @@ TrajectoryFormat DetectTrajectoryFormat(std::string_view content, const std::str
   if (count >= 8 && line.comma_separated && ns_time) return TrajectoryFormat::kEuroc;
   if (count == 8) return TrajectoryFormat::kTum;
   ThrowInputError(Location(source, line.number),
-                  "cannot detect the trajectory format from a line with " +
-                      std::to_string(count) + (count == 1 ? " field" : " fields") +
+                  "cannot detect the trajectory format from a line with " + std::to_string(count) +
+                      (count == 1 ? " field" : " fields") +
                       " (TUM has 8, KITTI 12, EuRoC 8 or more comma-separated with a "
                       "nanosecond timestamp); give the format explicitly");
 }
@@ -390,10 +390,9 @@ Trajectory ParseTrajectory(std::string_view content, TrajectoryFormat format,
                                     ? ParseNanosecondsField(line.fields[0], line, source)
                                     : ParseSecondsField(line.fields[0], line, source);
             const std::vector<double> v = ParseNumbers(line, 1, 7, source);
-            pose.world_from_body =
-                Rigid3d(MakeQuaternion(v[6], v[3], v[4], v[5], line, source,
-                                       options.quaternion_norm_tolerance),
-                        Eigen::Vector3d(v[0], v[1], v[2]));
+            pose.world_from_body = Rigid3d(MakeQuaternion(v[6], v[3], v[4], v[5], line, source,
+                                                          options.quaternion_norm_tolerance),
+                                           Eigen::Vector3d(v[0], v[1], v[2]));
             break;
           }
           case TrajectoryFormat::kEuroc: {
@@ -403,10 +402,9 @@ Trajectory ParseTrajectory(std::string_view content, TrajectoryFormat format,
                               "EuRoC: t_ns, px, py, pz, qw, qx, qy, qz[, ...]");
             pose.timestamp_ns = ParseNanosecondsField(line.fields[0], line, source);
             const std::vector<double> v = ParseNumbers(line, 1, 7, source);
-            pose.world_from_body =
-                Rigid3d(MakeQuaternion(v[3], v[4], v[5], v[6], line, source,
-                                       options.quaternion_norm_tolerance),
-                        Eigen::Vector3d(v[0], v[1], v[2]));
+            pose.world_from_body = Rigid3d(MakeQuaternion(v[3], v[4], v[5], v[6], line, source,
+                                                          options.quaternion_norm_tolerance),
+                                           Eigen::Vector3d(v[0], v[1], v[2]));
             break;
           }
           case TrajectoryFormat::kKitti: {
@@ -476,9 +474,9 @@ std::vector<TimestampNs> ParseTimestamps(std::string_view content, const std::st
       content, source,
       [&](const DataLine& line) {
         if (line.fields.size() != 1) {
-          ThrowInputError(Location(source, line.number),
-                          "expected one time in seconds, got " +
-                              std::to_string(line.fields.size()) + " fields");
+          ThrowInputError(Location(source, line.number), "expected one time in seconds, got " +
+                                                             std::to_string(line.fields.size()) +
+                                                             " fields");
         }
         const TimestampNs ns = ParseSecondsField(line.fields[0], line, source);
         monotonic.Add(ns, line.number);
@@ -500,9 +498,8 @@ void WriteTum(std::ostream& out, const Trajectory& trajectory) {
     const Eigen::Vector3d& t = pose.world_from_body.translation;
     const Eigen::Quaterniond& q = pose.world_from_body.rotation;
     out << FormatNsAsSeconds(pose.timestamp_ns) << ' ' << FormatDouble(t.x()) << ' '
-        << FormatDouble(t.y()) << ' ' << FormatDouble(t.z()) << ' ' << FormatDouble(q.x())
-        << ' ' << FormatDouble(q.y()) << ' ' << FormatDouble(q.z()) << ' '
-        << FormatDouble(q.w()) << '\n';
+        << FormatDouble(t.y()) << ' ' << FormatDouble(t.z()) << ' ' << FormatDouble(q.x()) << ' '
+        << FormatDouble(q.y()) << ' ' << FormatDouble(q.z()) << ' ' << FormatDouble(q.w()) << '\n';
   }
 }
 
@@ -526,8 +523,8 @@ void WriteEuroc(std::ostream& out, const Trajectory& trajectory) {
     const Eigen::Vector3d& t = pose.world_from_body.translation;
     const Eigen::Quaterniond& q = pose.world_from_body.rotation;
     out << pose.timestamp_ns << ',' << FormatDouble(t.x()) << ',' << FormatDouble(t.y()) << ','
-        << FormatDouble(t.z()) << ',' << FormatDouble(q.w()) << ',' << FormatDouble(q.x())
-        << ',' << FormatDouble(q.y()) << ',' << FormatDouble(q.z()) << '\n';
+        << FormatDouble(t.z()) << ',' << FormatDouble(q.w()) << ',' << FormatDouble(q.x()) << ','
+        << FormatDouble(q.y()) << ',' << FormatDouble(q.z()) << '\n';
   }
 }
 

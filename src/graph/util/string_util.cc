@@ -66,12 +66,11 @@ std::optional<long long> ParseInt(std::string_view text) {
   return value;
 }
 
-std::vector<double> ParseNumberList(std::string_view text, size_t count,
-                                    const std::string& what) {
+std::vector<double> ParseNumberList(std::string_view text, size_t count, const std::string& what) {
   const std::vector<std::string> fields = Split(text, ',');
   if (fields.size() != count) {
-    ThrowInputError(what, "expected " + std::to_string(count) +
-                              " comma-separated numbers, got '" + std::string(text) + "'");
+    ThrowInputError(what, "expected " + std::to_string(count) + " comma-separated numbers, got '" +
+                              std::string(text) + "'");
   }
   std::vector<double> values;
   values.reserve(count);
@@ -88,8 +87,7 @@ bool StartsWith(std::string_view text, std::string_view prefix) {
 }
 
 bool EndsWith(std::string_view text, std::string_view suffix) {
-  return text.size() >= suffix.size() &&
-         text.substr(text.size() - suffix.size()) == suffix;
+  return text.size() >= suffix.size() && text.substr(text.size() - suffix.size()) == suffix;
 }
 
 std::string ToLower(std::string_view text) {

@@ -24,8 +24,7 @@ std::optional<long long> ParseInt(std::string_view text);
 
 // Parses "a,b,c" into exactly `count` finite numbers; throws InputError naming
 // `what` (e.g. "--point") otherwise.
-std::vector<double> ParseNumberList(std::string_view text, size_t count,
-                                    const std::string& what);
+std::vector<double> ParseNumberList(std::string_view text, size_t count, const std::string& what);
 
 bool StartsWith(std::string_view text, std::string_view prefix);
 bool EndsWith(std::string_view text, std::string_view suffix);

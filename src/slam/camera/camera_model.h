@@ -25,8 +25,8 @@ enum class DistortionType {
   kEquidistant,  // "equidistant": Kannala-Brandt k1..k4 (OpenCV cv::fisheye)
 };
 
-std::string_view ProjectionName(ProjectionType type);    // "pinhole", "omni", "ds", "eucm"
-std::string_view DistortionName(DistortionType type);    // "none", "radtan", "equidistant"
+std::string_view ProjectionName(ProjectionType type);  // "pinhole", "omni", "ds", "eucm"
+std::string_view DistortionName(DistortionType type);  // "none", "radtan", "equidistant"
 std::optional<ProjectionType> ParseProjection(std::string_view name);  // accepts Kalibr names
 std::optional<DistortionType> ParseDistortion(std::string_view name);
 
@@ -107,9 +107,9 @@ bool IsSupportedCombination(ProjectionType projection, DistortionType distortion
 // combination, a wrong parameter count, non-finite or out-of-range parameters
 // (focal lengths <= 0, xi < 0, alpha outside its range, beta <= 0) or a
 // non-positive resolution.
-std::unique_ptr<CameraModel> CreateCameraModel(ProjectionType projection,
-                                               DistortionType distortion, int width,
-                                               int height, std::vector<double> intrinsics,
+std::unique_ptr<CameraModel> CreateCameraModel(ProjectionType projection, DistortionType distortion,
+                                               int width, int height,
+                                               std::vector<double> intrinsics,
                                                std::vector<double> distortion_coeffs);
 
 }  // namespace mcoo

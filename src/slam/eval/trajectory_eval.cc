@@ -97,14 +97,14 @@ AlignmentMode ParseAlignmentMode(std::string_view name, const std::string& what)
   for (AlignmentMode mode : {AlignmentMode::kNone, AlignmentMode::kSe3, AlignmentMode::kSim3}) {
     if (lower == AlignmentModeName(mode)) return mode;
   }
-  ThrowInputError(what, "unknown alignment '" + std::string(name) +
-                            "' (expected se3, sim3 or none)");
+  ThrowInputError(what,
+                  "unknown alignment '" + std::string(name) + "' (expected se3, sim3 or none)");
 }
 
 Association AssociateTrajectories(const Trajectory& gt, const Trajectory& est, double max_dt_s) {
   if (!(std::isfinite(max_dt_s) && max_dt_s > 0.0)) {
-    ThrowInputError("max_dt", "must be a finite number of seconds > 0, got " +
-                                  FormatNumber(max_dt_s));
+    ThrowInputError("max_dt",
+                    "must be a finite number of seconds > 0, got " + FormatNumber(max_dt_s));
   }
   Association association;
   if (!gt.has_timestamps || !est.has_timestamps) {
@@ -167,10 +167,9 @@ Association AssociateTrajectories(const Trajectory& gt, const Trajectory& est, d
     if (outer_right != none) previous[outer_right] = outer_left;
     push(outer_left, outer_right);
   }
-  std::sort(association.pairs.begin(), association.pairs.end(),
-            [](const AssociatedPair& a, const AssociatedPair& b) {
-              return a.gt_index < b.gt_index;
-            });
+  std::sort(
+      association.pairs.begin(), association.pairs.end(),
+      [](const AssociatedPair& a, const AssociatedPair& b) { return a.gt_index < b.gt_index; });
   for (const AssociatedPair& pair : association.pairs) {
     association.max_abs_dt_s =
         std::max(association.max_abs_dt_s, std::abs(NsToSeconds(pair.dt_ns)));
@@ -229,8 +228,7 @@ Sim3d UmeyamaAlignment(const std::vector<Eigen::Vector3d>& source,
 
   Sim3d result;
   result.rotation = Eigen::Quaterniond(rotation).normalized();
-  result.scale =
-      with_scale ? (singular.asDiagonal() * sign).trace() / source_variance : 1.0;
+  result.scale = with_scale ? (singular.asDiagonal() * sign).trace() / source_variance : 1.0;
   result.translation = target_mean - result.scale * (rotation * source_mean);
   return result;
 }
@@ -267,12 +265,12 @@ ErrorStats ComputeErrorStats(std::vector<double> values) {
 
 void TrajectoryEvalOptions::Check() const {
   if (!(std::isfinite(max_dt_s) && max_dt_s > 0.0)) {
-    ThrowInputError("max_dt_s", "must be a finite number of seconds > 0, got " +
-                                    FormatNumber(max_dt_s));
+    ThrowInputError("max_dt_s",
+                    "must be a finite number of seconds > 0, got " + FormatNumber(max_dt_s));
   }
   if (align_first_n != 0 && align_first_n < 3) {
-    ThrowInputError("align_first_n", "must be 0 (all poses) or at least 3, got " +
-                                         std::to_string(align_first_n));
+    ThrowInputError("align_first_n",
+                    "must be 0 (all poses) or at least 3, got " + std::to_string(align_first_n));
   }
   if (rpe_delta_frames < 1) {
     ThrowInputError("rpe_delta_frames",
@@ -310,18 +308,16 @@ TrajectoryEvaluation EvaluateTrajectory(const Trajectory& gt, const Trajectory& 
     } else {
       why << "no poses associated within max_dt " << options.max_dt_s << " s: " << gt.source
           << " spans [" << FormatNsAsSeconds(gt.poses.front().timestamp_ns) << ", "
-          << FormatNsAsSeconds(gt.poses.back().timestamp_ns) << "] s, " << est.source
-          << " spans [" << FormatNsAsSeconds(est.poses.front().timestamp_ns) << ", "
-          << FormatNsAsSeconds(est.poses.back().timestamp_ns)
-          << "] s (different clocks or units?)";
+          << FormatNsAsSeconds(gt.poses.back().timestamp_ns) << "] s, " << est.source << " spans ["
+          << FormatNsAsSeconds(est.poses.front().timestamp_ns) << ", "
+          << FormatNsAsSeconds(est.poses.back().timestamp_ns) << "] s (different clocks or units?)";
     }
     ThrowInputError("evaluation", why.str());
   }
   const size_t min_pairs = options.alignment == AlignmentMode::kNone ? 1 : 3;
   if (n < min_pairs) {
-    ThrowInputError("evaluation", "only " + std::to_string(n) + " pose pair" +
-                                      (n == 1 ? "" : "s") + " associated; " +
-                                      AlignmentModeName(options.alignment) +
+    ThrowInputError("evaluation", "only " + std::to_string(n) + " pose pair" + (n == 1 ? "" : "s") +
+                                      " associated; " + AlignmentModeName(options.alignment) +
                                       " alignment needs at least 3 (raise --max-dt?)");
   }
   const size_t delta = static_cast<size_t>(options.rpe_delta_frames);
@@ -344,17 +340,15 @@ TrajectoryEvaluation EvaluateTrajectory(const Trajectory& gt, const Trajectory& 
   result.alignment = Sim3d();
   result.alignment_pairs = 0;
   if (options.alignment != AlignmentMode::kNone) {
-    const size_t used = options.align_first_n == 0
-                            ? n
-                            : std::min(n, static_cast<size_t>(options.align_first_n));
+    const size_t used =
+        options.align_first_n == 0 ? n : std::min(n, static_cast<size_t>(options.align_first_n));
     std::vector<Eigen::Vector3d> source;
     std::vector<Eigen::Vector3d> target;
     for (size_t k = 0; k < used; ++k) {
       source.push_back(est_poses[k].translation);
       target.push_back(gt_poses[k].translation);
     }
-    result.alignment =
-        UmeyamaAlignment(source, target, options.alignment == AlignmentMode::kSim3);
+    result.alignment = UmeyamaAlignment(source, target, options.alignment == AlignmentMode::kSim3);
     result.alignment_pairs = used;
   }
   for (Rigid3d& pose : est_poses) pose = result.alignment * pose;
@@ -369,8 +363,7 @@ TrajectoryEvaluation EvaluateTrajectory(const Trajectory& gt, const Trajectory& 
   // Ground-truth path length along the associated poses.
   std::vector<double> distance(n, 0.0);
   for (size_t k = 1; k < n; ++k) {
-    distance[k] =
-        distance[k - 1] + (gt_poses[k].translation - gt_poses[k - 1].translation).norm();
+    distance[k] = distance[k - 1] + (gt_poses[k].translation - gt_poses[k - 1].translation).norm();
   }
   result.path_length_m = distance.back();
 
@@ -394,8 +387,7 @@ TrajectoryEvaluation EvaluateTrajectory(const Trajectory& gt, const Trajectory& 
                                         "poses cover only " +
                                         FormatNumber(result.path_length_m) + " m");
     }
-    result.rpe_distance =
-        ComputeRpe(gt_poses, est_poses, distance_pairs, options.rpe_distance_m);
+    result.rpe_distance = ComputeRpe(gt_poses, est_poses, distance_pairs, options.rpe_distance_m);
   }
   return result;
 }
@@ -440,8 +432,7 @@ nlohmann::json TrajectoryEvaluation::ToJson() const {
       {"ate", ate.ToJson("pairs")},
       {"rpe", rpe},
       {"path_length_m", path_length_m},
-      {"ate_percent_of_path",
-       ate_percent ? nlohmann::json(*ate_percent) : nlohmann::json(nullptr)},
+      {"ate_percent_of_path", ate_percent ? nlohmann::json(*ate_percent) : nlohmann::json(nullptr)},
   };
 }
 

@@ -62,7 +62,7 @@ Sim3d UmeyamaAlignment(const std::vector<Eigen::Vector3d>& source,
 struct ErrorStats {
   double rmse = 0.0;
   double mean = 0.0;
-  double median = 0.0;  // mean of the middle two for an even count
+  double median = 0.0;   // mean of the middle two for an even count
   double std_dev = 0.0;  // population standard deviation (like numpy.std)
   double min = 0.0;
   double max = 0.0;

@@ -24,8 +24,8 @@ void Rig::Check(const std::string& source) const {
   std::set<std::string> names;
   for (size_t i = 0; i < cameras_.size(); ++i) {
     const RigCamera& camera = cameras_[i];
-    const std::string where = "camera " + std::to_string(i) +
-                              (camera.name.empty() ? "" : " ('" + camera.name + "')");
+    const std::string where =
+        "camera " + std::to_string(i) + (camera.name.empty() ? "" : " ('" + camera.name + "')");
     if (camera.name.empty()) ThrowInputError(source, where + ": name is empty");
     if (!names.insert(camera.name).second) {
       ThrowInputError(source, where + ": duplicate camera name '" + camera.name + "'");

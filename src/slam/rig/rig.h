@@ -13,12 +13,12 @@ namespace mcoo {
 
 // One camera of a rig: its calibrated model and where it sits on the body.
 struct RigCamera {
-  std::string name;                            // unique within the rig, e.g. "cam0" or "front"
-  std::shared_ptr<const CameraModel> model;    // never null in a checked rig
-  Rigid3d body_from_cam;                       // extrinsics: camera frame -> body frame
-  std::filesystem::path mask_path;             // optional ignore-mask image (non-zero = ignore)
-  std::optional<Rigid3d> cam_from_imu;         // Kalibr T_cam_imu when given
-  std::string rostopic;                        // kept for round trips, unused otherwise
+  std::string name;                          // unique within the rig, e.g. "cam0" or "front"
+  std::shared_ptr<const CameraModel> model;  // never null in a checked rig
+  Rigid3d body_from_cam;                     // extrinsics: camera frame -> body frame
+  std::filesystem::path mask_path;           // optional ignore-mask image (non-zero = ignore)
+  std::optional<Rigid3d> cam_from_imu;       // Kalibr T_cam_imu when given
+  std::string rostopic;                      // kept for round trips, unused otherwise
 };
 
 // N synchronized cameras rigidly mounted on one body. The body frame is the

@@ -6,8 +6,8 @@
 #include <map>
 #include <sstream>
 
-#include <opencv2/core.hpp>
 #include <yaml-cpp/yaml.h>
+#include <opencv2/core.hpp>
 
 #include "graph/util/error.h"
 #include "graph/util/string_util.h"
@@ -78,9 +78,10 @@ Rigid3d ReadTransform(const YAML::Node& node, const YamlContext& context,
   } else {
     context.Fail(field, "expected a 4x4 matrix (list of 4 rows of 4 numbers)");
   }
-  if (!((rows == 3 || rows == 4) && cols == 4) || values.size() != static_cast<size_t>(rows * cols)) {
-    context.Fail(field, "expected a 4x4 (or 3x4) matrix, got " + std::to_string(values.size()) +
-                            " values");
+  if (!((rows == 3 || rows == 4) && cols == 4) ||
+      values.size() != static_cast<size_t>(rows * cols)) {
+    context.Fail(
+        field, "expected a 4x4 (or 3x4) matrix, got " + std::to_string(values.size()) + " values");
   }
   Eigen::MatrixXd matrix(rows, cols);
   for (int r = 0; r < rows; ++r) {
@@ -108,8 +109,8 @@ std::shared_ptr<const CameraModel> ReadCameraModel(const YAML::Node& node,
       ReadString(node["camera_model"], context, prefix + "camera_model");
   const std::optional<ProjectionType> projection = ParseProjection(ToLower(projection_name));
   if (!projection) {
-    context.Fail(prefix + "camera_model",
-                 "unknown camera model '" + projection_name + "' (expected pinhole, omni, ds or eucm)");
+    context.Fail(prefix + "camera_model", "unknown camera model '" + projection_name +
+                                              "' (expected pinhole, omni, ds or eucm)");
   }
   std::string distortion_name = "none";
   if (node["distortion_model"]) {
@@ -122,9 +123,9 @@ std::shared_ptr<const CameraModel> ReadCameraModel(const YAML::Node& node,
                                                   "' (expected none, radtan or equidistant)");
   }
   if (!IsSupportedCombination(*projection, *distortion)) {
-    context.Fail(prefix + "distortion_model",
-                 "camera model '" + projection_name + "' does not support distortion '" +
-                     distortion_name + "'");
+    context.Fail(prefix + "distortion_model", "camera model '" + projection_name +
+                                                  "' does not support distortion '" +
+                                                  distortion_name + "'");
   }
   if (!node["intrinsics"]) context.Fail(prefix + "intrinsics", "missing");
   const std::vector<double> intrinsics =
@@ -201,8 +202,8 @@ std::string FormatList(const std::vector<double>& values) {
 std::string FormatMatrix(const Eigen::Matrix4d& matrix, const std::string& indent) {
   std::string text;
   for (int r = 0; r < 4; ++r) {
-    text += indent + "- " +
-            FormatList({matrix(r, 0), matrix(r, 1), matrix(r, 2), matrix(r, 3)}) + "\n";
+    text +=
+        indent + "- " + FormatList({matrix(r, 0), matrix(r, 1), matrix(r, 2), matrix(r, 3)}) + "\n";
   }
   return text;
 }
@@ -228,7 +229,10 @@ std::string QuoteIfNeeded(const std::string& text) {
   if (!NeedsQuotes(text)) return text;
   std::string quoted = "'";
   for (char c : text) {
-    if (c == '\'') quoted += "''"; else quoted += c;
+    if (c == '\'')
+      quoted += "''";
+    else
+      quoted += c;
   }
   return quoted + "'";
 }
@@ -247,7 +251,8 @@ Rig ParseRigYaml(const std::string& yaml_text, const std::string& source,
     const std::string key = entry.first.as<std::string>();
     if (StartsWith(key, "cam")) {
       const std::optional<long long> index = ParseInt(key.substr(3));
-      if (!index || *index < 0 || *index > 1000) context.Fail(key, "camera keys must be cam0, cam1, ...");
+      if (!index || *index < 0 || *index > 1000)
+        context.Fail(key, "camera keys must be cam0, cam1, ...");
       camera_nodes[static_cast<int>(*index)] = entry.second;
     }
   }
@@ -267,18 +272,22 @@ Rig ParseRigYaml(const std::string& yaml_text, const std::string& source,
     camera.name = key;
     if (node["name"]) camera.name = ReadString(node["name"], context, key + ".name");
     camera.model = ReadCameraModel(node, context, key + ".", "distortion_coeffs");
-    if (node["rostopic"]) camera.rostopic = ReadString(node["rostopic"], context, key + ".rostopic");
+    if (node["rostopic"])
+      camera.rostopic = ReadString(node["rostopic"], context, key + ".rostopic");
     if (node["mask"]) {
       const fs::path mask = ReadString(node["mask"], context, key + ".mask");
       camera.mask_path = mask.is_absolute() || base_dir.empty() ? mask : base_dir / mask;
     }
-    if (node["T_cam_imu"]) camera.cam_from_imu = ReadTransform(node["T_cam_imu"], context, key + ".T_cam_imu");
-    explicit_body_from_cam.push_back(
-        node["T_body_cam"] ? std::optional<Rigid3d>(ReadTransform(node["T_body_cam"], context, key + ".T_body_cam"))
-                           : std::nullopt);
+    if (node["T_cam_imu"])
+      camera.cam_from_imu = ReadTransform(node["T_cam_imu"], context, key + ".T_cam_imu");
+    explicit_body_from_cam.push_back(node["T_body_cam"]
+                                         ? std::optional<Rigid3d>(ReadTransform(
+                                               node["T_body_cam"], context, key + ".T_body_cam"))
+                                         : std::nullopt);
     cam_from_previous.push_back(
-        node["T_cn_cnm1"] ? std::optional<Rigid3d>(ReadTransform(node["T_cn_cnm1"], context, key + ".T_cn_cnm1"))
-                          : std::nullopt);
+        node["T_cn_cnm1"]
+            ? std::optional<Rigid3d>(ReadTransform(node["T_cn_cnm1"], context, key + ".T_cn_cnm1"))
+            : std::nullopt);
     if (index > 0 && !explicit_body_from_cam.back() && !cam_from_previous.back() &&
         !(camera.cam_from_imu && cameras.front().cam_from_imu)) {
       context.Fail(key, "no extrinsics: give T_body_cam, T_cn_cnm1 or T_cam_imu");
@@ -311,7 +320,8 @@ Rig ReadRigYaml(const std::filesystem::path& path) {
 
 std::string RigToYaml(const Rig& rig, const std::filesystem::path& base_dir) {
   std::string text =
-      "# mcoo rig (Kalibr camchain format; T_body_cam = body_from_cam, T_cn_cnm1 = cam_n_from_cam_n-1)\n";
+      "# mcoo rig (Kalibr camchain format; T_body_cam = body_from_cam, T_cn_cnm1 = "
+      "cam_n_from_cam_n-1)\n";
   for (size_t i = 0; i < rig.size(); ++i) {
     const RigCamera& camera = rig.camera(i);
     const CameraModel& model = *camera.model;
@@ -410,7 +420,8 @@ RigCamera ReadOpenCvCameraYaml(const std::filesystem::path& path, const std::str
     width = static_cast<int>(storage["image_width"]);
     height = static_cast<int>(storage["image_height"]);
   } else {
-    ThrowInputError(source, "resolution: missing (expected resolution or image_width/image_height)");
+    ThrowInputError(source,
+                    "resolution: missing (expected resolution or image_width/image_height)");
   }
   const double fx = camera_matrix.at<double>(0, 0);
   const double fy = camera_matrix.at<double>(1, 1);
@@ -432,21 +443,22 @@ RigCamera ReadOpenCvCameraYaml(const std::filesystem::path& path, const std::str
                                        height, {xi, fx, fy, cx, cy}, coeffs);
       return camera;
     }
-    DistortionType distortion = coeffs.size() == 4 ? DistortionType::kEquidistant
-                                                   : DistortionType::kRadtan;
+    DistortionType distortion =
+        coeffs.size() == 4 ? DistortionType::kEquidistant : DistortionType::kRadtan;
     if (distortion_model) distortion = *distortion_model;
     if (coeffs.empty()) distortion = DistortionType::kNone;
     if (distortion == DistortionType::kRadtan && coeffs.size() > 4) {
       for (size_t i = 4; i < coeffs.size(); ++i) {
         if (coeffs[i] != 0.0) {
-          ThrowInputError(source, "dist_coeffs: k3 and higher terms are not supported (coefficient " +
-                                      std::to_string(i) + " is non-zero)");
+          ThrowInputError(source,
+                          "dist_coeffs: k3 and higher terms are not supported (coefficient " +
+                              std::to_string(i) + " is non-zero)");
         }
       }
       coeffs.resize(4);
     }
-    camera.model =
-        CreateCameraModel(ProjectionType::kPinhole, distortion, width, height, {fx, fy, cx, cy}, coeffs);
+    camera.model = CreateCameraModel(ProjectionType::kPinhole, distortion, width, height,
+                                     {fx, fy, cx, cy}, coeffs);
   } catch (const InputError& error) {
     ThrowInputError(source, error.what());
   }
@@ -461,9 +473,8 @@ Rig LoadRig(const std::filesystem::path& path) {
     const fs::path mav0 = fs::exists(path / "mav0") ? path / "mav0" : path;
     std::vector<RigCamera> cameras;
     for (int k = 0; fs::exists(mav0 / ("cam" + std::to_string(k)) / "sensor.yaml"); ++k) {
-      cameras.push_back(
-          ReadEurocSensorYaml(mav0 / ("cam" + std::to_string(k)) / "sensor.yaml",
-                              "cam" + std::to_string(k)));
+      cameras.push_back(ReadEurocSensorYaml(mav0 / ("cam" + std::to_string(k)) / "sensor.yaml",
+                                            "cam" + std::to_string(k)));
     }
     if (cameras.empty()) {
       ThrowInputError(path.string(),

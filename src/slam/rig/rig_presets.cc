@@ -54,7 +54,8 @@ std::unique_ptr<CameraModel> MakeModel(const std::string& model, int width, int 
     return CreateCameraModel(ProjectionType::kEucm, DistortionType::kNone, width, height,
                              {alpha, beta, f, f, cx, cy}, {});
   }
-  ThrowInputError("model", "unknown lens model '" + model + "' (expected mei, kb, ds, eucm or pinhole)");
+  ThrowInputError("model",
+                  "unknown lens model '" + model + "' (expected mei, kb, ds, eucm or pinhole)");
 }
 
 // body_from_cam for a camera at `position` looking along yaw (about body z,
@@ -63,7 +64,8 @@ Rigid3d MountCamera(double yaw_rad, double pitch_down_rad, const Eigen::Vector3d
   // Camera looking forward along body x: z_cam = x_body, x_cam = -y_body, y_cam = -z_body.
   Eigen::Matrix3d body_from_forward_cam;
   body_from_forward_cam << 0, 0, 1, -1, 0, 0, 0, -1, 0;
-  const Eigen::Matrix3d yaw = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const Eigen::Matrix3d yaw =
+      Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   // Pitch down = rotate about the camera's own x axis (pointing right).
   const Eigen::Matrix3d pitch =
       Eigen::AngleAxisd(-pitch_down_rad, Eigen::Vector3d::UnitX()).toRotationMatrix();

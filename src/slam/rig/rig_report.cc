@@ -107,11 +107,11 @@ RigReport ComputeRigReport(const Rig& rig, const RigReportOptions& options) {
                         "cannot read the mask image of camera '" + camera.name + "'");
       }
       if (coverage.mask.cols != model.width() || coverage.mask.rows != model.height()) {
-        ThrowInputError(camera.mask_path.string(),
-                        "mask is " + std::to_string(coverage.mask.cols) + "x" +
-                            std::to_string(coverage.mask.rows) + " but camera '" + camera.name +
-                            "' is " + std::to_string(model.width()) + "x" +
-                            std::to_string(model.height()));
+        ThrowInputError(camera.mask_path.string(), "mask is " + std::to_string(coverage.mask.cols) +
+                                                       "x" + std::to_string(coverage.mask.rows) +
+                                                       " but camera '" + camera.name + "' is " +
+                                                       std::to_string(model.width()) + "x" +
+                                                       std::to_string(model.height()));
       }
       camera_report.masked_fraction =
           static_cast<double>(cv::countNonZero(coverage.mask)) / coverage.mask.total();
@@ -183,10 +183,9 @@ RigReport ComputeRigReport(const Rig& rig, const RigReportOptions& options) {
                                   report.cameras[b].name +
                                   "' have identical extrinsics: is a transform missing?");
       } else if (pair.baseline_m > 10.0) {
-        report.warnings.push_back("cameras '" + report.cameras[a].name + "' and '" +
-                                  report.cameras[b].name + "' are " +
-                                  std::to_string(pair.baseline_m) +
-                                  " m apart: are the extrinsics in metres?");
+        report.warnings.push_back(
+            "cameras '" + report.cameras[a].name + "' and '" + report.cameras[b].name + "' are " +
+            std::to_string(pair.baseline_m) + " m apart: are the extrinsics in metres?");
       }
       report.pairs.push_back(pair);
     }

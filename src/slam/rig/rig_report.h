@@ -27,25 +27,25 @@ struct RigReportOptions {
 
 struct CameraReport {
   std::string name;
-  std::string model;                  // "omni-radtan", ...
+  std::string model;  // "omni-radtan", ...
   int width = 0;
   int height = 0;
-  double horizontal_fov_deg = 0.0;    // across the principal row
-  double vertical_fov_deg = 0.0;      // across the principal column
-  double max_fov_deg = 0.0;           // twice the largest incidence angle seen in the image
-  double solid_angle_sr = 0.0;        // solid angle the image covers
+  double horizontal_fov_deg = 0.0;  // across the principal row
+  double vertical_fov_deg = 0.0;    // across the principal column
+  double max_fov_deg = 0.0;         // twice the largest incidence angle seen in the image
+  double solid_angle_sr = 0.0;      // solid angle the image covers
   Eigen::Vector3d optical_axis_in_body = Eigen::Vector3d::UnitZ();
   Eigen::Vector3d position_in_body = Eigen::Vector3d::Zero();
-  double masked_fraction = 0.0;       // fraction of pixels ignored by the mask
+  double masked_fraction = 0.0;  // fraction of pixels ignored by the mask
 };
 
 struct CameraPairReport {
   size_t first = 0;
   size_t second = 0;
   double baseline_m = 0.0;
-  double axis_angle_deg = 0.0;        // angle between the optical axes
-  double overlap_sr = 0.0;            // solid angle seen by both (directions at infinity)
-  double overlap_fraction = 0.0;      // overlap over the smaller camera's solid angle
+  double axis_angle_deg = 0.0;    // angle between the optical axes
+  double overlap_sr = 0.0;        // solid angle seen by both (directions at infinity)
+  double overlap_fraction = 0.0;  // overlap over the smaller camera's solid angle
   bool overlapping = false;
   bool metric_triangulation = false;  // overlapping and baseline large enough
 };
