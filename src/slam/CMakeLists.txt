@@ -10,6 +10,7 @@ add_library(mcoo_slam
   rig/rig_io.cc
   rig/rig_report.cc
   rig/rig_presets.cc
+  features/feature_extractor.cc
   sequence/perception.cc
   sequence/mask_codec.cc
   sequence/grounded_sam.cc
@@ -22,5 +23,5 @@ add_library(mcoo_slam
 target_include_directories(mcoo_slam PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(mcoo_slam
   PUBLIC mcoo_graph Eigen3::Eigen opencv_core
-  PRIVATE yaml-cpp opencv_imgproc opencv_imgcodecs spdlog::spdlog)
+  PRIVATE yaml-cpp opencv_imgproc opencv_imgcodecs opencv_features2d spdlog::spdlog)
 target_compile_options(mcoo_slam PRIVATE ${MCOO_WARNINGS})
