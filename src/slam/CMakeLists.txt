@@ -1,4 +1,7 @@
 # slam: cameras, rigs, sequences, evaluation (and later tracking and mapping).
+find_package(Ceres REQUIRED)
+find_package(opengv REQUIRED)
+
 add_library(mcoo_slam
   camera/camera_model.cc
   camera/pinhole_camera.cc
@@ -19,9 +22,18 @@ add_library(mcoo_slam
   sequence/euroc_sequence.cc
   sequence/kitti_sequence.cc
   eval/trajectory_eval.cc
+  geometry/bearing_residual.cc
+  geometry/bearing_scene.cc
+  geometry/ceres_costs.cc
+  geometry/absolute_pose.cc
+  geometry/triangulation.cc
+  geometry/relative_pose.cc
+  geometry/bundle_adjustment.cc
+  geometry/pose_graph.cc
+  geometry/robust_loss.cc
 )
 target_include_directories(mcoo_slam PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(mcoo_slam
   PUBLIC mcoo_graph Eigen3::Eigen opencv_core
-  PRIVATE yaml-cpp opencv_imgproc opencv_imgcodecs opencv_features2d spdlog::spdlog)
+  PRIVATE yaml-cpp opencv_imgproc opencv_imgcodecs opencv_features2d spdlog::spdlog Ceres::ceres opengv)
 target_compile_options(mcoo_slam PRIVATE ${MCOO_WARNINGS})
