@@ -14,6 +14,11 @@ add_library(mcoo_slam
   rig/rig_report.cc
   rig/rig_presets.cc
   features/feature_extractor.cc
+  map/slam_map.cc
+  matching/hamming.cc
+  matching/keypoint_grid.cc
+  matching/descriptor_matching.cc
+  matching/projection_matching.cc
   sequence/perception.cc
   sequence/mask_codec.cc
   sequence/grounded_sam.cc
