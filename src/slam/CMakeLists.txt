@@ -36,6 +36,16 @@ add_library(mcoo_slam
   geometry/bundle_adjustment.cc
   geometry/pose_graph.cc
   geometry/robust_loss.cc
+  synthetic/road_network.cc
+  synthetic/shapes.cc
+  synthetic/bvh.cc
+  synthetic/textures.cc
+  synthetic/object_catalog.cc
+  synthetic/world.cc
+  synthetic/drive.cc
+  synthetic/renderer.cc
+  synthetic/perception_sim.cc
+  synthetic/synthetic_sequence.cc
 )
 target_include_directories(mcoo_slam PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(mcoo_slam

@@ -1,0 +1,378 @@
+#include <cmath>
+#include <map>
+#include <set>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "graph/util/error.h"
+#include "slam/rig/rig_presets.h"
+#include "slam/sequence/perception.h"
+#include "slam/synthetic/object_catalog.h"
+#include "slam/synthetic/perception_sim.h"
+#include "slam/synthetic/synthetic_math.h"
+#include "test_util.h"
+
+namespace mcoo::synthetic {
+namespace {
+
+constexpr int kWidth = 160;
+constexpr int kHeight = 120;
+constexpr int kObjects = 30;
+
+// Ground truth independent of the renderer: discs and boxes that drift
+// through two cameras, leaving and re-entering the images, overlapping.
+class MovingShapes {
+ public:
+  explicit MovingShapes(uint64_t seed) {
+    Random rng(seed);
+    for (int i = 0; i < kObjects; ++i) {
+      Shape shape;
+      shape.x = rng.Uniform(-20, kWidth + 20);
+      shape.y = rng.Uniform(-10, kHeight + 10);
+      shape.vx = rng.Uniform(-2.5, 2.5);
+      shape.vy = rng.Uniform(-1.0, 1.0);
+      shape.radius = rng.Uniform(5, 18);
+      shape.box = rng.Chance(0.5);
+      shapes_.push_back(shape);
+    }
+  }
+
+  // Instance ids 1..kObjects (later ones in front), -1 elsewhere.
+  cv::Mat Render(int frame, int camera) const {
+    cv::Mat ids(kHeight, kWidth, CV_32SC1, cv::Scalar(-1));
+    for (int i = 0; i < kObjects; ++i) {
+      const Shape& s = shapes_[i];
+      const double span_x = kWidth + 60.0;
+      const double span_y = kHeight + 40.0;
+      double x = s.x + s.vx * frame + camera * 40.0;
+      double y = s.y + s.vy * frame;
+      x = std::fmod(std::fmod(x + 30.0, span_x) + span_x, span_x) - 30.0;
+      y = std::fmod(std::fmod(y + 20.0, span_y) + span_y, span_y) - 20.0;
+      if (s.box) {
+        cv::rectangle(
+            ids, cv::Point(static_cast<int>(x - s.radius), static_cast<int>(y - 0.6 * s.radius)),
+            cv::Point(static_cast<int>(x + s.radius), static_cast<int>(y + 0.6 * s.radius)),
+            cv::Scalar(i + 1), cv::FILLED);
+      } else {
+        cv::circle(ids, cv::Point(static_cast<int>(x), static_cast<int>(y)),
+                   static_cast<int>(s.radius), cv::Scalar(i + 1), cv::FILLED);
+      }
+    }
+    return ids;
+  }
+
+ private:
+  struct Shape {
+    double x, y, vx, vy, radius;
+    bool box;
+  };
+  std::vector<Shape> shapes_;
+};
+
+struct Visible {
+  int64_t area = 0;
+  bool left = false, top = false, right = false, bottom = false;
+};
+
+std::map<int64_t, Visible> VisibleObjects(const cv::Mat& ids) {
+  std::map<int64_t, Visible> visible;
+  for (int y = 0; y < ids.rows; ++y) {
+    for (int x = 0; x < ids.cols; ++x) {
+      const int id = ids.at<int32_t>(y, x);
+      if (id < 1) continue;
+      Visible& v = visible[id];
+      ++v.area;
+      v.left |= x == 0;
+      v.top |= y == 0;
+      v.right |= x == ids.cols - 1;
+      v.bottom |= y == ids.rows - 1;
+    }
+  }
+  return visible;
+}
+
+std::vector<std::string> Labels() {
+  std::vector<std::string> labels;
+  for (int i = 0; i < kObjects; ++i) {
+    labels.push_back(ObjectClasses()[i % ObjectClasses().size()].name);
+  }
+  return labels;
+}
+
+Rig TwoCameras() {
+  RigPresetOptions options;
+  options.preset = "stereo";
+  options.width = kWidth;
+  options.height = kHeight;
+  return MakeRigPreset(options);
+}
+
+// Runs the simulator over the moving shapes and keeps all output.
+std::vector<FramePerception> Simulate(const PerceptionSimOptions& options, int frames) {
+  const Rig rig = TwoCameras();
+  const MovingShapes shapes(17);
+  PerceptionSimulator simulator(rig, Labels(), options);
+  std::vector<FramePerception> output;
+  for (int f = 0; f < frames; ++f) {
+    output.push_back(
+        simulator.Process(f, f * 100'000'000LL, {shapes.Render(f, 0), shapes.Render(f, 1)}));
+  }
+  return output;
+}
+
+TEST(SyntheticPerceptionTest, ProducedErrorRatesMatchTheConfiguredOnes) {
+  PerceptionSimOptions options;
+  options.errors = PerceptionErrorOptions::None();
+  options.errors.miss_rate = 0.15;
+  options.errors.false_positive_rate = 0.5;
+  options.errors.label_confusion_rate = 0.1;
+  options.errors.track_switch_rate = 0.05;
+  options.errors.truncation_rate = 0.4;
+  options.seed = 5;
+  const int frames = 400;
+  const std::vector<FramePerception> output = Simulate(options, frames);
+  const MovingShapes shapes(17);
+
+  int64_t detectable = 0;
+  int64_t missed = 0;
+  int64_t true_detections = 0;
+  int64_t confused = 0;
+  int64_t false_positives = 0;
+  int64_t border = 0;
+  int64_t truncated = 0;
+  int64_t pairs = 0;
+  int64_t switches = 0;
+  // (camera, instance) -> (frame, track id) of the last detection.
+  std::map<std::pair<int, int64_t>, std::pair<int, int64_t>> last;
+  for (int f = 0; f < frames; ++f) {
+    ASSERT_EQ(output[f].cameras.size(), 2u);
+    for (int c = 0; c < 2; ++c) {
+      const std::map<int64_t, Visible> visible = VisibleObjects(shapes.Render(f, c));
+      std::map<int64_t, const Detection*> found;
+      for (const Detection& detection : output[f].cameras[c].detections) {
+        ASSERT_TRUE(detection.gt.has_value());
+        EXPECT_GE(detection.score, 0.0);
+        EXPECT_LE(detection.score, 1.0);
+        if (!detection.gt->instance_id) {
+          ++false_positives;
+          continue;
+        }
+        found[*detection.gt->instance_id] = &detection;
+      }
+      for (const auto& [id, v] : visible) {
+        if (v.area < options.min_area_px) {
+          EXPECT_EQ(found.count(id), 0u) << "undetectable object " << id << " was detected";
+          continue;
+        }
+        ++detectable;
+        const auto it = found.find(id);
+        if (it == found.end()) {
+          ++missed;
+          continue;
+        }
+        const Detection& d = *it->second;
+        ++true_detections;
+        if (d.label != d.gt->label) {
+          ++confused;
+          const ObjectClass* object_class = FindObjectClass(d.gt->label);
+          ASSERT_NE(object_class, nullptr);
+          EXPECT_NE(std::find(object_class->similar.begin(), object_class->similar.end(), d.label),
+                    object_class->similar.end())
+              << d.label << " is not similar to " << d.gt->label;
+        }
+        if (v.left || v.top || v.right || v.bottom) {
+          ++border;
+          const bool reaches = (!v.left || d.bbox[0] <= -0.5) && (!v.top || d.bbox[1] <= -0.5) &&
+                               (!v.right || d.bbox[2] >= kWidth - 0.5) &&
+                               (!v.bottom || d.bbox[3] >= kHeight - 0.5);
+          if (!reaches) ++truncated;
+        }
+        const auto key = std::make_pair(c, id);
+        const auto previous = last.find(key);
+        if (previous != last.end() && previous->second.first == f - 1) {
+          ++pairs;
+          if (previous->second.second != *d.track_id) ++switches;
+        }
+        last[key] = {f, *d.track_id};
+      }
+    }
+  }
+  auto check_rate = [](int64_t count, int64_t total, double expected, const char* name) {
+    ASSERT_GT(total, 200) << name;
+    const double rate = static_cast<double>(count) / static_cast<double>(total);
+    const double sigma = std::sqrt(expected * (1.0 - expected) / static_cast<double>(total));
+    EXPECT_NEAR(rate, expected, 4.0 * sigma + 0.002) << name << ": " << count << " / " << total;
+  };
+  check_rate(missed, detectable, 0.15, "miss rate");
+  check_rate(confused, true_detections, 0.1, "label confusion rate");
+  check_rate(switches, pairs, 0.05, "track switch rate");
+  check_rate(truncated, border, 0.4, "truncation rate");
+  const double images = 2.0 * frames;
+  EXPECT_NEAR(false_positives / images, 0.5, 4.0 * std::sqrt(0.5 / images)) << false_positives;
+}
+
+TEST(SyntheticPerceptionTest, ContourNoiseHasTheConfiguredSpread) {
+  PerceptionSimOptions perfect;
+  perfect.errors = PerceptionErrorOptions::None();
+  PerceptionSimOptions noisy = perfect;
+  noisy.errors.contour_noise_px = 1.5;
+  const std::vector<FramePerception> a = Simulate(perfect, 60);
+  const std::vector<FramePerception> b = Simulate(noisy, 60);
+  double sum = 0.0;
+  int64_t count = 0;
+  for (size_t f = 0; f < a.size(); ++f) {
+    for (size_t c = 0; c < 2; ++c) {
+      std::map<int64_t, const Detection*> clean;
+      for (const Detection& d : a[f].cameras[c].detections) clean[*d.gt->instance_id] = &d;
+      for (const Detection& d : b[f].cameras[c].detections) {
+        const Detection& reference = *clean.at(*d.gt->instance_id);
+        ASSERT_EQ(d.contour.size(), reference.contour.size());
+        EXPECT_EQ(d.bbox, reference.bbox);  // only the contour is noisy
+        for (size_t k = 0; k < d.contour.size(); ++k) {
+          const Eigen::Vector2d delta = d.contour[k] - reference.contour[k];
+          // Vertices clamped at the image border are biased; skip them.
+          if (d.contour[k].x() <= -0.5 || d.contour[k].x() >= kWidth - 0.5 ||
+              d.contour[k].y() <= -0.5 || d.contour[k].y() >= kHeight - 0.5) {
+            continue;
+          }
+          sum += delta.squaredNorm();
+          count += 2;
+        }
+      }
+    }
+  }
+  ASSERT_GT(count, 1000);
+  EXPECT_NEAR(std::sqrt(sum / count), 1.5, 0.1);
+}
+
+TEST(SyntheticPerceptionTest, PerfectModeIsExact) {
+  PerceptionSimOptions options;
+  options.errors = PerceptionErrorOptions::None();
+  const std::vector<FramePerception> output = Simulate(options, 40);
+  const MovingShapes shapes(17);
+  const std::vector<std::string> labels = Labels();
+  for (int f = 0; f < 40; ++f) {
+    for (int c = 0; c < 2; ++c) {
+      const cv::Mat ids = shapes.Render(f, c);
+      const std::map<int64_t, Visible> visible = VisibleObjects(ids);
+      size_t expected = 0;
+      for (const auto& [id, v] : visible) expected += v.area >= options.min_area_px ? 1 : 0;
+      const std::vector<Detection>& detections = output[f].cameras[c].detections;
+      ASSERT_EQ(detections.size(), expected) << "frame " << f << " camera " << c;
+      for (const Detection& d : detections) {
+        const int64_t id = *d.gt->instance_id;
+        EXPECT_EQ(d.label, labels[id - 1]);
+        // The box encloses exactly the mask's pixels.
+        cv::Mat mask = ids == static_cast<int32_t>(id);
+        std::vector<cv::Point> points;
+        cv::findNonZero(mask, points);
+        const cv::Rect box = cv::boundingRect(points);
+        EXPECT_DOUBLE_EQ(d.bbox[0], box.x - 0.5);
+        EXPECT_DOUBLE_EQ(d.bbox[1], box.y - 0.5);
+        EXPECT_DOUBLE_EQ(d.bbox[2], box.x + box.width - 0.5);
+        EXPECT_DOUBLE_EQ(d.bbox[3], box.y + box.height - 0.5);
+        // The contour hugs the mask: its vertices are mask pixels on the boundary.
+        ASSERT_GE(d.contour.size(), 3u);
+        for (const Eigen::Vector2d& p : d.contour) {
+          EXPECT_EQ(ids.at<int32_t>(static_cast<int>(p.y()), static_cast<int>(p.x())), id);
+        }
+      }
+    }
+  }
+}
+
+TEST(SyntheticPerceptionTest, TracksPersistWhileVisibleAndViewGroupsLinkCameras) {
+  const Rig rig = TwoCameras();
+  PerceptionSimOptions options;
+  options.errors = PerceptionErrorOptions::None();
+  PerceptionSimulator simulator(rig, {"car", "tree"}, options);
+  auto image = [](bool car, bool tree) {
+    cv::Mat ids(kHeight, kWidth, CV_32SC1, cv::Scalar(-1));
+    if (car) cv::rectangle(ids, cv::Rect(20, 20, 30, 20), cv::Scalar(1), cv::FILLED);
+    if (tree) cv::circle(ids, cv::Point(100, 60), 12, cv::Scalar(2), cv::FILLED);
+    return ids;
+  };
+  std::vector<int64_t> car_tracks;
+  for (int f = 0; f < 12; ++f) {
+    const bool car_visible = f < 5 || f >= 8;  // hidden in frames 5..7
+    const FramePerception p =
+        simulator.Process(f, f, {image(car_visible, true), image(true, true)});
+    // The car in camera 1 and camera 0 share a view group; the tree has its own.
+    std::map<std::string, std::set<int64_t>> groups;
+    for (const CameraPerception& camera : p.cameras) {
+      for (const Detection& d : camera.detections) groups[d.label].insert(*d.view_group);
+    }
+    EXPECT_EQ(groups["car"].size(), 1u);
+    EXPECT_EQ(groups["tree"].size(), 1u);
+    EXPECT_NE(*groups["car"].begin(), *groups["tree"].begin());
+    for (const Detection& d : p.cameras[0].detections) {
+      if (d.label == "car") car_tracks.push_back(*d.track_id);
+    }
+  }
+  ASSERT_EQ(car_tracks.size(), 9u);
+  for (int k = 1; k < 5; ++k) EXPECT_EQ(car_tracks[k], car_tracks[0]);
+  EXPECT_NE(car_tracks[5], car_tracks[4]);  // a new track after the object was gone
+  for (int k = 6; k < 9; ++k) EXPECT_EQ(car_tracks[k], car_tracks[5]);
+}
+
+TEST(SyntheticPerceptionTest, OutputIsValidPerceptionJson) {
+  PerceptionSimOptions options;  // default errors
+  options.write_masks = true;
+  const std::vector<FramePerception> output = Simulate(options, 5);
+  for (const FramePerception& p : output) {
+    EXPECT_TRUE(ValidateFramePerception(p).empty());
+    const FramePerception parsed = ParsePerceptionJson(PerceptionToJson(p), "test");
+    ASSERT_EQ(parsed.cameras.size(), p.cameras.size());
+    for (size_t c = 0; c < p.cameras.size(); ++c) {
+      ASSERT_EQ(parsed.cameras[c].detections.size(), p.cameras[c].detections.size());
+      for (const Detection& d : parsed.cameras[c].detections) {
+        EXPECT_TRUE(d.mask.has_value());
+        EXPECT_TRUE(d.track_id.has_value());
+        EXPECT_TRUE(d.view_group.has_value());
+      }
+    }
+  }
+}
+
+TEST(SyntheticPerceptionTest, ErrorFilesInYamlOrJson) {
+  const PerceptionErrorOptions yaml =
+      ParsePerceptionErrorOptions("miss_rate: 0.2\nfalse_positive_rate: 1.5\n", "errors.yaml");
+  EXPECT_DOUBLE_EQ(yaml.miss_rate, 0.2);
+  EXPECT_DOUBLE_EQ(yaml.false_positive_rate, 1.5);
+  EXPECT_DOUBLE_EQ(yaml.label_confusion_rate, 0.0);  // unlisted rates are zero
+  const PerceptionErrorOptions json = ParsePerceptionErrorOptions(
+      R"({"track_switch_rate": 0.03, "contour_noise_px": 2, "truncation_rate": 0.5})",
+      "errors.json");
+  EXPECT_DOUBLE_EQ(json.track_switch_rate, 0.03);
+  EXPECT_DOUBLE_EQ(json.contour_noise_px, 2.0);
+  EXPECT_DOUBLE_EQ(json.truncation_rate, 0.5);
+  EXPECT_DOUBLE_EQ(json.miss_rate, 0.0);
+
+  auto message = [](const std::string& text) {
+    try {
+      ParsePerceptionErrorOptions(text, "bad.yaml");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message("miss_rat: 0.1").find("bad.yaml: miss_rat: unknown"), std::string::npos)
+      << message("miss_rat: 0.1");
+  EXPECT_NE(message("miss_rate: lots").find("miss_rate: expected a number"), std::string::npos);
+  EXPECT_NE(message("miss_rate: 1.5").find("miss_rate"), std::string::npos);
+  EXPECT_NE(message("[1, 2]").find("expected a mapping"), std::string::npos);
+  EXPECT_NE(message("{").find("bad.yaml"), std::string::npos);
+
+  testing::TempDir dir;
+  testing::WriteFile(dir / "e.yaml", "miss_rate: 0.25\n");
+  EXPECT_DOUBLE_EQ(ReadPerceptionErrorOptions(dir / "e.yaml").miss_rate, 0.25);
+  EXPECT_THROW(ReadPerceptionErrorOptions(dir / "missing.yaml"), InputError);
+}
+
+}  // namespace
+}  // namespace mcoo::synthetic
