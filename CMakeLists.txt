@@ -40,3 +40,8 @@ if(MCOO_BUILD_TESTS)
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
 endif()
+
+option(MCOO_BUILD_BENCH "Build benchmarks" OFF)
+if(MCOO_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

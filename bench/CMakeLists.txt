@@ -1,0 +1,14 @@
+# Benchmarks (optional: -DMCOO_BUILD_BENCH=ON). hnswlib and FAISS are used
+# here only, for comparison; the map itself uses FLANN.
+find_package(OpenMP REQUIRED)
+find_package(faiss REQUIRED)
+
+add_executable(store_bench store_bench.cc)
+target_include_directories(store_bench PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(store_bench PRIVATE mcoo_graph)
+target_compile_options(store_bench PRIVATE ${MCOO_WARNINGS})
+
+add_executable(knn_bench knn_bench.cc)
+target_include_directories(knn_bench PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(knn_bench PRIVATE mcoo_graph faiss OpenMP::OpenMP_CXX)
+target_compile_options(knn_bench PRIVATE ${MCOO_WARNINGS})

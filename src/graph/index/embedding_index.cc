@@ -1,0 +1,573 @@
+#include "graph/index/embedding_index.h"
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <unordered_map>
+
+#include <flann/flann.hpp>
+
+#include "graph/util/error.h"
+
+namespace mcoo {
+namespace {
+
+namespace fs = std::filesystem;
+
+using FlannIndex = flann::Index<flann::L2<float>>;
+
+constexpr char kMagic[8] = {'M', 'C', 'O', 'O', 'E', 'I', 'X', '1'};
+
+float Dot(const float* a, const float* b, size_t n) {
+  // Four accumulators let the compiler vectorize without -ffast-math.
+  float s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  size_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    s0 += a[i] * b[i];
+    s1 += a[i + 1] * b[i + 1];
+    s2 += a[i + 2] * b[i + 2];
+    s3 += a[i + 3] * b[i + 3];
+  }
+  for (; i < n; ++i) s0 += a[i] * b[i];
+  return (s0 + s1) + (s2 + s3);
+}
+
+bool Better(const EmbeddingHit& a, const EmbeddingHit& b) {
+  if (a.score != b.score) return a.score > b.score;
+  return a.id < b.id;
+}
+
+// Keeps the k best hits seen so far.
+class TopK {
+ public:
+  explicit TopK(size_t k) : k_(k) {}
+  void Offer(NodeId id, float score) {
+    if (k_ == 0) return;
+    const EmbeddingHit hit{id, score};
+    if (heap_.size() < k_) {
+      heap_.push_back(hit);
+      std::push_heap(heap_.begin(), heap_.end(), Better);
+    } else if (Better(hit, heap_.front())) {
+      std::pop_heap(heap_.begin(), heap_.end(), Better);
+      heap_.back() = hit;
+      std::push_heap(heap_.begin(), heap_.end(), Better);
+    }
+  }
+  std::vector<EmbeddingHit> Take() {
+    std::sort(heap_.begin(), heap_.end(), Better);
+    return std::move(heap_);
+  }
+
+ private:
+  size_t k_;
+  // A heap whose front is the worst kept hit.
+  std::vector<EmbeddingHit> heap_;
+};
+
+template <typename T>
+void WritePod(std::ofstream& out, const T& value) {
+  out.write(reinterpret_cast<const char*>(&value), sizeof(T));
+}
+
+template <typename T>
+T ReadPod(std::ifstream& in, const std::string& path) {
+  T value{};
+  in.read(reinterpret_cast<char*>(&value), sizeof(T));
+  if (!in) ThrowInputError(path, "corrupt embedding index (truncated)");
+  return value;
+}
+
+// A 64-bit FNV-1a-style hash of a file, taken 8 bytes at a time (fast
+// enough for index files of hundreds of MB); nullopt when unreadable.
+std::optional<uint64_t> HashFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return std::nullopt;
+  uint64_t hash = 1469598103934665603ULL;
+  std::vector<char> buffer(1 << 20);
+  uint64_t total = 0;
+  while (in) {
+    in.read(buffer.data(), static_cast<std::streamsize>(buffer.size()));
+    const size_t got = static_cast<size_t>(in.gcount());
+    size_t i = 0;
+    for (; i + 8 <= got; i += 8) {
+      uint64_t word;
+      std::memcpy(&word, buffer.data() + i, sizeof(word));
+      hash = (hash ^ word) * 1099511628211ULL;
+      hash ^= hash >> 29;
+    }
+    for (; i < got; ++i) {
+      hash = (hash ^ static_cast<unsigned char>(buffer[i])) * 1099511628211ULL;
+    }
+    total += got;
+  }
+  return hash ^ total;
+}
+
+}  // namespace
+
+std::string EmbeddingIndexAlgorithmName(EmbeddingIndexAlgorithm algorithm) {
+  return algorithm == EmbeddingIndexAlgorithm::kKMeans ? "kmeans" : "kdtree";
+}
+
+void EmbeddingIndexOptions::Check() const {
+  const std::string what = "EmbeddingIndexOptions";
+  if (exact_below < 1) ThrowInputError(what + ".exact_below", "must be >= 1");
+  if (kmeans_branching < 2) ThrowInputError(what + ".kmeans_branching", "must be >= 2");
+  if (kmeans_iterations < 1) ThrowInputError(what + ".kmeans_iterations", "must be >= 1");
+  if (kdtree_trees < 1) ThrowInputError(what + ".kdtree_trees", "must be >= 1");
+  if (checks < 16) ThrowInputError(what + ".checks", "must be >= 16");
+  if (add_batch < 1) ThrowInputError(what + ".add_batch", "must be >= 1");
+  if (!(max_removed_fraction > 0.0 && max_removed_fraction <= 1.0)) {
+    ThrowInputError(what + ".max_removed_fraction", "must be in (0, 1]");
+  }
+}
+
+struct EmbeddingIndex::Impl {
+  EmbeddingModel model;
+  EmbeddingIndexOptions options;
+  size_t dimension = 0;
+
+  // Vector storage. FLANN keeps pointers into these blocks (it copies
+  // nothing), so a block never moves or shrinks while the index lives.
+  std::vector<std::unique_ptr<float[]>> blocks;
+  // The block being filled and how many rows it has room for.
+  float* open_block = nullptr;
+  size_t open_capacity = 0;
+  size_t open_used = 0;
+
+  // Per row (= FLANN point id, in insertion order): data and node (0 once removed).
+  std::vector<const float*> row_data;
+  std::vector<NodeId> row_id;
+  std::unordered_map<NodeId, size_t> row_of;
+  size_t live = 0;
+
+  std::unique_ptr<FlannIndex> flann;
+  // Rows [0, flann_rows) are in FLANN; later rows wait in the open block.
+  size_t flann_rows = 0;
+  size_t flann_removed = 0;
+  // True when storage is one block of live rows, all in FLANN (or none).
+  bool compact = true;
+
+  flann::IndexParams FlannParams() const {
+    if (options.algorithm == EmbeddingIndexAlgorithm::kKdTree) {
+      return flann::KDTreeIndexParams(options.kdtree_trees);
+    }
+    return flann::KMeansIndexParams(options.kmeans_branching, options.kmeans_iterations);
+  }
+
+  std::vector<float> Normalized(std::vector<float> vector, const std::string& what) const {
+    NormalizeEmbedding(&vector, model, what);
+    return vector;
+  }
+
+  float* NewBlock(size_t rows) {
+    blocks.push_back(std::make_unique<float[]>(rows * dimension));
+    return blocks.back().get();
+  }
+
+  // Sends the open block's rows to FLANN and closes the block.
+  void FlushOpenBlock() {
+    if (open_block != nullptr && open_used > 0 && flann) {
+      const size_t first = row_data.size() - open_used;
+      if (first == flann_rows) {
+        flann->addPoints(flann::Matrix<float>(open_block, open_used, dimension));
+        flann_rows = row_data.size();
+      }
+    }
+    open_block = nullptr;
+    open_capacity = 0;
+    open_used = 0;
+  }
+
+  void AppendRow(NodeId id, const float* data) {
+    if (open_block == nullptr || open_used == open_capacity) {
+      FlushOpenBlock();
+      open_capacity = options.add_batch;
+      open_block = NewBlock(open_capacity);
+    }
+    float* row = open_block + open_used * dimension;
+    std::memcpy(row, data, dimension * sizeof(float));
+    ++open_used;
+    row_data.push_back(row);
+    row_id.push_back(id);
+    row_of[id] = row_data.size() - 1;
+    ++live;
+    compact = false;
+    if (open_used == open_capacity) FlushOpenBlock();
+  }
+
+  void RemoveRow(size_t row) {
+    row_of.erase(row_id[row]);
+    row_id[row] = kInvalidNodeId;
+    --live;
+    compact = false;
+    if (row < flann_rows) {
+      flann->removePoint(row);
+      ++flann_removed;
+    }
+  }
+
+  void MaybeRebuild() {
+    const bool grown_enough = !flann && live >= options.exact_below;
+    const bool too_many_removed =
+        flann && static_cast<double>(flann_removed) >
+                     options.max_removed_fraction * static_cast<double>(flann_rows);
+    if (grown_enough || too_many_removed) Rebuild();
+  }
+
+  // Compacts storage into one block and rebuilds FLANN over it.
+  void Rebuild() {
+    std::unique_ptr<float[]> block =
+        std::make_unique<float[]>(std::max<size_t>(live, 1) * dimension);
+    std::vector<const float*> new_data;
+    std::vector<NodeId> new_ids;
+    new_data.reserve(live);
+    new_ids.reserve(live);
+    for (size_t row = 0; row < row_id.size(); ++row) {
+      if (row_id[row] == kInvalidNodeId) continue;
+      float* destination = block.get() + new_ids.size() * dimension;
+      std::memcpy(destination, row_data[row], dimension * sizeof(float));
+      new_data.push_back(destination);
+      new_ids.push_back(row_id[row]);
+    }
+    flann.reset();
+    blocks.clear();
+    blocks.push_back(std::move(block));
+    open_block = nullptr;
+    open_capacity = 0;
+    open_used = 0;
+    row_data = std::move(new_data);
+    row_id = std::move(new_ids);
+    row_of.clear();
+    for (size_t row = 0; row < row_id.size(); ++row) row_of[row_id[row]] = row;
+    flann_rows = 0;
+    flann_removed = 0;
+    compact = true;
+    if (live >= options.exact_below) {
+      flann = std::make_unique<FlannIndex>(
+          flann::Matrix<float>(blocks.front().get(), live, dimension), FlannParams());
+      flann->buildIndex();
+      flann_rows = live;
+    }
+  }
+
+  void Exact(const float* query, size_t first_row, TopK* top) const {
+    for (size_t row = first_row; row < row_id.size(); ++row) {
+      if (row_id[row] == kInvalidNodeId) continue;
+      top->Offer(row_id[row], Dot(query, row_data[row], dimension));
+    }
+  }
+
+  std::vector<EmbeddingHit> Search(const std::vector<float>& query, size_t k) const {
+    TopK top(k);
+    if (k == 0 || live == 0) return top.Take();
+    if (!flann) {
+      Exact(query.data(), 0, &top);
+      return top.Take();
+    }
+    const size_t indexed = flann_rows - flann_removed;
+    const size_t knn = std::min(k, indexed);
+    if (knn > 0) {
+      std::vector<size_t> indices(knn);
+      std::vector<float> distances(knn);
+      flann::Matrix<size_t> index_matrix(indices.data(), 1, knn);
+      flann::Matrix<float> distance_matrix(distances.data(), 1, knn);
+      flann::SearchParams params(options.checks);
+      flann->knnSearch(flann::Matrix<float>(const_cast<float*>(query.data()), 1, dimension),
+                       index_matrix, distance_matrix, knn, params);
+      for (size_t i = 0; i < knn; ++i) {
+        const size_t row = indices[i];
+        if (row >= row_id.size() || row_id[row] == kInvalidNodeId) continue;
+        // The exact cosine, not the approximate distance FLANN reports.
+        top.Offer(row_id[row], Dot(query.data(), row_data[row], dimension));
+      }
+    }
+    Exact(query.data(), flann_rows, &top);
+    return top.Take();
+  }
+};
+
+EmbeddingIndex::EmbeddingIndex(const EmbeddingModel& model, const EmbeddingIndexOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  model.Check();
+  options.Check();
+  flann::log_verbosity(flann::FLANN_LOG_NONE);
+  impl_->model = model;
+  impl_->options = options;
+  impl_->dimension = static_cast<size_t>(model.dimension);
+}
+
+EmbeddingIndex::~EmbeddingIndex() = default;
+EmbeddingIndex::EmbeddingIndex(EmbeddingIndex&&) noexcept = default;
+EmbeddingIndex& EmbeddingIndex::operator=(EmbeddingIndex&&) noexcept = default;
+
+EmbeddingIndex EmbeddingIndex::FromGraph(const SceneGraph& graph,
+                                         const EmbeddingIndexOptions& options,
+                                         const std::vector<NodeType>& types) {
+  if (!graph.embedding_model()) {
+    ThrowInputError("embedding index", "the map has no embedding model");
+  }
+  EmbeddingIndex index(*graph.embedding_model(), options);
+  std::vector<NodeId> ids;
+  std::vector<float> vectors;
+  for (const auto& [id, node] : graph.nodes()) {
+    if (node.embedding.empty()) continue;
+    if (!types.empty() && std::find(types.begin(), types.end(), node.type()) == types.end()) {
+      continue;
+    }
+    ids.push_back(id);
+    vectors.insert(vectors.end(), node.embedding.begin(), node.embedding.end());
+  }
+  index.AddBatch(ids, vectors);
+  return index;
+}
+
+const EmbeddingModel& EmbeddingIndex::model() const { return impl_->model; }
+const EmbeddingIndexOptions& EmbeddingIndex::options() const { return impl_->options; }
+size_t EmbeddingIndex::size() const { return impl_->live; }
+bool EmbeddingIndex::Contains(NodeId id) const { return impl_->row_of.count(id) != 0; }
+bool EmbeddingIndex::uses_flann() const { return impl_->flann != nullptr; }
+
+void EmbeddingIndex::Add(NodeId id, std::vector<float> embedding) {
+  const std::vector<float> vector =
+      impl_->Normalized(std::move(embedding), "embedding of node " + std::to_string(id));
+  const auto existing = impl_->row_of.find(id);
+  if (existing != impl_->row_of.end()) impl_->RemoveRow(existing->second);
+  impl_->AppendRow(id, vector.data());
+  impl_->MaybeRebuild();
+}
+
+void EmbeddingIndex::AddBatch(const std::vector<NodeId>& ids, const std::vector<float>& vectors) {
+  Impl& impl = *impl_;
+  if (vectors.size() != ids.size() * impl.dimension) {
+    ThrowInputError("embedding batch", std::to_string(vectors.size()) + " floats for " +
+                                           std::to_string(ids.size()) + " vectors of model " +
+                                           impl.model.ToString());
+  }
+  if (ids.empty()) return;
+  // Normalize everything first, so a bad vector leaves the index unchanged.
+  std::unique_ptr<float[]> block = std::make_unique<float[]>(vectors.size());
+  for (size_t i = 0; i < ids.size(); ++i) {
+    std::vector<float> row(vectors.begin() + static_cast<std::ptrdiff_t>(i * impl.dimension),
+                           vectors.begin() + static_cast<std::ptrdiff_t>((i + 1) * impl.dimension));
+    row = impl.Normalized(std::move(row), "embedding of node " + std::to_string(ids[i]));
+    std::memcpy(block.get() + i * impl.dimension, row.data(), impl.dimension * sizeof(float));
+  }
+  for (NodeId id : ids) {
+    const auto existing = impl.row_of.find(id);
+    if (existing != impl.row_of.end()) impl.RemoveRow(existing->second);
+  }
+  impl.FlushOpenBlock();
+  float* data = block.get();
+  impl.blocks.push_back(std::move(block));
+  const size_t first = impl.row_data.size();
+  for (size_t i = 0; i < ids.size(); ++i) {
+    const auto existing = impl.row_of.find(ids[i]);
+    // A repeated id within the batch: the last vector wins.
+    if (existing != impl.row_of.end()) impl.RemoveRow(existing->second);
+    impl.row_data.push_back(data + i * impl.dimension);
+    impl.row_id.push_back(ids[i]);
+    impl.row_of[ids[i]] = impl.row_data.size() - 1;
+    ++impl.live;
+  }
+  impl.compact = false;
+  if (impl.flann && first == impl.flann_rows) {
+    impl.flann->addPoints(flann::Matrix<float>(data, ids.size(), impl.dimension));
+    impl.flann_rows = impl.row_data.size();
+    // Rows replaced by a later row of the same batch went in too: drop them.
+    for (size_t row = first; row < impl.flann_rows; ++row) {
+      if (impl.row_id[row] == kInvalidNodeId) {
+        impl.flann->removePoint(row);
+        ++impl.flann_removed;
+      }
+    }
+  }
+  impl.MaybeRebuild();
+  // A first batch fills the one block: nothing to compact.
+  if (first == 0 && impl.blocks.size() == 1 && impl.live == impl.row_data.size()) {
+    impl.compact = true;
+  }
+}
+
+bool EmbeddingIndex::Remove(NodeId id) {
+  const auto existing = impl_->row_of.find(id);
+  if (existing == impl_->row_of.end()) return false;
+  impl_->RemoveRow(existing->second);
+  impl_->MaybeRebuild();
+  return true;
+}
+
+void EmbeddingIndex::SetChecks(int checks) {
+  EmbeddingIndexOptions options = impl_->options;
+  options.checks = checks;
+  options.Check();
+  impl_->options = options;
+}
+
+void EmbeddingIndex::Rebuild() { impl_->Rebuild(); }
+
+std::vector<EmbeddingHit> EmbeddingIndex::Search(std::vector<float> query, size_t k) const {
+  const std::vector<float> normalized = impl_->Normalized(std::move(query), "query");
+  return impl_->Search(normalized, k);
+}
+
+std::vector<EmbeddingHit> EmbeddingIndex::Search(const EmbeddingModel& query_model,
+                                                 std::vector<float> query, size_t k) const {
+  CheckQueryModel(query_model);
+  return Search(std::move(query), k);
+}
+
+std::vector<EmbeddingHit> EmbeddingIndex::SearchExact(std::vector<float> query, size_t k) const {
+  const std::vector<float> normalized = impl_->Normalized(std::move(query), "query");
+  TopK top(k);
+  impl_->Exact(normalized.data(), 0, &top);
+  return top.Take();
+}
+
+void EmbeddingIndex::CheckQueryModel(const EmbeddingModel& query_model) const {
+  if (query_model != impl_->model) {
+    ThrowInputError("query", "embedding model " + query_model.ToString() +
+                                 " does not match the map's " + impl_->model.ToString());
+  }
+}
+
+void EmbeddingIndex::Save(const std::string& path, uint64_t source_version) {
+  Impl& impl = *impl_;
+  if (!impl.compact) impl.Rebuild();
+  // The FLANN tree first: the vector file records its hash, so that Load
+  // only hands FLANN a tree it wrote itself for exactly these vectors (FLANN
+  // cannot reject a foreign or damaged file safely).
+  const std::string flann_path = path + ".flann";
+  uint64_t flann_hash = 0;
+  std::error_code error;
+  if (impl.flann) {
+    try {
+      impl.flann->save(flann_path + ".tmp");
+    } catch (const flann::FLANNException& e) {
+      ThrowInputError(flann_path, std::string("cannot write the FLANN index: ") + e.what());
+    }
+    const std::optional<uint64_t> hash = HashFile(flann_path + ".tmp");
+    if (!hash) ThrowInputError(flann_path, "cannot write the FLANN index");
+    flann_hash = *hash;
+  }
+  const std::string temporary = path + ".tmp";
+  {
+    std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
+    if (!out) ThrowInputError(path, "cannot write the embedding index");
+    out.write(kMagic, sizeof(kMagic));
+    const uint32_t name_size = static_cast<uint32_t>(impl.model.name.size());
+    WritePod(out, name_size);
+    out.write(impl.model.name.data(), name_size);
+    WritePod(out, static_cast<int32_t>(impl.model.dimension));
+    WritePod(out, static_cast<uint64_t>(impl.options.exact_below));
+    WritePod(out, static_cast<int32_t>(impl.options.algorithm));
+    WritePod(out, static_cast<int32_t>(impl.options.kmeans_branching));
+    WritePod(out, static_cast<int32_t>(impl.options.kmeans_iterations));
+    WritePod(out, static_cast<int32_t>(impl.options.kdtree_trees));
+    WritePod(out, static_cast<int32_t>(impl.options.checks));
+    WritePod(out, static_cast<uint64_t>(impl.options.add_batch));
+    WritePod(out, impl.options.max_removed_fraction);
+    WritePod(out, source_version);
+    WritePod(out, static_cast<uint64_t>(impl.live));
+    WritePod(out, static_cast<uint8_t>(impl.flann ? 1 : 0));
+    WritePod(out, flann_hash);
+    out.write(reinterpret_cast<const char*>(impl.row_id.data()),
+              static_cast<std::streamsize>(impl.row_id.size() * sizeof(NodeId)));
+    if (impl.live > 0) {
+      out.write(reinterpret_cast<const char*>(impl.blocks.front().get()),
+                static_cast<std::streamsize>(impl.live * impl.dimension * sizeof(float)));
+    }
+    if (!out) ThrowInputError(path, "cannot write the embedding index");
+  }
+  if (impl.flann) {
+    fs::rename(flann_path + ".tmp", flann_path, error);
+  } else {
+    fs::remove(flann_path, error);
+  }
+  fs::rename(temporary, path, error);
+  if (error) ThrowInputError(path, "cannot write the embedding index: " + error.message());
+}
+
+EmbeddingIndex EmbeddingIndex::Load(const std::string& path, uint64_t* source_version) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) ThrowInputError(path, "cannot open the embedding index");
+  char magic[sizeof(kMagic)];
+  in.read(magic, sizeof(magic));
+  if (!in || std::memcmp(magic, kMagic, sizeof(kMagic)) != 0) {
+    ThrowInputError(path, "not an mcoo embedding index");
+  }
+  EmbeddingModel model;
+  const uint32_t name_size = ReadPod<uint32_t>(in, path);
+  if (name_size > 4096) ThrowInputError(path, "corrupt embedding index (model name)");
+  model.name.resize(name_size);
+  in.read(model.name.data(), name_size);
+  model.dimension = ReadPod<int32_t>(in, path);
+  EmbeddingIndexOptions options;
+  options.exact_below = ReadPod<uint64_t>(in, path);
+  options.algorithm = static_cast<EmbeddingIndexAlgorithm>(ReadPod<int32_t>(in, path));
+  options.kmeans_branching = ReadPod<int32_t>(in, path);
+  options.kmeans_iterations = ReadPod<int32_t>(in, path);
+  options.kdtree_trees = ReadPod<int32_t>(in, path);
+  options.checks = ReadPod<int32_t>(in, path);
+  options.add_batch = ReadPod<uint64_t>(in, path);
+  options.max_removed_fraction = ReadPod<double>(in, path);
+  const uint64_t version = ReadPod<uint64_t>(in, path);
+  const uint64_t count = ReadPod<uint64_t>(in, path);
+  const bool has_flann = ReadPod<uint8_t>(in, path) != 0;
+  const uint64_t flann_hash = ReadPod<uint64_t>(in, path);
+  if (options.algorithm != EmbeddingIndexAlgorithm::kKMeans &&
+      options.algorithm != EmbeddingIndexAlgorithm::kKdTree) {
+    ThrowInputError(path, "corrupt embedding index (algorithm)");
+  }
+  try {
+    model.Check();
+    options.Check();
+  } catch (const InputError& e) {
+    ThrowInputError(path, std::string("corrupt embedding index (") + e.what() + ")");
+  }
+  std::error_code error;
+  const uintmax_t file_size = fs::file_size(path, error);
+  const uint64_t row_bytes =
+      sizeof(NodeId) + static_cast<uint64_t>(model.dimension) * sizeof(float);
+  if (error || count > file_size / row_bytes) {
+    ThrowInputError(path, "corrupt embedding index (count " + std::to_string(count) + ")");
+  }
+  EmbeddingIndex index(model, options);
+  Impl& impl = *index.impl_;
+  impl.row_id.resize(count);
+  in.read(reinterpret_cast<char*>(impl.row_id.data()),
+          static_cast<std::streamsize>(count * sizeof(NodeId)));
+  impl.blocks.push_back(std::make_unique<float[]>(std::max<uint64_t>(count, 1) * impl.dimension));
+  float* data = impl.blocks.front().get();
+  in.read(reinterpret_cast<char*>(data),
+          static_cast<std::streamsize>(count * impl.dimension * sizeof(float)));
+  if (!in) ThrowInputError(path, "corrupt embedding index (truncated)");
+  impl.row_data.resize(count);
+  for (size_t row = 0; row < count; ++row) {
+    if (impl.row_id[row] == kInvalidNodeId || !impl.row_of.emplace(impl.row_id[row], row).second) {
+      ThrowInputError(path, "corrupt embedding index (bad or repeated id)");
+    }
+    impl.row_data[row] = data + row * impl.dimension;
+  }
+  impl.live = count;
+  impl.compact = true;
+  const std::string flann_path = path + ".flann";
+  if (has_flann && HashFile(flann_path) == flann_hash) {
+    try {
+      impl.flann = std::make_unique<FlannIndex>(flann::Matrix<float>(data, count, impl.dimension),
+                                                flann::SavedIndexParams(flann_path));
+      impl.flann_rows = count;
+    } catch (const flann::FLANNException& e) {
+      ThrowInputError(flann_path, std::string("corrupt FLANN index: ") + e.what());
+    }
+  } else if (count >= options.exact_below) {
+    // The tree is missing or not the one saved with these vectors: the
+    // vectors are the truth, rebuild the tree from them.
+    impl.Rebuild();
+  }
+  if (source_version != nullptr) *source_version = version;
+  return index;
+}
+
+}  // namespace mcoo

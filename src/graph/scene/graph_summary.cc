@@ -1,0 +1,119 @@
+#include "graph/scene/graph_summary.h"
+
+#include <algorithm>
+#include <map>
+
+#include "graph/scene/node_json.h"
+
+namespace mcoo {
+
+nlohmann::json GraphSummary::ToJson() const {
+  nlohmann::json layers = nlohmann::json::object();
+  for (int layer = 0; layer < kNumLayers; ++layer) {
+    nlohmann::json types = nlohmann::json::object();
+    for (int i = 0; i < kNumNodeTypes; ++i) {
+      const NodeType type = NodeTypeFromIndex(i);
+      if (static_cast<int>(LayerOf(type)) == layer) types[NodeTypeName(type)] = node_type_counts[i];
+    }
+    layers[LayerName(static_cast<Layer>(layer))] = {{"count", layer_counts[layer]},
+                                                    {"types", types}};
+  }
+  nlohmann::json node_types = nlohmann::json::object();
+  for (int i = 0; i < kNumNodeTypes; ++i) {
+    node_types[NodeTypeName(NodeTypeFromIndex(i))] = node_type_counts[i];
+  }
+  nlohmann::json edge_types = nlohmann::json::object();
+  for (int i = 0; i < kNumEdgeTypes; ++i) {
+    edge_types[EdgeTypeName(EdgeTypeFromIndex(i))] = edge_type_counts[i];
+  }
+  nlohmann::json session_list = nlohmann::json::array();
+  for (const SessionSummary& session : sessions) {
+    session_list.push_back({{"id", session.id},
+                            {"name", session.name},
+                            {"keyframes", session.keyframes},
+                            {"objects", session.objects},
+                            {"first_keyframe_ns", session.first_keyframe_ns},
+                            {"last_keyframe_ns", session.last_keyframe_ns}});
+  }
+  nlohmann::json json = {{"node_count", node_count}, {"edge_count", edge_count},
+                         {"layers", layers},         {"node_types", node_types},
+                         {"edge_types", edge_types}, {"map_points", map_points},
+                         {"embeddings", embeddings}, {"sessions", session_list}};
+  json["embedding_model"] = embedding_model
+                                ? nlohmann::json{{"name", embedding_model->name},
+                                                 {"dimension", embedding_model->dimension}}
+                                : nlohmann::json(nullptr);
+  json["bounds"] = bounds ? nlohmann::json{{"min", VectorToJson(bounds->first)},
+                                           {"max", VectorToJson(bounds->second)}}
+                          : nlohmann::json(nullptr);
+  return json;
+}
+
+GraphSummary SummarizeGraph(const SceneGraph& graph) {
+  GraphSummary summary;
+  summary.node_count = graph.num_nodes();
+  summary.edge_count = graph.num_edges();
+  summary.embedding_model = graph.embedding_model();
+  std::map<NodeId, SessionSummary> sessions;
+  const auto session_of = [&](NodeId id) -> SessionSummary& {
+    SessionSummary& session = sessions[id];
+    session.id = id;
+    return session;
+  };
+  const auto extend = [&](const Eigen::Vector3d& p) {
+    if (!summary.bounds) {
+      summary.bounds = std::make_pair(p, p);
+    } else {
+      summary.bounds->first = summary.bounds->first.cwiseMin(p);
+      summary.bounds->second = summary.bounds->second.cwiseMax(p);
+    }
+  };
+  for (const auto& [id, node] : graph.nodes()) {
+    ++summary.layer_counts[static_cast<int>(node.layer())];
+    ++summary.node_type_counts[NodeTypeIndex(node.type())];
+    if (!node.embedding.empty()) ++summary.embeddings;
+    switch (node.type()) {
+      case NodeType::kSession:
+        session_of(id).name = node.As<SessionAttributes>().name;
+        break;
+      case NodeType::kObject:
+        extend(node.As<ObjectAttributes>().center);
+        if (node.As<ObjectAttributes>().session != kInvalidNodeId) {
+          ++session_of(node.As<ObjectAttributes>().session).objects;
+        }
+        break;
+      case NodeType::kKeyframe: {
+        const auto& keyframe = node.As<KeyframeAttributes>();
+        extend(keyframe.map_from_body.translation);
+        SessionSummary& session = session_of(keyframe.session);
+        if (session.keyframes == 0 || keyframe.timestamp_ns < session.first_keyframe_ns) {
+          session.first_keyframe_ns = keyframe.timestamp_ns;
+        }
+        if (session.keyframes == 0 || keyframe.timestamp_ns > session.last_keyframe_ns) {
+          session.last_keyframe_ns = keyframe.timestamp_ns;
+        }
+        ++session.keyframes;
+        break;
+      }
+      case NodeType::kPointChunk:
+        for (const MapPoint& point : node.As<PointChunkAttributes>().points) {
+          extend(point.position.cast<double>());
+        }
+        summary.map_points += node.As<PointChunkAttributes>().points.size();
+        break;
+      case NodeType::kRoadSegment:
+        for (const Eigen::Vector3d& p : node.As<RoadSegmentAttributes>().centerline) extend(p);
+        break;
+      default:
+        if (const auto position = node.Position()) extend(*position);
+        break;
+    }
+  }
+  for (int i = 0; i < kNumEdgeTypes; ++i) {
+    summary.edge_type_counts[i] = graph.CountOfEdgeType(EdgeTypeFromIndex(i));
+  }
+  for (auto& [id, session] : sessions) summary.sessions.push_back(session);
+  return summary;
+}
+
+}  // namespace mcoo
