@@ -5,25 +5,13 @@
 #include <gtest/gtest.h>
 
 #include "cli/app.h"
+#include "cli/cli_test_util.h"
 
 namespace mcoo::cli {
 namespace {
 
-struct Result {
-  int code;
-  std::string out;
-  std::string err;
-};
-
-Result RunCli(const std::vector<std::string>& args) {
-  std::ostringstream out;
-  std::ostringstream err;
-  const int code = RunMcoo(args, out, err);
-  return {code, out.str(), err.str()};
-}
-
 TEST(CliApp, HelpListsEverySubcommand) {
-  const Result result = RunCli({"--help"});
+  const CliResult result = RunCli({"--help"});
   EXPECT_EQ(result.code, 0);
   for (const char* name :
        {"synth", "run", "eval", "info", "log", "export", "merge", "query", "serve", "rig"}) {
@@ -32,19 +20,19 @@ TEST(CliApp, HelpListsEverySubcommand) {
 }
 
 TEST(CliApp, VersionPrintsProjectVersion) {
-  const Result result = RunCli({"--version"});
+  const CliResult result = RunCli({"--version"});
   EXPECT_EQ(result.code, 0);
   EXPECT_NE(result.out.find("mcoo 0."), std::string::npos) << result.out;
 }
 
 TEST(CliApp, NoSubcommandIsAnError) {
-  const Result result = RunCli({});
+  const CliResult result = RunCli({});
   EXPECT_NE(result.code, 0);
   EXPECT_FALSE(result.err.empty());
 }
 
 TEST(CliApp, UnknownSubcommandIsAOneLineError) {
-  const Result result = RunCli({"frobnicate"});
+  const CliResult result = RunCli({"frobnicate"});
   EXPECT_NE(result.code, 0);
   EXPECT_NE(result.err.find("error"), std::string::npos) << result.err;
 }
@@ -52,7 +40,7 @@ TEST(CliApp, UnknownSubcommandIsAOneLineError) {
 TEST(CliApp, SubcommandHelpWorks) {
   for (const char* name :
        {"synth", "run", "eval", "info", "log", "export", "merge", "query", "serve", "rig"}) {
-    const Result result = RunCli({name, "--help"});
+    const CliResult result = RunCli({name, "--help"});
     EXPECT_EQ(result.code, 0) << name << ": " << result.err;
     EXPECT_NE(result.out.find("--json"), std::string::npos) << name;
   }

@@ -7,24 +7,12 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/app.h"
+#include "cli/cli_test_util.h"
 #include "graph/trajectory/trajectory_io.h"
 #include "test_util.h"
 
 namespace mcoo::cli {
 namespace {
-
-struct Result {
-  int code;
-  std::string out;
-  std::string err;
-};
-
-Result RunCli(const std::vector<std::string>& args) {
-  std::ostringstream out;
-  std::ostringstream err;
-  const int code = RunMcoo(args, out, err);
-  return {code, out.str(), err.str()};
-}
 
 bool Contains(const std::string& text, const std::string& needle) {
   return text.find(needle) != std::string::npos;
@@ -61,7 +49,7 @@ class EvalCommandTest : public ::testing::Test {
     WriteTrajectory(est_path_, est, TrajectoryFormat::kTum);
   }
 
-  Result Eval(std::vector<std::string> extra) {
+  CliResult Eval(std::vector<std::string> extra) {
     std::vector<std::string> args = {"eval", "traj", "--gt", gt_path_, "--est", est_path_};
     args.insert(args.end(), extra.begin(), extra.end());
     return RunCli(args);
@@ -74,7 +62,7 @@ class EvalCommandTest : public ::testing::Test {
 };
 
 TEST_F(EvalCommandTest, Sim3JsonReportsTheRecoveredSimilarity) {
-  const Result result = Eval({"--align", "sim3", "--rpe-distance", "2", "--json"});
+  const CliResult result = Eval({"--align", "sim3", "--rpe-distance", "2", "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   const nlohmann::json json = nlohmann::json::parse(result.out);
   for (const char* key : {"rmse", "mean", "median", "std", "min", "max", "pairs"}) {
@@ -102,7 +90,7 @@ TEST_F(EvalCommandTest, Sim3JsonReportsTheRecoveredSimilarity) {
 }
 
 TEST_F(EvalCommandTest, HumanOutputIsATable) {
-  const Result result = Eval({"--align", "se3"});
+  const CliResult result = Eval({"--align", "se3"});
   ASSERT_EQ(result.code, 0) << result.err;
   EXPECT_TRUE(Contains(result.out, "ATE (m)")) << result.out;
   EXPECT_TRUE(Contains(result.out, "RPE 1 frame (deg)")) << result.out;
@@ -119,7 +107,7 @@ TEST_F(EvalCommandTest, KittiGroundTruthWithTimesAndForcedFormats) {
   WriteTimestamps(times, gt);
   testing::WriteFile(times_path, times.str());
 
-  const Result timed =
+  const CliResult timed =
       RunCli({"eval", "traj", "--gt", kitti_path, "--gt-times", times_path, "--est", est_path_,
               "--align", "sim3", "--gt-format", "kitti", "--est-format", "tum", "--json"});
   ASSERT_EQ(timed.code, 0) << timed.err;
@@ -129,7 +117,7 @@ TEST_F(EvalCommandTest, KittiGroundTruthWithTimesAndForcedFormats) {
   EXPECT_LT(json["ate"]["rmse"].get<double>(), 1e-9);
 
   // Without times the poses are matched by index.
-  const Result untimed =
+  const CliResult untimed =
       RunCli({"eval", "traj", "--gt", kitti_path, "--est", est_path_, "--align", "sim3", "--json"});
   ASSERT_EQ(untimed.code, 0) << untimed.err;
   EXPECT_EQ(nlohmann::json::parse(untimed.out)["association"]["method"], "index");
@@ -137,20 +125,20 @@ TEST_F(EvalCommandTest, KittiGroundTruthWithTimesAndForcedFormats) {
 
 TEST_F(EvalCommandTest, MissingAndMalformedFilesAreOneLineErrors) {
   const std::string missing = (dir_ / "nope.txt").string();
-  const Result no_file = RunCli({"eval", "traj", "--gt", missing, "--est", est_path_});
+  const CliResult no_file = RunCli({"eval", "traj", "--gt", missing, "--est", est_path_});
   EXPECT_EQ(no_file.code, 1);
   EXPECT_TRUE(Contains(no_file.err, "mcoo eval traj: error: " + missing + ": cannot open file"))
       << no_file.err;
 
   const std::string bad = (dir_ / "bad.txt").string();
   testing::WriteFile(bad, "# header\n1 0 0 0 0 0 0 1\n2 0 0 0 0 0 1\n");
-  const Result malformed = RunCli({"eval", "traj", "--gt", gt_path_, "--est", bad});
+  const CliResult malformed = RunCli({"eval", "traj", "--gt", gt_path_, "--est", bad});
   EXPECT_EQ(malformed.code, 1);
   EXPECT_TRUE(Contains(malformed.err, bad + ":3: expected 8 numbers, got 7")) << malformed.err;
 
   const std::string empty = (dir_ / "empty.txt").string();
   testing::WriteFile(empty, "");
-  const Result nothing = RunCli({"eval", "traj", "--gt", empty, "--est", est_path_});
+  const CliResult nothing = RunCli({"eval", "traj", "--gt", empty, "--est", est_path_});
   EXPECT_EQ(nothing.code, 1);
   EXPECT_TRUE(Contains(nothing.err, empty + ": no poses")) << nothing.err;
 }
@@ -178,7 +166,7 @@ TEST_F(EvalCommandTest, RejectsNonsenseOptions) {
       {{"--est-times", "t.txt"}, "times files are for KITTI"},
   };
   for (const Case& c : cases) {
-    const Result result = Eval(c.args);
+    const CliResult result = Eval(c.args);
     const std::string context = c.args.front() + " -> " + result.err;
     EXPECT_EQ(result.code, 1) << context;
     EXPECT_TRUE(Contains(result.err, c.message)) << context;
@@ -188,19 +176,19 @@ TEST_F(EvalCommandTest, RejectsNonsenseOptions) {
 }
 
 TEST(EvalCommand, RequiresASubcommandAndItsFiles) {
-  const Result bare = RunCli({"eval"});
+  const CliResult bare = RunCli({"eval"});
   EXPECT_EQ(bare.code, 2);
   EXPECT_TRUE(Contains(bare.err, "mcoo eval: error:")) << bare.err;
 
-  const Result no_est = RunCli({"eval", "traj", "--gt", "gt.txt"});
+  const CliResult no_est = RunCli({"eval", "traj", "--gt", "gt.txt"});
   EXPECT_EQ(no_est.code, 2);
   EXPECT_TRUE(Contains(no_est.err, "--est")) << no_est.err;
 
-  const Result help = RunCli({"eval", "--help"});
+  const CliResult help = RunCli({"eval", "--help"});
   EXPECT_EQ(help.code, 0);
   EXPECT_TRUE(Contains(help.out, "traj")) << help.out;
 
-  const Result traj_help = RunCli({"eval", "traj", "--help"});
+  const CliResult traj_help = RunCli({"eval", "traj", "--help"});
   EXPECT_EQ(traj_help.code, 0);
   for (const char* flag : {"--gt", "--est", "--align", "--max-dt", "--format", "--gt-times",
                            "--rpe-delta", "--rpe-distance", "--json"}) {

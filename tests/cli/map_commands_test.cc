@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/app.h"
+#include "cli/cli_test_util.h"
 #include "graph/scene/example_scene.h"
 #include "graph/store/map_store.h"
 #include "graph/trajectory/trajectory_io.h"
@@ -20,19 +21,6 @@
 
 namespace mcoo::cli {
 namespace {
-
-struct Result {
-  int code;
-  std::string out;
-  std::string err;
-};
-
-Result RunCli(const std::vector<std::string>& args) {
-  std::ostringstream out;
-  std::ostringstream err;
-  const int code = RunMcoo(args, out, err);
-  return {code, out.str(), err.str()};
-}
 
 bool Contains(const std::string& text, const std::string& needle) {
   return text.find(needle) != std::string::npos;
@@ -64,7 +52,7 @@ class MapCommandsTest : public ::testing::Test {
 };
 
 TEST_F(MapCommandsTest, InfoDescribesTheLatestVersion) {
-  const Result result = RunCli({"info", "--map", map_});
+  const CliResult result = RunCli({"info", "--map", map_});
   ASSERT_EQ(result.code, 0) << result.err;
   EXPECT_TRUE(Contains(result.out, "version     2 of 2")) << result.out;
   EXPECT_TRUE(Contains(result.out, "example-clip (16-d)")) << result.out;
@@ -77,7 +65,7 @@ TEST_F(MapCommandsTest, InfoDescribesTheLatestVersion) {
 }
 
 TEST_F(MapCommandsTest, InfoJsonAtAnOlderVersion) {
-  const Result result = RunCli({"info", "--map", map_, "--version", "1", "--json"});
+  const CliResult result = RunCli({"info", "--map", map_, "--version", "1", "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   const nlohmann::json json = nlohmann::json::parse(result.out);
   EXPECT_EQ(json["version"]["version"], 1);
@@ -92,14 +80,14 @@ TEST_F(MapCommandsTest, InfoJsonAtAnOlderVersion) {
   EXPECT_EQ(json["embedding_model"]["name"], "example-clip");
   EXPECT_EQ(json["bounds"]["min"].size(), 3u);
   EXPECT_GT(json["size_bytes"].get<uint64_t>(), 0u);
-  const Result latest = RunCli({"info", "--map", map_, "--json"});
+  const CliResult latest = RunCli({"info", "--map", map_, "--json"});
   EXPECT_EQ(nlohmann::json::parse(latest.out)["node_types"]["object"],
             v2_.CountOfType(NodeType::kObject));
 }
 
 TEST_F(MapCommandsTest, BadMapsAndVersionsAreOneLineErrors) {
   const auto expect_error = [](const std::vector<std::string>& args, const std::string& needle) {
-    const Result result = RunCli(args);
+    const CliResult result = RunCli(args);
     EXPECT_EQ(result.code, 1) << result.out;
     EXPECT_TRUE(Contains(result.err, needle)) << result.err;
     EXPECT_EQ(std::count(result.err.begin(), result.err.end(), '\n'), 1) << result.err;
@@ -124,14 +112,14 @@ TEST_F(MapCommandsTest, BadMapsAndVersionsAreOneLineErrors) {
 }
 
 TEST_F(MapCommandsTest, LogListsEveryVersion) {
-  const Result human = RunCli({"log", "--map", map_});
+  const CliResult human = RunCli({"log", "--map", map_});
   ASSERT_EQ(human.code, 0) << human.err;
   EXPECT_TRUE(Contains(human.out, "synth")) << human.out;
   EXPECT_TRUE(Contains(human.out, "drop an object")) << human.out;
   EXPECT_TRUE(Contains(human.out, "2023-11-14T22:13:20Z")) << human.out;
   EXPECT_EQ(std::count(human.out.begin(), human.out.end(), '\n'), 3) << human.out;
 
-  const Result json = RunCli({"log", "--map", map_, "--json"});
+  const CliResult json = RunCli({"log", "--map", map_, "--json"});
   ASSERT_EQ(json.code, 0) << json.err;
   const nlohmann::json log = nlohmann::json::parse(json.out);
   ASSERT_EQ(log["versions"].size(), 2u);
@@ -146,12 +134,12 @@ TEST_F(MapCommandsTest, LogListsEveryVersion) {
 TEST_F(MapCommandsTest, EmptyMaps) {
   const std::string empty = Path("new-map");
   MapStore::Create(empty).reset();
-  const Result info = RunCli({"info", "--map", empty});
+  const CliResult info = RunCli({"info", "--map", empty});
   EXPECT_EQ(info.code, 0) << info.err;
   EXPECT_TRUE(Contains(info.out, "nothing committed")) << info.out;
-  const Result log = RunCli({"log", "--map", empty, "--json"});
+  const CliResult log = RunCli({"log", "--map", empty, "--json"});
   EXPECT_EQ(nlohmann::json::parse(log.out)["versions"].size(), 0u);
-  const Result exported =
+  const CliResult exported =
       RunCli({"export", "--map", empty, "--format", "json", "--out", Path("e.json")});
   EXPECT_EQ(exported.code, 1);
   EXPECT_TRUE(Contains(exported.err, "empty")) << exported.err;
@@ -177,7 +165,7 @@ TEST_F(MapCommandsTest, ExportEveryFormat) {
     std::vector<std::string> args = {"export", "--map", map_,         "--format",
                                      c.format, "--out", Path(c.file), "--json"};
     args.insert(args.end(), c.extra.begin(), c.extra.end());
-    const Result result = RunCli(args);
+    const CliResult result = RunCli(args);
     ASSERT_EQ(result.code, 0) << c.format << ": " << result.err;
     const nlohmann::json summary = nlohmann::json::parse(result.out);
     EXPECT_EQ(summary["version"], 2);
@@ -188,7 +176,7 @@ TEST_F(MapCommandsTest, ExportEveryFormat) {
   EXPECT_EQ(testing::ReadFile(Path("graph.json")).find("\"point_chunk\""), std::string::npos);
 
   // An older version, human output.
-  const Result old = RunCli(
+  const CliResult old = RunCli(
       {"export", "--map", map_, "--format", "json", "--out", Path("v1.json"), "--version", "1"});
   ASSERT_EQ(old.code, 0) << old.err;
   EXPECT_TRUE(Contains(old.out, "version 1")) << old.out;
@@ -199,7 +187,7 @@ TEST_F(MapCommandsTest, ExportEveryFormat) {
 
 TEST_F(MapCommandsTest, ExportErrors) {
   const auto expect_error = [](const std::vector<std::string>& args, const std::string& needle) {
-    const Result result = RunCli(args);
+    const CliResult result = RunCli(args);
     EXPECT_EQ(result.code, 1) << result.out;
     EXPECT_TRUE(Contains(result.err, needle)) << result.err;
   };

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/app.h"
+#include "cli/cli_test_util.h"
 #include "test_util.h"
 
 namespace mcoo::cli {
@@ -17,19 +18,6 @@ namespace {
 using ::mcoo::testing::TempDir;
 using ::mcoo::testing::WriteFile;
 using nlohmann::json;
-
-struct Result {
-  int code;
-  std::string out;
-  std::string err;
-};
-
-Result RunCli(const std::vector<std::string>& args) {
-  std::ostringstream out;
-  std::ostringstream err;
-  const int code = RunMcoo(args, out, err);
-  return {code, out.str(), err.str()};
-}
 
 const char* kRig = R"(
 cam0:
@@ -60,7 +48,7 @@ class RigCommandTest : public ::testing::Test {
 };
 
 TEST_F(RigCommandTest, CheckReportsCamerasAndPairs) {
-  const Result result = RunCli({"rig", "check", "--rig", rig(), "--json"});
+  const CliResult result = RunCli({"rig", "check", "--rig", rig(), "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   const json report = json::parse(result.out);
   ASSERT_EQ(report["cameras"].size(), 2u);
@@ -72,7 +60,7 @@ TEST_F(RigCommandTest, CheckReportsCamerasAndPairs) {
   EXPECT_NEAR(report["pairs"][0]["baseline_m"].get<double>(), 1.0, 1e-12);
   EXPECT_TRUE(report["pairs"][0]["overlapping"].get<bool>());
 
-  const Result human = RunCli({"rig", "check", "--rig", rig()});
+  const CliResult human = RunCli({"rig", "check", "--rig", rig()});
   ASSERT_EQ(human.code, 0) << human.err;
   EXPECT_NE(human.out.find("front - back"), std::string::npos) << human.out;
   EXPECT_NE(human.out.find("Sphere coverage"), std::string::npos);
@@ -80,7 +68,7 @@ TEST_F(RigCommandTest, CheckReportsCamerasAndPairs) {
 
 TEST_F(RigCommandTest, ProjectAndUnprojectRoundTrip) {
   // A point behind and to the side: only a >180 degree fisheye sees it.
-  Result result = RunCli(
+  CliResult result = RunCli(
       {"rig", "project", "--rig", rig(), "--camera", "front", "--point=-1,0.5,-0.2", "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   json projected = json::parse(result.out);
@@ -104,14 +92,14 @@ TEST_F(RigCommandTest, ProjectAndUnprojectRoundTrip) {
 }
 
 TEST_F(RigCommandTest, InvalidProjectionSaysSo) {
-  const Result result =
+  const CliResult result =
       RunCli({"rig", "project", "--rig", rig(), "--camera", "front", "--point=0,0,-1", "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   EXPECT_FALSE(json::parse(result.out)["valid"].get<bool>()) << result.out;
 }
 
 TEST_F(RigCommandTest, BadInputIsAOneLineError) {
-  Result result = RunCli({"rig", "project", "--rig", rig(), "--camera", "side", "--point=1,2,3"});
+  CliResult result = RunCli({"rig", "project", "--rig", rig(), "--camera", "side", "--point=1,2,3"});
   EXPECT_NE(result.code, 0);
   EXPECT_NE(result.err.find("no camera 'side'"), std::string::npos) << result.err;
   EXPECT_EQ(std::count(result.err.begin(), result.err.end(), '\n'), 1) << result.err;
@@ -136,7 +124,7 @@ TEST_F(RigCommandTest, BadInputIsAOneLineError) {
 
 TEST_F(RigCommandTest, ConvertWritesAReadableRig) {
   const std::string out = (dir_ / "converted.yaml").string();
-  Result result = RunCli({"rig", "convert", "--rig", rig(), "--out", out});
+  CliResult result = RunCli({"rig", "convert", "--rig", rig(), "--out", out});
   ASSERT_EQ(result.code, 0) << result.err;
   result = RunCli({"rig", "check", "--rig", out, "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
@@ -145,7 +133,7 @@ TEST_F(RigCommandTest, ConvertWritesAReadableRig) {
 
 TEST(RigCommandRealData, ChecksTheKittiSequenceRig) {
   MCOO_REQUIRE_SHARED_DATA("kitti07_mono");
-  const Result result = RunCli(
+  const CliResult result = RunCli(
       {"rig", "check", "--rig", (testing::SharedDataDir() / "kitti07_mono").string(), "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   const json report = json::parse(result.out);

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/app.h"
+#include "cli/cli_test_util.h"
 #include "test_util.h"
 
 namespace mcoo::cli {
@@ -18,19 +19,6 @@ using ::mcoo::testing::TempDir;
 using ::mcoo::testing::WriteFile;
 using nlohmann::json;
 
-struct Result {
-  int code;
-  std::string out;
-  std::string err;
-};
-
-Result RunCli(const std::vector<std::string>& args) {
-  std::ostringstream out;
-  std::ostringstream err;
-  const int code = RunMcoo(args, out, err);
-  return {code, out.str(), err.str()};
-}
-
 std::vector<std::string> Small(const fs::path& out) {
   return {"synth", "--out", out.string(), "--frames", "3", "--width", "80", "--height", "60"};
 }
@@ -39,7 +27,7 @@ TEST(SynthCommandTest, WritesASequenceAndReportsJson) {
   TempDir dir;
   std::vector<std::string> args = Small(dir / "seq");
   args.push_back("--json");
-  const Result result = RunCli(args);
+  const CliResult result = RunCli(args);
   ASSERT_EQ(result.code, 0) << result.err;
   const json summary = json::parse(result.out);
   EXPECT_EQ(summary["frames"], 3);
@@ -76,7 +64,7 @@ TEST(SynthCommandTest, HumanSummaryAndOptions) {
                             "--seed", "3", "--format", "jpg", "--motion-blur"}) {
     args.push_back(extra);
   }
-  const Result result = RunCli(args);
+  const CliResult result = RunCli(args);
   ASSERT_EQ(result.code, 0) << result.err;
   EXPECT_NE(result.out.find("3 frames x 2 cameras"), std::string::npos) << result.out;
   EXPECT_NE(result.out.find("stereo"), std::string::npos);
@@ -89,7 +77,7 @@ TEST(SynthCommandTest, ErrorsFile) {
   WriteFile(dir / "errors.yaml", "miss_rate: 1.0\n");
   std::vector<std::string> args = Small(dir / "seq");
   args.insert(args.end(), {"--errors", (dir / "errors.yaml").string(), "--json"});
-  Result result = RunCli(args);
+  CliResult result = RunCli(args);
   ASSERT_EQ(result.code, 0) << result.err;
   const json summary = json::parse(result.out);
   EXPECT_EQ(summary["perception"]["detections"], 0);  // everything missed, nothing else wrong
@@ -109,7 +97,7 @@ TEST(SynthCommandTest, BadOptionsNameTheOption) {
   auto expect_error = [&](std::vector<std::string> extra, const std::string& needle) {
     std::vector<std::string> args = Small(dir / "seq");
     args.insert(args.end(), extra.begin(), extra.end());
-    const Result result = RunCli(args);
+    const CliResult result = RunCli(args);
     EXPECT_NE(result.code, 0) << needle;
     EXPECT_NE(result.err.find(needle), std::string::npos) << result.err;
   };
@@ -123,7 +111,7 @@ TEST(SynthCommandTest, BadOptionsNameTheOption) {
   expect_error({"--perfect", "--errors", (dir / "e.yaml").string()}, "--perfect");
 
   // Missing --out.
-  const Result missing = RunCli({"synth", "--frames", "2"});
+  const CliResult missing = RunCli({"synth", "--frames", "2"});
   EXPECT_NE(missing.code, 0);
   EXPECT_NE(missing.err.find("--out"), std::string::npos) << missing.err;
 }
@@ -131,7 +119,7 @@ TEST(SynthCommandTest, BadOptionsNameTheOption) {
 TEST(SynthCommandTest, RefusesANonSequenceFolder) {
   TempDir dir;
   WriteFile(dir / "photos" / "cat.jpg", "meow");
-  const Result result = RunCli(Small(dir / "photos"));
+  const CliResult result = RunCli(Small(dir / "photos"));
   EXPECT_EQ(result.code, 1);
   EXPECT_NE(result.err.find("refusing to overwrite"), std::string::npos) << result.err;
   EXPECT_TRUE(fs::exists(dir / "photos" / "cat.jpg"));
