@@ -1,10 +1,284 @@
+// mcoo run: SLAM over a sequence (native, EuRoC or KITTI): trajectory,
+// keyframes, map points, written to the map store as one new version.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <optional>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
 #include "cli/app.h"
+#include "cli/progress.h"
+#include "graph/util/error.h"
+#include "slam/pipeline/map_writer.h"
+#include "slam/pipeline/run_evaluation.h"
+#include "slam/pipeline/slam_system.h"
 
 namespace mcoo::cli {
+namespace {
+
+using nlohmann::json;
+
+struct RunFlags {
+  std::string sequence;
+  std::string format;
+  std::string map;
+  std::string config;
+  std::string session;
+  std::string trajectory;
+  std::string keyframes;
+  std::string config_out;
+  std::string missing_image = "skip_frame";
+  size_t max_frames = 0;
+  size_t start_frame = 0;
+  bool sync = false;
+  bool profile = false;
+  bool no_eval = false;
+};
+
+std::string Fixed(double value, int decimals) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
+  return buffer;
+}
+
+void WriteTextFile(const std::string& path, const std::string& content, const char* what) {
+  const std::filesystem::path target(path);
+  if (target.has_parent_path()) {
+    std::error_code error;
+    std::filesystem::create_directories(target.parent_path(), error);
+  }
+  std::ofstream out(path);
+  out << content;
+  out.close();
+  if (!out) ThrowInputError(path, std::string("cannot write the ") + what);
+}
+
+void WriteTrajectoryFile(const std::string& path, const Trajectory& trajectory,
+                         const char* what) {
+  std::ostringstream text;
+  WriteTum(text, trajectory);
+  WriteTextFile(path, text.str(), what);
+}
+
+// Where the effective configuration goes: --config-out, else next to the
+// trajectory or keyframes output.
+std::string ConfigOutPath(const RunFlags& flags) {
+  if (!flags.config_out.empty()) return flags.config_out;
+  const std::string& anchor = !flags.trajectory.empty() ? flags.trajectory : flags.keyframes;
+  if (anchor.empty()) return "";
+  std::filesystem::path path(anchor);
+  path.replace_extension(".config.yaml");
+  return path.string();
+}
+
+json StagesJson(const std::vector<StageStats>& stages) {
+  json document = json::object();
+  for (const StageStats& stage : stages) {
+    document[stage.name] = {{"count", stage.count},
+                            {"median_ms", stage.median_ms},
+                            {"p95_ms", stage.p95_ms},
+                            {"max_ms", stage.max_ms},
+                            {"total_ms", stage.total_ms}};
+  }
+  return document;
+}
+
+void RunSlam(CommandContext& context, const RunFlags& flags) {
+  SlamOptions options;
+  if (!flags.config.empty()) ReadSlamConfig(flags.config, &options);
+  if (flags.sync) options.mapping.async = false;
+  options.Check();
+
+  SequenceOptions sequence_options;
+  sequence_options.max_frames = flags.max_frames;
+  sequence_options.start_frame = flags.start_frame;
+  sequence_options.read_perception = false;
+  const auto policy = ParseMissingImagePolicy(flags.missing_image);
+  if (!policy) {
+    ThrowInputError("--missing-image", "must be skip_frame, allow_partial or fail, got '" +
+                                           flags.missing_image + "'");
+  }
+  sequence_options.missing_image = *policy;
+  std::unique_ptr<SequenceReader> reader;
+  if (flags.format.empty() || flags.format == "auto") {
+    reader = OpenSequence(flags.sequence, sequence_options);
+  } else {
+    const auto format = ParseSequenceFormat(flags.format);
+    if (!format) ThrowInputError("--format", "must be auto, native, euroc or kitti");
+    reader = OpenSequence(flags.sequence, *format, sequence_options);
+  }
+  if (reader->size() == 0) ThrowInputError(flags.sequence, "the sequence has no frames");
+
+  const std::string config_yaml = SlamConfigToYaml(options);
+  const std::string config_path = ConfigOutPath(flags);
+  if (!config_path.empty()) WriteTextFile(config_path, config_yaml, "effective configuration");
+
+  const auto start = std::chrono::steady_clock::now();
+  SlamSystem slam(reader->rig(), options);
+  ProgressBar bar("run", reader->size(), context.Err(), context.stderr_is_terminal);
+  size_t processed = 0;
+  while (std::optional<MultiFrame> frame = reader->Next()) {
+    slam.Track(*frame);
+    bar.Update(++processed);
+  }
+  slam.Finish();
+  bar.Finish();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  for (const SequenceIssue& issue : reader->issues()) {
+    spdlog::warn("{}", issue.ToString());
+  }
+
+  const Trajectory trajectory = slam.FrameTrajectory();
+  const Trajectory keyframes = slam.KeyframeTrajectory();
+  if (!flags.trajectory.empty()) WriteTrajectoryFile(flags.trajectory, trajectory, "trajectory");
+  if (!flags.keyframes.empty()) {
+    WriteTrajectoryFile(flags.keyframes, keyframes, "keyframe trajectory");
+  }
+
+  size_t tracked = 0;
+  for (const FrameResult& result : slam.results()) {
+    tracked += result.state == TrackingState::kTracking ? 1 : 0;
+  }
+  const std::vector<LostInterval> lost = slam.LostIntervals();
+  json lost_json = json::array();
+  for (const LostInterval& interval : lost) {
+    lost_json.push_back({{"first_frame", interval.first_frame},
+                         {"last_frame", interval.last_frame},
+                         {"frames", interval.frames},
+                         {"recovered", interval.recovered}});
+  }
+  const std::vector<StageStats> stages = slam.timer().Stats();
+  json summary = {{"sequence", flags.sequence},
+                  {"format", std::string(SequenceFormatName(reader->format()))},
+                  {"cameras", reader->rig().size()},
+                  {"frames", processed},
+                  {"tracked_frames", tracked},
+                  {"keyframes", slam.map().keyframes().size()},
+                  {"map_points", slam.map().points().size()},
+                  {"lost_intervals", lost_json},
+                  {"stages", StagesJson(stages)},
+                  {"seconds", seconds},
+                  {"frames_per_second", seconds > 0.0 ? processed / seconds : 0.0},
+                  {"mapping", options.mapping.async ? "async" : "sync"}};
+  if (!config_path.empty()) summary["config"] = config_path;
+
+  // Accuracy against the sequence's ground truth, when it has one.
+  std::optional<RunAccuracy> accuracy;
+  if (!flags.no_eval && trajectory.size() >= 3) {
+    try {
+      if (const std::optional<Trajectory> ground_truth = ReadSequenceGroundTruth(*reader)) {
+        const bool metric = reader->rig().size() > 1;
+        accuracy = EvaluateRun(*ground_truth, trajectory, metric);
+        summary["accuracy"] = accuracy->ToJson();
+      }
+    } catch (const InputError& error) {
+      spdlog::warn("ground truth not evaluated: {}", error.what());
+    }
+  }
+
+  if (!flags.map.empty()) {
+    SessionWriteOptions write;
+    write.session_name = flags.session;
+    write.sequence = std::filesystem::absolute(flags.sequence).lexically_normal().string();
+    write.rig = std::to_string(reader->rig().size()) + " cameras";
+    write.metadata = {{"config_yaml", config_yaml},
+                      {"frames", processed},
+                      {"tracked_frames", tracked},
+                      {"lost_intervals", lost_json}};
+    if (accuracy) write.metadata["accuracy"] = accuracy->ToJson();
+    const SessionWriteResult written =
+        WriteSlamSession(flags.map, slam.map(), slam.keyframe_frames(), write);
+    summary["map"] = {{"path", flags.map},
+                      {"version", written.version},
+                      {"session", written.session_name},
+                      {"nodes", written.nodes},
+                      {"edges", written.edges}};
+  }
+
+  if (context.json) {
+    context.PrintJson(summary);
+    return;
+  }
+  std::ostream& out = context.Out();
+  out << "run " << flags.sequence << " (" << SequenceFormatName(reader->format()) << ", "
+      << reader->rig().size() << " cameras): " << processed << " frames, " << tracked
+      << " tracked, " << slam.map().keyframes().size() << " keyframes, "
+      << slam.map().points().size() << " map points\n";
+  out << "  time: " << Fixed(seconds, 1) << " s (" << Fixed(seconds > 0 ? processed / seconds : 0, 1)
+      << " frames/s, mapping " << (options.mapping.async ? "async" : "sync") << ")\n";
+  if (lost.empty()) {
+    out << "  tracking: never lost\n";
+  } else {
+    for (const LostInterval& interval : lost) {
+      out << "  lost: frames " << interval.first_frame << "-" << interval.last_frame << " ("
+          << interval.frames << " frames, " << (interval.recovered ? "relocalized" : "not recovered")
+          << ")\n";
+    }
+  }
+  if (accuracy) {
+    out << "  accuracy (" << AlignmentModeName(accuracy->alignment)
+        << " alignment): ATE RMSE " << Fixed(accuracy->ate_rmse_m, 3) << " m = "
+        << Fixed(accuracy->ate_percent_of_path, 2) << "% of " << Fixed(accuracy->path_length_m, 1)
+        << " m, scale error " << Fixed(100.0 * accuracy->scale_error, 2) << "%\n";
+  }
+  if (!flags.trajectory.empty()) out << "  trajectory: " << flags.trajectory << "\n";
+  if (!flags.keyframes.empty()) out << "  keyframes: " << flags.keyframes << "\n";
+  if (!config_path.empty()) out << "  config: " << config_path << "\n";
+  if (summary.contains("map")) {
+    out << "  map: " << flags.map << " version " << summary["map"]["version"].get<uint64_t>()
+        << " (session " << summary["map"]["session"].get<std::string>() << ")\n";
+  }
+  if (flags.profile) {
+    out << "  profile (ms):      count   median      p95      max      total\n";
+    for (const StageStats& stage : stages) {
+      char line[160];
+      std::snprintf(line, sizeof(line), "    %-16s %7zu %8.2f %8.2f %8.2f %10.0f\n",
+                    stage.name.c_str(), stage.count, stage.median_ms, stage.p95_ms, stage.max_ms,
+                    stage.total_ms);
+      out << line;
+    }
+  }
+}
+
+}  // namespace
 
 void RegisterRunCommand(CLI::App& app, CommandContext& context) {
-  RegisterPlannedCommand(app, context, "run", "Run multi-camera SLAM on a sequence and write a map",
-                         "the SLAM pipeline (mcoo run)");
+  CLI::App* command = app.add_subcommand(
+      "run", "Run SLAM over a sequence: trajectory, keyframes and map points, written to a map");
+  AddCommonFlags(command, &context);
+  auto flags = std::make_shared<RunFlags>();
+  command->add_option("--sequence", flags->sequence, "Sequence folder (native, EuRoC or KITTI)")
+      ->required();
+  command->add_option("--format", flags->format, "Sequence format: auto, native, euroc, kitti")
+      ->capture_default_str();
+  command->add_option("--map", flags->map,
+                      "Map folder to commit the session to (created if absent)");
+  command->add_option("--config", flags->config, "YAML file overriding SLAM options")
+      ->check(CLI::ExistingFile);
+  command->add_option("--session", flags->session, "Session name (default session-<N>)");
+  command->add_option("--max-frames", flags->max_frames, "Process at most N frames (0 = all)");
+  command->add_option("--start-frame", flags->start_frame, "Skip the first N listed frames");
+  command->add_option("--trajectory", flags->trajectory,
+                      "Write every tracked frame's world_from_body (TUM)");
+  command->add_option("--keyframes", flags->keyframes, "Write the keyframe poses (TUM)");
+  command->add_option("--config-out", flags->config_out,
+                      "Write the effective configuration here (default: next to --trajectory)");
+  command->add_option("--missing-image", flags->missing_image,
+                      "Frames with missing images: skip_frame, allow_partial (track with the "
+                      "other cameras) or fail")
+      ->capture_default_str();
+  command->add_flag("--sync", flags->sync,
+                    "Map in the tracking thread (deterministic; slower than real time)");
+  command->add_flag("--profile", flags->profile, "Print per-stage timings");
+  command->add_flag("--no-eval", flags->no_eval,
+                    "Do not compare with the sequence's ground truth");
+  command->callback([&context, flags]() { RunSlam(context, *flags); });
 }
 
 }  // namespace mcoo::cli

@@ -36,6 +36,12 @@ add_library(mcoo_slam
   geometry/bundle_adjustment.cc
   geometry/pose_graph.cc
   geometry/robust_loss.cc
+  pipeline/slam_options.cc
+  pipeline/stage_timer.cc
+  pipeline/local_mapping.cc
+  pipeline/slam_system.cc
+  pipeline/map_writer.cc
+  pipeline/run_evaluation.cc
   synthetic/road_network.cc
   synthetic/shapes.cc
   synthetic/bvh.cc

@@ -38,7 +38,7 @@ const Keyframe& SlamMap::keyframe(KeyframeId id) const {
   return it->second;
 }
 
-const MapPoint& SlamMap::point(MapPointId id) const {
+const SlamPoint& SlamMap::point(MapPointId id) const {
   const auto it = points_.find(id);
   if (it == points_.end()) ThrowInputError(PointName(id), "not in the map");
   return it->second;
@@ -48,8 +48,8 @@ Keyframe& SlamMap::MutableKeyframe(KeyframeId id) {
   return const_cast<Keyframe&>(static_cast<const SlamMap&>(*this).keyframe(id));
 }
 
-MapPoint& SlamMap::MutablePoint(MapPointId id) {
-  return const_cast<MapPoint&>(static_cast<const SlamMap&>(*this).point(id));
+SlamPoint& SlamMap::MutablePoint(MapPointId id) {
+  return const_cast<SlamPoint&>(static_cast<const SlamMap&>(*this).point(id));
 }
 
 KeyframeId SlamMap::AddKeyframe(int64_t timestamp_ns, const Rigid3d& world_from_body,
@@ -115,7 +115,7 @@ MapPointId SlamMap::AddPoint(const Eigen::Vector3d& position_world, const cv::Ma
                              KeyframeId first_keyframe) {
   CheckOrbDescriptors(descriptor, 1, "map point descriptor");
   if (!position_world.allFinite()) ThrowInputError("map point position", "must be finite");
-  MapPoint point;
+  SlamPoint point;
   point.id = next_point_id_++;
   point.position_world = position_world;
   point.descriptor = descriptor.clone();
@@ -138,7 +138,7 @@ void SlamMap::SetPointPosition(MapPointId id, const Eigen::Vector3d& position_wo
   MutablePoint(id).position_world = position_world;
 }
 
-int SlamMap::CountObservationsBy(const MapPoint& point, KeyframeId keyframe) {
+int SlamMap::CountObservationsBy(const SlamPoint& point, KeyframeId keyframe) {
   return static_cast<int>(std::count_if(point.observations.begin(), point.observations.end(),
                                         [keyframe](const PointObservation& observation) {
                                           return observation.keyframe == keyframe;
@@ -154,7 +154,7 @@ void SlamMap::AddWeight(KeyframeId a, KeyframeId b, int delta) {
   }
 }
 
-void SlamMap::UpdateCovisibility(const MapPoint& point, KeyframeId keyframe, int delta) {
+void SlamMap::UpdateCovisibility(const SlamPoint& point, KeyframeId keyframe, int delta) {
   std::set<KeyframeId> others;
   for (const PointObservation& observation : point.observations) {
     if (observation.keyframe != keyframe) others.insert(observation.keyframe);
@@ -164,7 +164,7 @@ void SlamMap::UpdateCovisibility(const MapPoint& point, KeyframeId keyframe, int
 
 void SlamMap::AddObservation(MapPointId point_id, KeyframeId keyframe_id, int camera,
                              int keypoint) {
-  MapPoint& point = MutablePoint(point_id);
+  SlamPoint& point = MutablePoint(point_id);
   Keyframe& keyframe = MutableKeyframe(keyframe_id);
   if (camera < 0 || static_cast<size_t>(camera) >= keyframe.point_ids.size()) {
     ThrowInputError(KeyframeName(keyframe_id), "has no camera " + std::to_string(camera));
@@ -187,7 +187,7 @@ void SlamMap::AddObservation(MapPointId point_id, KeyframeId keyframe_id, int ca
 
 void SlamMap::RemoveObservation(MapPointId point_id, KeyframeId keyframe_id, int camera,
                                 int keypoint) {
-  MapPoint& point = MutablePoint(point_id);
+  SlamPoint& point = MutablePoint(point_id);
   Keyframe& keyframe = MutableKeyframe(keyframe_id);
   const PointObservation observation{keyframe_id, camera, keypoint};
   const auto it = std::find(point.observations.begin(), point.observations.end(), observation);
@@ -210,7 +210,7 @@ int SlamMap::NumObservingKeyframes(MapPointId id) const {
 }
 
 void SlamMap::UpdatePointDescriptor(MapPointId id) {
-  MapPoint& point = MutablePoint(id);
+  SlamPoint& point = MutablePoint(id);
   std::vector<const uint8_t*> descriptors;
   descriptors.reserve(point.observations.size());
   for (const PointObservation& observation : point.observations) {
@@ -229,7 +229,7 @@ void SlamMap::UpdatePointDescriptor(MapPointId id) {
 }
 
 void SlamMap::UpdatePointNormal(MapPointId id) {
-  MapPoint& point = MutablePoint(id);
+  SlamPoint& point = MutablePoint(id);
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   for (const PointObservation& observation : point.observations) {
     const Keyframe& keyframe = keyframes_.at(observation.keyframe);

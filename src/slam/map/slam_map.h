@@ -44,7 +44,7 @@ struct PointObservation {
 };
 
 // A 3D point of the map with its observations.
-struct MapPoint {
+struct SlamPoint {
   MapPointId id = 0;
   Eigen::Vector3d position_world = Eigen::Vector3d::Zero();
   cv::Mat descriptor;  // reference ORB descriptor, 1x32 CV_8U
@@ -84,12 +84,12 @@ class SlamMap {
   size_t num_cameras() const { return body_from_cam_.size(); }
   const std::vector<Rigid3d>& body_from_cam() const { return body_from_cam_; }
   const std::map<KeyframeId, Keyframe>& keyframes() const { return keyframes_; }
-  const std::map<MapPointId, MapPoint>& points() const { return points_; }
+  const std::map<MapPointId, SlamPoint>& points() const { return points_; }
 
   bool HasKeyframe(KeyframeId id) const { return keyframes_.count(id) > 0; }
   bool HasPoint(MapPointId id) const { return points_.count(id) > 0; }
   const Keyframe& keyframe(KeyframeId id) const;
-  const MapPoint& point(MapPointId id) const;
+  const SlamPoint& point(MapPointId id) const;
 
   // Adds a keyframe with no associations. `features` must have one entry per
   // rig camera, each with one descriptor row and bearing per keypoint.
@@ -152,16 +152,16 @@ class SlamMap {
 
  private:
   Keyframe& MutableKeyframe(KeyframeId id);
-  MapPoint& MutablePoint(MapPointId id);
+  SlamPoint& MutablePoint(MapPointId id);
   // Observations of `point` by keyframe `keyframe` (any camera).
-  static int CountObservationsBy(const MapPoint& point, KeyframeId keyframe);
+  static int CountObservationsBy(const SlamPoint& point, KeyframeId keyframe);
   // Adds `delta` to the covisibility of `keyframe` with every other keyframe observing `point`.
-  void UpdateCovisibility(const MapPoint& point, KeyframeId keyframe, int delta);
+  void UpdateCovisibility(const SlamPoint& point, KeyframeId keyframe, int delta);
   void AddWeight(KeyframeId a, KeyframeId b, int delta);
 
   std::vector<Rigid3d> body_from_cam_;
   std::map<KeyframeId, Keyframe> keyframes_;
-  std::map<MapPointId, MapPoint> points_;
+  std::map<MapPointId, SlamPoint> points_;
   std::map<KeyframeId, std::map<KeyframeId, int>> covisibility_;  // symmetric, no zeros
   KeyframeId next_keyframe_id_ = 0;
   MapPointId next_point_id_ = 0;

@@ -1,0 +1,400 @@
+#include "slam/pipeline/local_mapping.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <set>
+
+#include "slam/geometry/triangulation.h"
+#include "slam/matching/hamming.h"
+#include "slam/matching/projection_matching.h"
+#include "slam/rig/rig_report.h"
+
+namespace mcoo {
+namespace {
+
+constexpr double kDegToRad = M_PI / 180.0;
+
+Rigid3d WorldFromCam(const SlamMap& map, const Keyframe& keyframe, int camera) {
+  return keyframe.world_from_body * map.body_from_cam()[static_cast<size_t>(camera)];
+}
+
+// Creates a point observed by the given (keyframe, camera, keypoint) triples
+// if the rays triangulate well. Returns true when created.
+bool TriangulateAndAdd(const TriangulationOptions& options,
+                       const std::vector<PointObservation>& observations, SlamMap* map) {
+  std::vector<BearingRay> rays;
+  rays.reserve(observations.size());
+  for (const PointObservation& observation : observations) {
+    const Keyframe& keyframe = map->keyframe(observation.keyframe);
+    BearingRay ray;
+    ray.world_from_body = keyframe.world_from_body;
+    ray.body_from_cam = map->body_from_cam()[static_cast<size_t>(observation.camera)];
+    ray.bearing_in_cam = keyframe.features.cameras[static_cast<size_t>(observation.camera)]
+                             .bearings[static_cast<size_t>(observation.keypoint)];
+    rays.push_back(ray);
+  }
+  const std::optional<TriangulatedPoint> point = TriangulateBearings(options, rays);
+  if (!point) return false;
+  const PointObservation& first = observations.front();
+  const Keyframe& keyframe = map->keyframe(first.keyframe);
+  const cv::Mat descriptor = keyframe.features.cameras[static_cast<size_t>(first.camera)]
+                                 .descriptors.row(first.keypoint)
+                                 .clone();
+  const MapPointId id = map->AddPoint(point->point_in_world, descriptor, first.keyframe);
+  for (const PointObservation& observation : observations) {
+    map->AddObservation(id, observation.keyframe, observation.camera, observation.keypoint);
+  }
+  map->UpdatePointNormal(id);
+  return true;
+}
+
+// Matches two views of the map along their epipolar geometry and
+// triangulates the matches into new points.
+int TriangulateViews(const MappingOptions& options, KeyframeId keyframe_a, int camera_a,
+                     KeyframeId keyframe_b, int camera_b, SlamMap* map) {
+  const Keyframe& a = map->keyframe(keyframe_a);
+  const Keyframe& b = map->keyframe(keyframe_b);
+  const CameraFeatures& features_a = a.features.cameras[static_cast<size_t>(camera_a)];
+  const CameraFeatures& features_b = b.features.cameras[static_cast<size_t>(camera_b)];
+  if (features_a.size() == 0 || features_b.size() == 0) return 0;
+  const std::vector<bool> free_a = FreeKeypoints(a, camera_a);
+  const std::vector<bool> free_b = FreeKeypoints(b, camera_b);
+  const std::vector<FeatureMatch> matches =
+      MatchEpipolar(features_a, WorldFromCam(*map, a, camera_a), free_a, features_b,
+                    WorldFromCam(*map, b, camera_b), free_b,
+                    2.0 * options.triangulation.max_error_deg, options.match);
+  int created = 0;
+  for (const FeatureMatch& match : matches) {
+    created += TriangulateAndAdd(options.triangulation,
+                                 {{keyframe_a, camera_a, match.index_a},
+                                  {keyframe_b, camera_b, match.index_b}},
+                                 map)
+                   ? 1
+                   : 0;
+  }
+  return created;
+}
+
+}  // namespace
+
+std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& world_from_cam_a,
+                                        const std::vector<bool>& a_free,
+                                        const CameraFeatures& b, const Rigid3d& world_from_cam_b,
+                                        const std::vector<bool>& b_free, double max_epipolar_deg,
+                                        const DescriptorMatchOptions& options) {
+  std::vector<FeatureMatch> matches;
+  const Eigen::Vector3d centre_a = world_from_cam_a.translation;
+  const Eigen::Vector3d baseline = world_from_cam_b.translation - centre_a;
+  if (baseline.norm() < 1e-9 || a.size() == 0 || b.size() == 0) return matches;
+  const double max_sine = std::sin(max_epipolar_deg * kDegToRad);
+
+  std::vector<Eigen::Vector3d> directions_b(b.size());
+  for (size_t j = 0; j < b.size(); ++j) {
+    directions_b[j] = world_from_cam_b.rotation * b.bearings[j];
+  }
+  // best_for_b[j]: (distance, index in a) of b's best partner so far.
+  std::vector<std::pair<int, int>> best_for_b(b.size(), {std::numeric_limits<int>::max(), -1});
+  std::vector<FeatureMatch> candidates;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!a_free.empty() && !a_free[i]) continue;
+    const Eigen::Vector3d direction_a = world_from_cam_a.rotation * a.bearings[i];
+    Eigen::Vector3d normal = baseline.cross(direction_a);
+    const double normal_norm = normal.norm();
+    if (normal_norm < 1e-12) continue;
+    normal /= normal_norm;
+    const uint8_t* descriptor_a = a.descriptors.ptr<uint8_t>(static_cast<int>(i));
+    int best = std::numeric_limits<int>::max();
+    int second = std::numeric_limits<int>::max();
+    int best_index = -1;
+    for (size_t j = 0; j < b.size(); ++j) {
+      if (!b_free.empty() && !b_free[j]) continue;
+      const Eigen::Vector3d& direction_b = directions_b[j];
+      if (std::abs(normal.dot(direction_b)) > max_sine) continue;
+      // The rays must meet in front of both cameras: solve
+      // centre_a + s * da ~ centre_b + t * db for s, t > 0.
+      const double d = direction_a.dot(direction_b);
+      const double denominator = 1.0 - d * d;
+      if (denominator < 1e-10) continue;
+      const double e = direction_a.dot(baseline);
+      const double f = direction_b.dot(baseline);
+      const double s = (e - d * f) / denominator;
+      const double t = (d * e - f) / denominator;
+      if (s <= 0.0 || t <= 0.0) continue;
+      const int distance =
+          HammingDistance(descriptor_a, b.descriptors.ptr<uint8_t>(static_cast<int>(j)));
+      if (distance < best) {
+        second = best;
+        best = distance;
+        best_index = static_cast<int>(j);
+      } else if (distance < second) {
+        second = distance;
+      }
+    }
+    if (best_index < 0 || best > options.max_distance) continue;
+    if (second != std::numeric_limits<int>::max() &&
+        static_cast<double>(best) >= options.max_ratio * static_cast<double>(second)) {
+      continue;
+    }
+    std::pair<int, int>& slot = best_for_b[static_cast<size_t>(best_index)];
+    if (best < slot.first) slot = {best, static_cast<int>(i)};
+    candidates.push_back({static_cast<int>(i), best_index, best});
+  }
+  for (const FeatureMatch& candidate : candidates) {
+    if (best_for_b[static_cast<size_t>(candidate.index_b)].second == candidate.index_a) {
+      matches.push_back(candidate);
+    }
+  }
+  return matches;
+}
+
+std::vector<std::pair<int, int>> OverlappingCameraPairs(const Rig& rig,
+                                                        double min_overlap_fraction) {
+  std::vector<std::pair<int, int>> pairs;
+  if (rig.size() < 2) return pairs;
+  RigReportOptions options;
+  options.sphere_samples = 4000;
+  options.use_masks = false;
+  const RigReport report = ComputeRigReport(rig, options);
+  for (const CameraPairReport& pair : report.pairs) {
+    if (pair.metric_triangulation && pair.overlap_fraction >= min_overlap_fraction) {
+      pairs.emplace_back(static_cast<int>(pair.first), static_cast<int>(pair.second));
+    }
+  }
+  return pairs;
+}
+
+std::vector<bool> FreeKeypoints(const Keyframe& keyframe, int camera) {
+  const std::vector<MapPointId>& ids = keyframe.point_ids[static_cast<size_t>(camera)];
+  std::vector<bool> free(ids.size());
+  for (size_t k = 0; k < ids.size(); ++k) free[k] = ids[k] == kNoMapPoint;
+  return free;
+}
+
+int TriangulateWithinKeyframe(const MappingOptions& options,
+                              const std::vector<std::pair<int, int>>& pairs, KeyframeId keyframe,
+                              SlamMap* map) {
+  int created = 0;
+  for (const auto& [first, second] : pairs) {
+    created += TriangulateViews(options, keyframe, first, keyframe, second, map);
+  }
+  return created;
+}
+
+int TriangulateAcrossKeyframes(const MappingOptions& options,
+                               const std::vector<std::pair<int, int>>& pairs, KeyframeId keyframe,
+                               SlamMap* map) {
+  std::vector<KeyframeId> neighbours =
+      map->LocalKeyframes(keyframe, static_cast<size_t>(options.triangulation_keyframes));
+  // Early in a map (or after a weak stretch) the previous keyframe may share
+  // few points; always include it.
+  auto previous = map->keyframes().find(keyframe);
+  if (previous != map->keyframes().begin()) {
+    --previous;
+    if (std::find(neighbours.begin(), neighbours.end(), previous->first) == neighbours.end()) {
+      neighbours.push_back(previous->first);
+    }
+  }
+  const int cameras = static_cast<int>(map->num_cameras());
+  int created = 0;
+  for (const KeyframeId neighbour : neighbours) {
+    for (int camera = 0; camera < cameras; ++camera) {
+      created += TriangulateViews(options, keyframe, camera, neighbour, camera, map);
+    }
+    // Overlapping cameras see the same places from different keyframes when
+    // the rig turns (front now, left a moment later).
+    for (const auto& [first, second] : pairs) {
+      created += TriangulateViews(options, keyframe, first, neighbour, second, map);
+      created += TriangulateViews(options, keyframe, second, neighbour, first, map);
+    }
+  }
+  return created;
+}
+
+int FuseNeighbourPoints(const MappingOptions& options, const Rig& rig, KeyframeId keyframe,
+                        SlamMap* map) {
+  if (options.fusion_radius_px <= 0.0) return 0;
+  const Keyframe& current = map->keyframe(keyframe);
+  std::set<MapPointId> own;
+  for (const auto& ids : current.point_ids) {
+    for (const MapPointId id : ids) {
+      if (id != kNoMapPoint) own.insert(id);
+    }
+  }
+  std::set<MapPointId> candidates;
+  for (const KeyframeId neighbour :
+       map->LocalKeyframes(keyframe, static_cast<size_t>(options.local_ba_keyframes))) {
+    for (const auto& ids : map->keyframe(neighbour).point_ids) {
+      for (const MapPointId id : ids) {
+        if (id != kNoMapPoint && own.count(id) == 0) candidates.insert(id);
+      }
+    }
+  }
+  if (candidates.empty()) return 0;
+  std::vector<ProjectionQuery> queries;
+  std::vector<MapPointId> query_ids;
+  queries.reserve(candidates.size());
+  for (const MapPointId id : candidates) {
+    const SlamPoint& point = map->point(id);
+    queries.push_back({point.position_world, point.descriptor});
+    query_ids.push_back(id);
+  }
+  ProjectionMatchOptions match;
+  match.search_radius_px = options.fusion_radius_px;
+  match.max_distance = options.match.max_distance;
+  match.max_ratio = 1.0;
+  const std::vector<ProjectionMatch> matches =
+      MatchByProjection(match, rig, current.world_from_body, current.features, queries);
+  int fused = 0;
+  for (const ProjectionMatch& m : matches) {
+    const MapPointId candidate = query_ids[static_cast<size_t>(m.query_index)];
+    if (!map->HasPoint(candidate)) continue;  // merged away below
+    const MapPointId existing = map->keyframe(keyframe)
+                                    .point_ids[static_cast<size_t>(m.camera)]
+                                    [static_cast<size_t>(m.keypoint)];
+    // Check the geometry: the keypoint's bearing must agree with the point.
+    const Keyframe& kf = map->keyframe(keyframe);
+    const Rigid3d cam_from_world = WorldFromCam(*map, kf, m.camera).Inverse();
+    const Eigen::Vector3d direction =
+        (cam_from_world * map->point(candidate).position_world).normalized();
+    const Eigen::Vector3d& bearing = kf.features.cameras[static_cast<size_t>(m.camera)]
+                                         .bearings[static_cast<size_t>(m.keypoint)];
+    if (direction.dot(bearing) < std::cos(2.0 * options.triangulation.max_error_deg * kDegToRad)) {
+      continue;
+    }
+    if (existing == kNoMapPoint) {
+      // A keyframe sees a point at most once per camera.
+      bool seen_in_camera = false;
+      for (const PointObservation& observation : map->point(candidate).observations) {
+        seen_in_camera |= observation.keyframe == keyframe && observation.camera == m.camera;
+      }
+      if (seen_in_camera) continue;
+      map->AddObservation(candidate, keyframe, m.camera, m.keypoint);
+      ++fused;
+    } else if (existing != candidate) {
+      // Two points for one keypoint: keep the older, better observed one and
+      // move the other's observations over where they do not clash.
+      const MapPointId keep =
+          map->point(existing).observations.size() >= map->point(candidate).observations.size()
+              ? existing
+              : candidate;
+      const MapPointId drop = keep == existing ? candidate : existing;
+      const std::vector<PointObservation> moved = map->point(drop).observations;
+      map->RemovePoint(drop);
+      for (const PointObservation& observation : moved) {
+        const Keyframe& owner = map->keyframe(observation.keyframe);
+        if (owner.point_ids[static_cast<size_t>(observation.camera)]
+                           [static_cast<size_t>(observation.keypoint)] != kNoMapPoint) {
+          continue;
+        }
+        bool clash = false;
+        for (const PointObservation& other : map->point(keep).observations) {
+          clash |= other.keyframe == observation.keyframe && other.camera == observation.camera;
+        }
+        if (!clash) {
+          map->AddObservation(keep, observation.keyframe, observation.camera,
+                              observation.keypoint);
+        }
+      }
+      map->UpdatePointDescriptor(keep);
+      map->UpdatePointNormal(keep);
+      ++fused;
+    }
+  }
+  return fused;
+}
+
+LocalBundle BuildLocalBundle(const SlamMap& map, KeyframeId keyframe, int window,
+                             KeyframeId fixed_gauge) {
+  LocalBundle bundle;
+  bundle.data.body_from_cam = map.body_from_cam();
+  std::vector<KeyframeId> optimized{keyframe};
+  for (const KeyframeId id : map.LocalKeyframes(keyframe, static_cast<size_t>(window - 1))) {
+    optimized.push_back(id);
+  }
+  std::map<KeyframeId, int> keyframe_index;
+  const auto add_keyframe = [&](KeyframeId id, bool fixed) {
+    auto [it, inserted] = keyframe_index.try_emplace(id, static_cast<int>(bundle.keyframes.size()));
+    if (inserted) {
+      bundle.keyframes.push_back(id);
+      bundle.data.world_from_body.push_back(map.keyframe(id).world_from_body);
+      bundle.data.fixed_keyframes.push_back(fixed);
+    }
+    return it->second;
+  };
+  for (const KeyframeId id : optimized) add_keyframe(id, id == fixed_gauge);
+
+  std::map<MapPointId, int> point_index;
+  for (const KeyframeId id : optimized) {
+    for (const auto& ids : map.keyframe(id).point_ids) {
+      for (const MapPointId point : ids) {
+        if (point == kNoMapPoint || point_index.count(point) > 0) continue;
+        point_index[point] = static_cast<int>(bundle.points.size());
+        bundle.points.push_back(point);
+        bundle.data.points_in_world.push_back(map.point(point).position_world);
+      }
+    }
+  }
+  for (size_t p = 0; p < bundle.points.size(); ++p) {
+    for (const PointObservation& observation : map.point(bundle.points[p]).observations) {
+      const int k = add_keyframe(observation.keyframe, true);
+      BundleObservation entry;
+      entry.keyframe = k;
+      entry.camera = observation.camera;
+      entry.point = static_cast<int>(p);
+      entry.bearing_in_cam = map.keyframe(observation.keyframe)
+                                 .features.cameras[static_cast<size_t>(observation.camera)]
+                                 .bearings[static_cast<size_t>(observation.keypoint)];
+      bundle.data.observations.push_back(entry);
+      bundle.observations.push_back(observation);
+    }
+  }
+  // With no fixed keyframe (the first window of a map) hold the oldest.
+  if (std::none_of(bundle.data.fixed_keyframes.begin(), bundle.data.fixed_keyframes.end(),
+                   [](bool fixed) { return fixed; })) {
+    const auto oldest = std::min_element(bundle.keyframes.begin(), bundle.keyframes.end());
+    bundle.data.fixed_keyframes[static_cast<size_t>(oldest - bundle.keyframes.begin())] = true;
+  }
+  return bundle;
+}
+
+int ApplyLocalBundle(const LocalBundle& bundle, const BundleAdjustmentSummary& summary,
+                     SlamMap* map) {
+  for (size_t k = 0; k < bundle.keyframes.size(); ++k) {
+    if (bundle.data.fixed_keyframes[k] || !map->HasKeyframe(bundle.keyframes[k])) continue;
+    map->SetKeyframePose(bundle.keyframes[k], bundle.data.world_from_body[k]);
+  }
+  for (size_t p = 0; p < bundle.points.size(); ++p) {
+    if (map->HasPoint(bundle.points[p])) {
+      map->SetPointPosition(bundle.points[p], bundle.data.points_in_world[p]);
+    }
+  }
+  int removed = 0;
+  std::set<MapPointId> touched;
+  for (const int index : summary.outlier_observations) {
+    const PointObservation& observation = bundle.observations[static_cast<size_t>(index)];
+    const MapPointId point = bundle.points[static_cast<size_t>(
+        bundle.data.observations[static_cast<size_t>(index)].point)];
+    if (!map->HasPoint(point) || !map->HasKeyframe(observation.keyframe)) continue;
+    const Keyframe& keyframe = map->keyframe(observation.keyframe);
+    if (keyframe.point_ids[static_cast<size_t>(observation.camera)]
+                          [static_cast<size_t>(observation.keypoint)] != point) {
+      continue;
+    }
+    map->RemoveObservation(point, observation.keyframe, observation.camera, observation.keypoint);
+    touched.insert(point);
+    ++removed;
+  }
+  for (const MapPointId point : touched) {
+    if (!map->HasPoint(point)) continue;
+    if (map->point(point).observations.size() < 2) {
+      map->RemovePoint(point);
+    } else {
+      map->UpdatePointNormal(point);
+    }
+  }
+  return removed;
+}
+
+
+}  // namespace mcoo

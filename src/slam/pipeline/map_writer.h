@@ -1,0 +1,56 @@
+#pragma once
+
+// Turns the result of a SLAM session (keyframes, map points, covisibility)
+// into scene-graph nodes and edges and commits them as one new map version.
+
+#include <cstdint>
+#include <map>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "graph/scene/scene_graph.h"
+#include "graph/store/map_store.h"
+#include "slam/map/slam_map.h"
+
+namespace mcoo {
+
+struct SessionWriteOptions {
+  std::string session_name;  // unique within the map; "" = "session-<N>"
+  std::string sequence;      // where the session came from
+  std::string rig;           // rig file or description
+  // Covisibility edges are written for keyframe pairs sharing at least this
+  // many points.
+  int min_covisibility_weight = 15;
+  // Stored as the session node's metadata (config, summary, ...).
+  nlohmann::json metadata = nlohmann::json::object();
+  // Seeds node ids (0 = random, as for real sessions).
+  uint64_t id_seed = 0;
+};
+
+struct SessionWriteResult {
+  MapVersion version = 0;
+  NodeId session = kInvalidNodeId;
+  std::string session_name;
+  size_t keyframes = 0;
+  size_t points = 0;
+  size_t nodes = 0;  // in the map after the commit
+  size_t edges = 0;
+};
+
+// Adds the session to `graph`: an environment root when the graph has none,
+// a session node under it, one keyframe node per keyframe (children of the
+// session, odometry edges in time order, covisibility edges) and one point
+// chunk per keyframe holding the points it created. `keyframe_frames` maps
+// keyframes to their frame numbers. Returns the session node's id.
+NodeId AddSlamSession(const SlamMap& map, const std::map<KeyframeId, int64_t>& keyframe_frames,
+                      const SessionWriteOptions& options, SceneGraph* graph,
+                      std::string* session_name = nullptr);
+
+// Opens (or creates) the map at `map_dir`, adds the session to its latest
+// version and commits it as one version (command "run").
+SessionWriteResult WriteSlamSession(const std::string& map_dir, const SlamMap& map,
+                                    const std::map<KeyframeId, int64_t>& keyframe_frames,
+                                    const SessionWriteOptions& options);
+
+}  // namespace mcoo

@@ -1,0 +1,258 @@
+#include "slam/pipeline/slam_options.h"
+
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <sstream>
+#include <variant>
+#include <vector>
+
+#include <yaml-cpp/yaml.h>
+
+#include "graph/util/error.h"
+
+namespace mcoo {
+namespace {
+
+void RequireRange(double value, double low, double high, const char* field) {
+  if (!(std::isfinite(value) && value >= low && value <= high)) {
+    std::ostringstream rule;
+    rule << "must be in [" << low << ", " << high << "]";
+    ThrowInputError(field, rule.str());
+  }
+}
+
+// One configurable field: its dotted key and where it lives.
+using FieldPointer = std::variant<int*, double*, bool*, RobustLoss*>;
+struct Field {
+  std::string key;
+  FieldPointer pointer;
+};
+
+// The table behind ReadSlamConfig and SlamConfigToYaml: one line per option,
+// so reading and writing cannot drift apart.
+std::vector<Field> Fields(SlamOptions* o) {
+  FeatureExtractorOptions& f = o->features;
+  TrackingOptions& t = o->tracking;
+  KeyframeOptions& k = o->keyframes;
+  MappingOptions& m = o->mapping;
+  InitializationOptions& i = o->initialization;
+  return {
+      {"threads", &o->threads},
+      {"features.max_features", &f.max_features},
+      {"features.grid_cols", &f.grid_cols},
+      {"features.grid_rows", &f.grid_rows},
+      {"features.candidates_factor", &f.candidates_factor},
+      {"features.pyramid_levels", &f.pyramid_levels},
+      {"features.scale_factor", &f.scale_factor},
+      {"features.fast_threshold", &f.fast_threshold},
+      {"features.min_fast_threshold", &f.min_fast_threshold},
+      {"features.edge_threshold_px", &f.edge_threshold_px},
+      {"tracking.search_radius_px", &t.match.search_radius_px},
+      {"tracking.wide_search_radius_px", &t.wide_search_radius_px},
+      {"tracking.fine_search_radius_px", &t.fine_search_radius_px},
+      {"tracking.max_descriptor_distance", &t.match.max_distance},
+      {"tracking.max_ratio", &t.match.max_ratio},
+      {"tracking.local_keyframes", &t.local_keyframes},
+      {"tracking.min_inliers", &t.min_inliers},
+      {"tracking.ransac.max_error_deg", &t.ransac.ransac_max_error_deg},
+      {"tracking.ransac.max_iterations", &t.ransac.ransac_max_iterations},
+      {"tracking.ransac.confidence", &t.ransac.ransac_confidence},
+      {"tracking.refinement.loss", &t.refinement.loss},
+      {"tracking.refinement.loss_scale_deg", &t.refinement.loss_scale_deg},
+      {"tracking.refinement.max_error_deg", &t.refinement.max_error_deg},
+      {"tracking.refinement.rounds", &t.refinement.rounds},
+      {"tracking.refinement.max_iterations", &t.refinement.max_iterations},
+      {"tracking.relocalization_keyframes", &t.relocalization_keyframes},
+      {"tracking.relocalization_min_inliers", &t.relocalization_min_inliers},
+      {"keyframes.max_distance_m", &k.max_distance_m},
+      {"keyframes.max_rotation_deg", &k.max_rotation_deg},
+      {"keyframes.max_frames", &k.max_frames},
+      {"keyframes.min_tracked_ratio", &k.min_tracked_ratio},
+      {"keyframes.min_frames", &k.min_frames},
+      {"mapping.async", &m.async},
+      {"mapping.triangulation.min_parallax_deg", &m.triangulation.min_parallax_deg},
+      {"mapping.triangulation.max_error_deg", &m.triangulation.max_error_deg},
+      {"mapping.max_descriptor_distance", &m.match.max_distance},
+      {"mapping.max_ratio", &m.match.max_ratio},
+      {"mapping.triangulation_keyframes", &m.triangulation_keyframes},
+      {"mapping.intra_frame_triangulation", &m.intra_frame_triangulation},
+      {"mapping.fusion_radius_px", &m.fusion_radius_px},
+      {"mapping.local_ba_keyframes", &m.local_ba_keyframes},
+      {"mapping.bundle_adjustment.loss", &m.bundle_adjustment.loss},
+      {"mapping.bundle_adjustment.loss_scale_deg", &m.bundle_adjustment.loss_scale_deg},
+      {"mapping.bundle_adjustment.max_iterations", &m.bundle_adjustment.max_iterations},
+      {"mapping.bundle_adjustment.bearing_sigma_deg", &m.bundle_adjustment.bearing_sigma_deg},
+      {"mapping.bundle_adjustment.outlier_chi2", &m.bundle_adjustment.outlier_chi2},
+      {"mapping.culling.min_found_ratio", &m.culling.min_found_ratio},
+      {"mapping.culling.min_keyframes_since_creation", &m.culling.min_keyframes_since_creation},
+      {"mapping.culling.min_observing_keyframes", &m.culling.min_observing_keyframes},
+      {"initialization.min_stereo_points", &i.min_stereo_points},
+      {"initialization.min_matches", &i.min_matches},
+      {"initialization.min_parallax_deg", &i.min_parallax_deg},
+      {"initialization.min_points", &i.min_points},
+      {"initialization.max_frames", &i.max_frames},
+  };
+}
+
+void SetField(const Field& field, const YAML::Node& value, const std::string& source) {
+  const auto fail = [&](const std::string& expected) {
+    ThrowInputError(source + ": " + field.key, "expected " + expected + ", got '" +
+                                                   (value.IsScalar() ? value.Scalar() : "a map") +
+                                                   "'");
+  };
+  if (!value.IsScalar()) fail("a value");
+  std::visit(
+      [&](auto* pointer) {
+        using T = std::remove_pointer_t<decltype(pointer)>;
+        if constexpr (std::is_same_v<T, RobustLoss>) {
+          const auto loss = ParseRobustLoss(value.Scalar());
+          if (!loss) fail("none, huber or cauchy");
+          *pointer = *loss;
+        } else {
+          try {
+            *pointer = value.as<T>();
+          } catch (const YAML::Exception&) {
+            fail(std::is_same_v<T, bool>  ? "true or false"
+                 : std::is_same_v<T, int> ? "an integer"
+                                          : "a number");
+          }
+          if constexpr (std::is_same_v<T, double>) {
+            if (!std::isfinite(*pointer)) fail("a finite number");
+          }
+        }
+      },
+      field.pointer);
+}
+
+void Walk(const YAML::Node& node, const std::string& prefix, const std::vector<Field>& fields,
+          const std::string& source) {
+  for (const auto& entry : node) {
+    const std::string key = prefix + entry.first.as<std::string>();
+    if (entry.second.IsMap()) {
+      Walk(entry.second, key + ".", fields, source);
+      continue;
+    }
+    const Field* match = nullptr;
+    for (const Field& field : fields) {
+      if (field.key == key) match = &field;
+    }
+    if (match == nullptr) ThrowInputError(source + ": " + key, "unknown option");
+    SetField(*match, entry.second, source);
+  }
+}
+
+}  // namespace
+
+BundleAdjustmentOptions LocalBundleAdjustmentDefaults() {
+  BundleAdjustmentOptions options;
+  options.max_iterations = 10;
+  options.function_tolerance = 1e-6;
+  options.bearing_sigma_deg = 0.15;
+  return options;
+}
+
+void TrackingOptions::Check() const {
+  match.Check();
+  RequireRange(wide_search_radius_px, match.search_radius_px, 500.0,
+               "tracking.wide_search_radius_px (>= search_radius_px)");
+  RequireRange(fine_search_radius_px, 0.5, 500.0, "tracking.fine_search_radius_px");
+  RequireRange(local_keyframes, 1, 200, "tracking.local_keyframes");
+  ransac.Check();
+  refinement.Check();
+  RequireRange(min_inliers, 6, 100000, "tracking.min_inliers");
+  RequireRange(relocalization_keyframes, 1, 10000, "tracking.relocalization_keyframes");
+  RequireRange(relocalization_min_inliers, 6, 100000, "tracking.relocalization_min_inliers");
+}
+
+void KeyframeOptions::Check() const {
+  RequireRange(max_distance_m, 1e-3, 1e6, "keyframes.max_distance_m");
+  RequireRange(max_rotation_deg, 0.1, 360.0, "keyframes.max_rotation_deg");
+  RequireRange(max_frames, 1, 100000, "keyframes.max_frames");
+  RequireRange(min_tracked_ratio, 0.0, 1.0, "keyframes.min_tracked_ratio");
+  RequireRange(min_frames, 0, max_frames, "keyframes.min_frames (<= max_frames)");
+}
+
+void MappingOptions::Check() const {
+  triangulation.Check();
+  match.Check();
+  RequireRange(triangulation_keyframes, 1, 100, "mapping.triangulation_keyframes");
+  RequireRange(fusion_radius_px, 0.0, 100.0, "mapping.fusion_radius_px");
+  RequireRange(local_ba_keyframes, 1, 200, "mapping.local_ba_keyframes");
+  bundle_adjustment.Check();
+  culling.Check();
+}
+
+void InitializationOptions::Check() const {
+  RequireRange(min_stereo_points, 6, 100000, "initialization.min_stereo_points");
+  RequireRange(min_matches, 8, 100000, "initialization.min_matches");
+  RequireRange(min_parallax_deg, 0.0, 90.0, "initialization.min_parallax_deg");
+  RequireRange(min_points, 6, 100000, "initialization.min_points");
+  RequireRange(max_frames, 1, 100000, "initialization.max_frames");
+  relative_pose.Check();
+}
+
+void SlamOptions::Check() const {
+  features.Check();
+  tracking.Check();
+  keyframes.Check();
+  mapping.Check();
+  initialization.Check();
+  RequireRange(threads, 0, 256, "threads");
+}
+
+void ParseSlamConfig(const std::string& yaml, const std::string& source, SlamOptions* options) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml);
+  } catch (const YAML::Exception& error) {
+    ThrowInputError(source, std::string("malformed YAML: ") + error.what());
+  }
+  if (root.IsNull()) return;  // an empty file overrides nothing
+  if (!root.IsMap()) ThrowInputError(source, "expected a map of options at the top level");
+  SlamOptions updated = *options;
+  Walk(root, "", Fields(&updated), source);
+  try {
+    updated.Check();
+  } catch (const InputError& error) {
+    ThrowInputError(source, error.what());
+  }
+  *options = updated;
+}
+
+void ReadSlamConfig(const std::filesystem::path& path, SlamOptions* options) {
+  std::ifstream in(path);
+  if (!in) ThrowInputError(path.string(), "cannot read the SLAM config file");
+  std::ostringstream content;
+  content << in.rdbuf();
+  ParseSlamConfig(content.str(), path.string(), options);
+}
+
+std::string SlamConfigToYaml(const SlamOptions& options) {
+  SlamOptions copy = options;
+  YAML::Node root;
+  for (const Field& field : Fields(&copy)) {
+    std::vector<std::string> parts;
+    std::stringstream split(field.key);
+    for (std::string part; std::getline(split, part, '.');) parts.push_back(part);
+    // yaml-cpp nodes are handles: walk down creating maps, then assign.
+    std::vector<YAML::Node> path{root};
+    for (size_t p = 0; p + 1 < parts.size(); ++p) path.push_back(path.back()[parts[p]]);
+    YAML::Node leaf = path.back()[parts.back()];
+    std::visit(
+        [&](auto* pointer) {
+          using T = std::remove_pointer_t<decltype(pointer)>;
+          if constexpr (std::is_same_v<T, RobustLoss>) {
+            leaf = std::string(RobustLossName(*pointer));
+          } else {
+            leaf = *pointer;
+          }
+        },
+        field.pointer);
+  }
+  YAML::Emitter out;
+  out << root;
+  return std::string("# mcoo run: effective SLAM configuration\n") + out.c_str() + "\n";
+}
+
+}  // namespace mcoo

@@ -1,0 +1,138 @@
+// `mcoo run` end to end: outputs, the map version it commits, the summary,
+// and its errors for bad input.
+#include <filesystem>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "cli/cli_test_util.h"
+#include "graph/store/map_store.h"
+#include "graph/trajectory/trajectory_io.h"
+#include "pipeline/pipeline_test_util.h"
+#include "test_util.h"
+
+namespace mcoo::cli {
+namespace {
+
+using ::mcoo::testing::TempDir;
+using ::mcoo::testing::WriteFile;
+
+bool Contains(const std::string& text, const std::string& needle) {
+  return text.find(needle) != std::string::npos;
+}
+
+TEST(RunCommand, WritesTrajectoriesConfigAndOneMapVersion) {
+  const std::filesystem::path sequence = ::mcoo::testing::Surround4Sequence(40);
+  TempDir dir;
+  const std::string map = (dir / "map").string();
+  const std::string trajectory = (dir / "out" / "frames.tum").string();
+  const std::string keyframes = (dir / "out" / "keyframes.tum").string();
+  const CliResult result =
+      RunCli({"run", "--sequence", sequence.string(), "--map", map, "--trajectory", trajectory,
+              "--keyframes", keyframes, "--sync", "--max-frames", "30", "--session", "drive-a",
+              "--json"});
+  ASSERT_EQ(result.code, 0) << result.err;
+  const nlohmann::json summary = nlohmann::json::parse(result.out);
+  for (const char* key : {"frames", "keyframes", "map_points", "lost_intervals", "stages",
+                          "seconds", "frames_per_second"}) {
+    EXPECT_TRUE(summary.contains(key)) << key;
+  }
+  EXPECT_EQ(summary["frames"], 30);
+  EXPECT_EQ(summary["tracked_frames"], 30);
+  EXPECT_TRUE(summary["lost_intervals"].empty());
+  EXPECT_TRUE(summary["stages"].contains("features"));
+  EXPECT_GT(summary["stages"]["features"]["median_ms"].get<double>(), 0.0);
+  EXPECT_LE(summary["accuracy"]["ate_percent_of_path"].get<double>(), 0.5);
+
+  const Trajectory frames = ReadTrajectory(trajectory);
+  EXPECT_EQ(frames.size(), 30u);
+  const Trajectory keys = ReadTrajectory(keyframes);
+  EXPECT_EQ(keys.size(), summary["keyframes"].get<size_t>());
+  // The effective configuration sits next to the trajectory and reads back.
+  const std::filesystem::path config = dir / "out" / "frames.config.yaml";
+  ASSERT_TRUE(std::filesystem::exists(config));
+  EXPECT_EQ(RunCli({"run", "--sequence", sequence.string(), "--config", config.string(),
+                    "--max-frames", "3", "--sync", "--no-eval"})
+                .code,
+            0);
+
+  // One version with the session, its keyframes and points.
+  const auto store = MapStore::Open(map);
+  ASSERT_EQ(store->latest_version(), 1u);
+  EXPECT_EQ(store->Log().front().command, "run");
+  EXPECT_EQ(store->Log().front().session, "drive-a");
+  const SceneGraph graph = store->LoadLatest();
+  EXPECT_EQ(graph.CountOfType(NodeType::kSession), 1u);
+  EXPECT_EQ(graph.CountOfType(NodeType::kKeyframe), keys.size());
+  EXPECT_GE(graph.CountOfType(NodeType::kPointChunk), 1u);
+  EXPECT_EQ(graph.CountOfEdgeType(EdgeType::kOdometry), keys.size() - 1);
+  EXPECT_GE(graph.CountOfEdgeType(EdgeType::kCovisibility), 1u);
+  size_t points = 0;
+  for (const NodeId id : graph.NodesOfType(NodeType::kPointChunk)) {
+    points += graph.GetNode(id).As<PointChunkAttributes>().points.size();
+  }
+  EXPECT_EQ(points, summary["map_points"].get<size_t>());
+
+  // A second run adds a second session as version 2; version 1 stays.
+  const CliResult second = RunCli({"run", "--sequence", sequence.string(), "--map", map,
+                                   "--max-frames", "10", "--sync"});
+  ASSERT_EQ(second.code, 0) << second.err;
+  EXPECT_TRUE(Contains(second.out, "version 2")) << second.out;
+  const auto reopened = MapStore::Open(map);
+  EXPECT_EQ(reopened->Load(2).CountOfType(NodeType::kSession), 2u);
+  EXPECT_EQ(reopened->Load(1).CountOfType(NodeType::kSession), 1u);
+  // The same session name twice is refused, and the map keeps its versions.
+  const CliResult clash = RunCli({"run", "--sequence", sequence.string(), "--map", map,
+                                  "--max-frames", "5", "--sync", "--session", "drive-a"});
+  EXPECT_EQ(clash.code, 1);
+  EXPECT_TRUE(Contains(clash.err, "drive-a")) << clash.err;
+  EXPECT_EQ(MapStore::Open(map)->latest_version(), 2u);
+}
+
+TEST(RunCommand, HumanSummaryAndProfile) {
+  const std::filesystem::path sequence = ::mcoo::testing::Surround4Sequence(40);
+  const CliResult result = RunCli(
+      {"run", "--sequence", sequence.string(), "--max-frames", "12", "--sync", "--profile"});
+  ASSERT_EQ(result.code, 0) << result.err;
+  EXPECT_TRUE(Contains(result.out, "12 frames, 12 tracked")) << result.out;
+  EXPECT_TRUE(Contains(result.out, "never lost")) << result.out;
+  EXPECT_TRUE(Contains(result.out, "ATE RMSE")) << result.out;
+  EXPECT_TRUE(Contains(result.out, "track_local_map")) << result.out;
+}
+
+TEST(RunCommand, BadInputGetsAClearError) {
+  TempDir dir;
+  const CliResult missing = RunCli({"run", "--sequence", (dir / "absent").string()});
+  EXPECT_EQ(missing.code, 1);
+  EXPECT_TRUE(Contains(missing.err, "absent")) << missing.err;
+
+  const std::filesystem::path sequence = ::mcoo::testing::Surround4Sequence(40);
+  const std::string config = (dir / "slam.yaml").string();
+  WriteFile(config, "tracking: {min_inliers: -3}\n");
+  const CliResult bad_config = RunCli({"run", "--sequence", sequence.string(), "--config", config});
+  EXPECT_EQ(bad_config.code, 1);
+  EXPECT_TRUE(Contains(bad_config.err, "tracking.min_inliers")) << bad_config.err;
+
+  WriteFile(config, "tracking: {typo: 1}\n");
+  const CliResult unknown = RunCli({"run", "--sequence", sequence.string(), "--config", config});
+  EXPECT_EQ(unknown.code, 1);
+  EXPECT_TRUE(Contains(unknown.err, "tracking.typo")) << unknown.err;
+
+  const CliResult policy = RunCli(
+      {"run", "--sequence", sequence.string(), "--missing-image", "maybe", "--max-frames", "2"});
+  EXPECT_EQ(policy.code, 1);
+  EXPECT_TRUE(Contains(policy.err, "--missing-image")) << policy.err;
+
+  // A directory that is not a map is refused before anything is written.
+  const std::filesystem::path not_a_map = dir / "notes";
+  std::filesystem::create_directories(not_a_map);
+  WriteFile(not_a_map / "readme.txt", "hello");
+  const CliResult refused = RunCli({"run", "--sequence", sequence.string(), "--map",
+                                    not_a_map.string(), "--max-frames", "3", "--sync"});
+  EXPECT_EQ(refused.code, 1);
+  EXPECT_TRUE(std::filesystem::exists(not_a_map / "readme.txt"));
+}
+
+}  // namespace
+}  // namespace mcoo::cli

@@ -1,0 +1,57 @@
+#pragma once
+
+// Short synthetic sequences for the SLAM pipeline tests, rendered once per
+// build tree and shared by the test processes (ctest runs each test case in
+// its own process, possibly in parallel: a file lock serializes rendering).
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "slam/synthetic/synthetic_sequence.h"
+
+namespace mcoo::testing {
+
+inline std::filesystem::path CachedSyntheticSequence(const std::string& name,
+                                                     synthetic::SynthOptions options) {
+  const std::filesystem::path root = std::filesystem::absolute("synthetic_cache");
+  std::filesystem::create_directories(root);
+  const std::filesystem::path dir = root / name;
+  const std::filesystem::path done = root / (name + ".done");
+  const int lock = ::open((root / (name + ".lock")).c_str(), O_CREAT | O_RDWR, 0644);
+  if (lock >= 0) ::flock(lock, LOCK_EX);
+  if (!std::filesystem::exists(done)) {
+    std::error_code ignored;
+    std::filesystem::remove_all(dir, ignored);
+    options.out_dir = dir;
+    synthetic::WriteSyntheticSequence(options);
+    std::ofstream(done) << "ok\n";
+  }
+  if (lock >= 0) {
+    ::flock(lock, LOCK_UN);
+    ::close(lock);
+  }
+  return dir;
+}
+
+// The default surround rig (MEI fisheyes, 640x480) over `frames` frames.
+inline std::filesystem::path Surround4Sequence(int frames) {
+  synthetic::SynthOptions options;
+  options.drive.frames = frames;
+  options.write_perception = false;
+  return CachedSyntheticSequence("surround4_" + std::to_string(frames), options);
+}
+
+inline std::filesystem::path PresetSequence(const std::string& preset, int frames) {
+  synthetic::SynthOptions options;
+  options.rig.preset = preset;
+  options.drive.frames = frames;
+  options.write_perception = false;
+  return CachedSyntheticSequence(preset + "_" + std::to_string(frames), options);
+}
+
+}  // namespace mcoo::testing

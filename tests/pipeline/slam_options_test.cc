@@ -1,0 +1,91 @@
+#include "slam/pipeline/slam_options.h"
+
+#include <gtest/gtest.h>
+
+#include "graph/util/error.h"
+#include "test_util.h"
+
+namespace mcoo {
+namespace {
+
+using ::mcoo::testing::TempDir;
+using ::mcoo::testing::WriteFile;
+
+TEST(SlamOptions, DefaultsAreValid) { EXPECT_NO_THROW(SlamOptions().Check()); }
+
+TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
+  SlamOptions options;
+  ParseSlamConfig(
+      "features: {max_features: 640}\n"
+      "mapping:\n"
+      "  async: false\n"
+      "  bundle_adjustment: {max_iterations: 7, loss: cauchy}\n"
+      "keyframes: {max_distance_m: 2.5}\n",
+      "slam.yaml", &options);
+  EXPECT_EQ(options.features.max_features, 640);
+  EXPECT_FALSE(options.mapping.async);
+  EXPECT_EQ(options.mapping.bundle_adjustment.max_iterations, 7);
+  EXPECT_EQ(options.mapping.bundle_adjustment.loss, RobustLoss::kCauchy);
+  EXPECT_DOUBLE_EQ(options.keyframes.max_distance_m, 2.5);
+  const SlamOptions defaults;
+  EXPECT_EQ(options.tracking.min_inliers, defaults.tracking.min_inliers);
+  EXPECT_EQ(options.features.grid_cols, defaults.features.grid_cols);
+}
+
+TEST(SlamOptions, EffectiveConfigRoundTrips) {
+  SlamOptions options;
+  options.features.max_features = 777;
+  options.tracking.refinement.loss = RobustLoss::kCauchy;
+  options.keyframes.max_rotation_deg = 12.5;
+  options.mapping.async = false;
+  const std::string yaml = SlamConfigToYaml(options);
+  SlamOptions read;
+  ParseSlamConfig(yaml, "effective.yaml", &read);
+  EXPECT_EQ(read.features.max_features, 777);
+  EXPECT_EQ(read.tracking.refinement.loss, RobustLoss::kCauchy);
+  EXPECT_DOUBLE_EQ(read.keyframes.max_rotation_deg, 12.5);
+  EXPECT_FALSE(read.mapping.async);
+  EXPECT_EQ(SlamConfigToYaml(read), yaml);
+}
+
+void ExpectConfigError(const std::string& yaml, const std::string& expected) {
+  SlamOptions options;
+  const SlamOptions before = options;
+  try {
+    ParseSlamConfig(yaml, "bad.yaml", &options);
+    FAIL() << "accepted: " << yaml;
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("bad.yaml"), std::string::npos) << error.what();
+    EXPECT_NE(std::string(error.what()).find(expected), std::string::npos) << error.what();
+  }
+  // A refused file changes nothing.
+  EXPECT_EQ(SlamConfigToYaml(options), SlamConfigToYaml(before));
+}
+
+TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
+  ExpectConfigError("features: {max_feature: 10}", "features.max_feature");
+  ExpectConfigError("features: {max_features: many}", "an integer");
+  ExpectConfigError("mapping: {async: maybe}", "true or false");
+  ExpectConfigError("tracking: {refinement: {loss: l2}}", "huber");
+  ExpectConfigError("features: {max_features: 0}", "features.max_features");
+  ExpectConfigError("keyframes: {max_distance_m: .nan}", "finite");
+  ExpectConfigError("features: [1, 2]", "features");
+  ExpectConfigError("- a\n- b\n", "map of options");
+  ExpectConfigError("features: {max_features: 10", "malformed YAML");
+}
+
+TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {
+  TempDir dir;
+  const std::filesystem::path path = dir.path() / "slam.yaml";
+  WriteFile(path, "tracking: {local_keyframes: 5}\n");
+  SlamOptions options;
+  ReadSlamConfig(path, &options);
+  EXPECT_EQ(options.tracking.local_keyframes, 5);
+  EXPECT_THROW(ReadSlamConfig(dir.path() / "absent.yaml", &options), InputError);
+  // An empty file overrides nothing.
+  WriteFile(path, "");
+  EXPECT_NO_THROW(ReadSlamConfig(path, &options));
+}
+
+}  // namespace
+}  // namespace mcoo

@@ -1,0 +1,143 @@
+// End-to-end tests of the SLAM pipeline on short synthetic sequences, scored
+// against the world's ground truth.
+#include "slam/pipeline/slam_system.h"
+
+#include <gtest/gtest.h>
+
+#include <functional>
+
+#include "graph/util/error.h"
+#include "pipeline/pipeline_test_util.h"
+#include "slam/pipeline/run_evaluation.h"
+
+namespace mcoo {
+namespace {
+
+constexpr int kFrames = 40;
+
+struct RunOutcome {
+  Trajectory trajectory;
+  RunAccuracy accuracy;
+  size_t frames = 0;
+  size_t tracked = 0;
+  size_t keyframes = 0;
+  size_t points = 0;
+  std::vector<std::string> invariant_violations;
+};
+
+// Runs SLAM over the sequence; `edit` may change (or drop, by returning
+// false) each multi-frame before tracking.
+RunOutcome Run(const std::filesystem::path& sequence, bool async,
+               const std::function<bool(MultiFrame*)>& edit = {}) {
+  std::unique_ptr<SequenceReader> reader = OpenSequence(sequence);
+  SlamOptions options;
+  options.mapping.async = async;
+  SlamSystem slam(reader->rig(), options);
+  RunOutcome outcome;
+  while (std::optional<MultiFrame> frame = reader->Next()) {
+    if (edit && !edit(&*frame)) continue;
+    const FrameResult result = slam.Track(*frame);
+    ++outcome.frames;
+    outcome.tracked += result.state == TrackingState::kTracking ? 1 : 0;
+  }
+  slam.Finish();
+  outcome.trajectory = slam.FrameTrajectory();
+  outcome.keyframes = slam.map().keyframes().size();
+  outcome.points = slam.map().points().size();
+  outcome.invariant_violations = slam.map().CheckInvariants();
+  const std::optional<Trajectory> ground_truth = ReadSequenceGroundTruth(*reader);
+  EXPECT_TRUE(ground_truth.has_value());
+  outcome.accuracy = EvaluateRun(*ground_truth, outcome.trajectory, reader->rig().size() > 1);
+  return outcome;
+}
+
+void ExpectAccurate(const RunOutcome& outcome, double max_percent, double max_scale_error) {
+  EXPECT_EQ(outcome.tracked, outcome.frames);
+  EXPECT_EQ(outcome.trajectory.size(), outcome.frames);
+  EXPECT_GT(outcome.accuracy.path_length_m, 15.0);
+  EXPECT_LE(outcome.accuracy.ate_percent_of_path, max_percent)
+      << "ATE " << outcome.accuracy.ate_rmse_m << " m over " << outcome.accuracy.path_length_m
+      << " m";
+  EXPECT_LE(outcome.accuracy.scale_error, max_scale_error);
+  EXPECT_TRUE(outcome.invariant_violations.empty()) << outcome.invariant_violations.front();
+}
+
+TEST(SlamSystem, Surround4SyncMeetsTheAccuracyTarget) {
+  const RunOutcome outcome = Run(testing::Surround4Sequence(kFrames), false);
+  ExpectAccurate(outcome, 0.5, 0.01);
+  EXPECT_GE(outcome.keyframes, 5u);
+  EXPECT_GE(outcome.points, 1000u);
+}
+
+TEST(SlamSystem, Surround4AsyncMapping) {
+  const RunOutcome outcome = Run(testing::Surround4Sequence(kFrames), true);
+  ExpectAccurate(outcome, 0.5, 0.01);
+}
+
+TEST(SlamSystem, StereoPinholePair) {
+  const RunOutcome outcome = Run(testing::PresetSequence("stereo", kFrames), false);
+  ExpectAccurate(outcome, 0.5, 0.01);
+}
+
+TEST(SlamSystem, KeepsTrackingWhenACameraGoesBlackOrMissing) {
+  const RunOutcome outcome =
+      Run(testing::Surround4Sequence(kFrames), false, [](MultiFrame* frame) {
+        if (frame->index >= 10 && frame->index < 20) frame->images[0].setTo(0);  // black front
+        if (frame->index >= 22 && frame->index < 28) frame->images[3] = cv::Mat();  // right gone
+        return true;
+      });
+  ExpectAccurate(outcome, 0.5, 0.01);
+}
+
+TEST(SlamSystem, BridgesDroppedFrames) {
+  const RunOutcome outcome =
+      Run(testing::Surround4Sequence(kFrames), false, [](MultiFrame* frame) {
+        return frame->index != 12 && frame->index != 13 && frame->index != 25;
+      });
+  EXPECT_EQ(outcome.frames, static_cast<size_t>(kFrames - 3));
+  ExpectAccurate(outcome, 0.5, 0.01);
+}
+
+TEST(SlamSystem, ReportsLossWithoutCrashingAndRelocalizes) {
+  std::unique_ptr<SequenceReader> reader = OpenSequence(testing::Surround4Sequence(kFrames));
+  SlamOptions options;
+  options.mapping.async = false;
+  SlamSystem slam(reader->rig(), options);
+  size_t lost = 0;
+  bool relocalized = false;
+  while (std::optional<MultiFrame> frame = reader->Next()) {
+    // Frames 15-17 are blank in every camera (a tunnel, a lens cap).
+    if (frame->index >= 15 && frame->index < 18) {
+      for (cv::Mat& image : frame->images) image.setTo(0);
+    }
+    const FrameResult result = slam.Track(*frame);
+    if (frame->index >= 15 && frame->index < 18) {
+      EXPECT_EQ(result.state, TrackingState::kLost);
+      EXPECT_FALSE(result.world_from_body.has_value());
+      ++lost;
+    }
+    relocalized |= result.relocalized;
+    if (frame->index >= 22) {
+      EXPECT_EQ(result.state, TrackingState::kTracking) << "frame " << frame->index;
+    }
+  }
+  slam.Finish();
+  EXPECT_EQ(lost, 3u);
+  EXPECT_TRUE(relocalized);
+  const std::vector<LostInterval> intervals = slam.LostIntervals();
+  ASSERT_EQ(intervals.size(), 1u);
+  EXPECT_EQ(intervals[0].first_frame, 15);
+  EXPECT_EQ(intervals[0].last_frame, 17);
+  EXPECT_TRUE(intervals[0].recovered);
+}
+
+TEST(SlamSystem, RefusesAFrameOfTheWrongCameraCount) {
+  std::unique_ptr<SequenceReader> reader = OpenSequence(testing::Surround4Sequence(kFrames));
+  SlamSystem slam(reader->rig(), SlamOptions());
+  MultiFrame frame;
+  frame.images.resize(2);
+  EXPECT_THROW(slam.Track(frame), InputError);
+}
+
+}  // namespace
+}  // namespace mcoo
