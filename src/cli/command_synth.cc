@@ -1,16 +1,26 @@
-// mcoo synth: render the synthetic surround-view town to a native sequence folder.
+// mcoo synth: render the synthetic surround-view town to a native sequence folder,
+// and optionally write its ground-truth scene graph to a map (--gt-map).
+#include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <iomanip>
 #include <memory>
+#include <optional>
 #include <sstream>
+#include <system_error>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
 #include "cli/app.h"
 #include "cli/progress.h"
+#include "graph/store/map_store.h"
+#include "graph/util/error.h"
 #include "slam/rig/rig_presets.h"
+#include "slam/synthetic/drive.h"
+#include "slam/synthetic/gt_scene_graph.h"
 #include "slam/synthetic/synthetic_sequence.h"
+#include "slam/synthetic/world.h"
 
 namespace mcoo::cli {
 namespace {
@@ -32,11 +42,58 @@ std::string Plural(int64_t count, const std::string& word) {
   return std::to_string(count) + " " + word + (count == 1 ? "" : "s");
 }
 
+// What --gt-map wrote.
+struct GtMapReport {
+  synthetic::GtMapSummary map;
+  synthetic::GtSceneGraphStats stats;
+  double seconds = 0.0;
+};
+
+// Builds the ground-truth graph of the drive `options` describe (the same
+// world, drive and rig as the sequence) and commits it to `map_dir`.
+GtMapReport WriteGtMap(const synthetic::SynthOptions& requested,
+                       const synthetic::GtSceneGraphOptions& graph_options,
+                       const std::string& map_dir) {
+  const auto start = std::chrono::steady_clock::now();
+  const synthetic::SynthOptions options = synthetic::ResolveSynthSeeds(requested);
+  const Rig rig = MakeRigPreset(options.rig);
+  const synthetic::SyntheticWorld world(options.world);
+  const synthetic::Drive drive(world.roads(), options.drive);
+  synthetic::GtSceneGraphOptions graph_run = graph_options;
+  graph_run.seed = options.seed;
+  graph_run.sequence = options.out_dir.string();
+  graph_run.rig_name = options.rig.preset;
+  graph_run.threads = options.render.threads;
+  GtMapReport report;
+  const SceneGraph graph =
+      synthetic::BuildGroundTruthSceneGraph(world, drive, rig, graph_run, &report.stats);
+  const std::string session =
+      graph.GetNode(graph.NodesOfType(NodeType::kSession).front()).As<SessionAttributes>().name;
+  report.map = synthetic::WriteGroundTruthMap(graph, map_dir, session);
+  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return report;
+}
+
 void PrintSummary(const CommandContext& context, const synthetic::SynthOptions& options,
-                  const synthetic::SynthSummary& summary) {
+                  const synthetic::SynthSummary& summary, const std::optional<GtMapReport>& gt) {
   const synthetic::PerceptionStats& p = summary.perception;
   const synthetic::TrajectoryStats& t = summary.trajectory;
   if (context.json) {
+    json gt_json = nullptr;
+    if (gt) {
+      gt_json = {{"map", gt->map.map_dir.string()},
+                 {"version", gt->map.version},
+                 {"nodes", gt->map.nodes},
+                 {"edges", gt->map.edges},
+                 {"keyframes", gt->stats.keyframes},
+                 {"objects", gt->stats.objects},
+                 {"objects_seen", gt->stats.objects_seen},
+                 {"observations", gt->stats.observations},
+                 {"loops", gt->stats.loops},
+                 {"points", gt->stats.points},
+                 {"bytes_on_disk", gt->map.bytes_on_disk},
+                 {"seconds", gt->seconds}};
+    }
     context.PrintJson({{"out", summary.out_dir.string()},
                        {"frames", summary.frames},
                        {"cameras", summary.cameras},
@@ -59,13 +116,16 @@ void PrintSummary(const CommandContext& context, const synthetic::SynthOptions& 
                          {"label_confusions", p.label_confusions},
                          {"track_switches", p.track_switches},
                          {"truncated", p.truncated}}},
+                       {"images", options.write_images},
+                       {"gt_map", gt_json},
                        {"seconds", summary.seconds}});
     return;
   }
   std::ostream& out = context.Out();
   out << "wrote " << summary.out_dir.string() << ": " << Plural(summary.frames, "frame") << " x "
       << Plural(summary.cameras, "camera") << " (" << options.rig.preset << ", " << summary.width
-      << "x" << summary.height << ")\n";
+      << "x" << summary.height << (options.write_images ? "" : ", ground truth only, no images")
+      << ")\n";
   out << "  world: " << summary.objects << " objects of " << summary.object_classes
       << " classes along the streets\n";
   out << "  drive: " << Fixed(t.path_length_m, 1) << " m, " << Plural(t.loop_count, "loop") << " ("
@@ -80,8 +140,24 @@ void PrintSummary(const CommandContext& context, const synthetic::SynthOptions& 
         << Percent(p.track_switches, p.track_continuations) << ", truncated "
         << Percent(p.truncated, p.border_touching) << " of border objects\n";
   }
-  out << "  time: " << Fixed(summary.seconds, 1) << " s ("
-      << Fixed(summary.seconds > 0 ? summary.frames / summary.seconds : 0.0, 1) << " frames/s)\n";
+  if (gt) {
+    out << "  gt-map: " << gt->map.map_dir.string() << " version " << gt->map.version << ": "
+        << Plural(static_cast<int64_t>(gt->map.nodes), "node") << ", "
+        << Plural(static_cast<int64_t>(gt->map.edges), "edge") << " ("
+        << Plural(static_cast<int64_t>(gt->stats.keyframes), "keyframe") << ", "
+        << gt->stats.objects << " objects of which " << gt->stats.objects_seen << " seen, "
+        << Plural(static_cast<int64_t>(gt->stats.observations), "observation") << ", "
+        << Plural(static_cast<int64_t>(gt->stats.loops), "loop edge") << ", "
+        << Plural(static_cast<int64_t>(gt->stats.points), "point") << "), "
+        << Fixed(static_cast<double>(gt->map.bytes_on_disk) / (1 << 20), 1) << " MiB, "
+        << Fixed(gt->seconds, 1) << " s\n";
+  }
+  if (options.write_images) {
+    out << "  time: " << Fixed(summary.seconds, 1) << " s ("
+        << Fixed(summary.seconds > 0 ? summary.frames / summary.seconds : 0.0, 1) << " frames/s)\n";
+  } else {
+    out << "  time: " << Fixed(summary.seconds + (gt ? gt->seconds : 0.0), 1) << " s\n";
+  }
 }
 
 }  // namespace
@@ -96,11 +172,14 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
   struct Flags {
     std::string out;
     std::string errors_path;
+    std::string gt_map;
     bool perfect = false;
     bool no_perception = false;
+    bool no_images = false;
   };
   auto flags = std::make_shared<Flags>();
   auto options = std::make_shared<synthetic::SynthOptions>();
+  auto gt_options = std::make_shared<synthetic::GtSceneGraphOptions>();
 
   command
       ->add_option("--out", flags->out,
@@ -149,22 +228,74 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
   command->add_flag("--masks", options->perception.write_masks,
                     "Attach an RLE mask to every detection");
   command->add_flag("--no-perception", flags->no_perception, "Do not write perception/");
+  command
+      ->add_flag("--no-images", flags->no_images,
+                 "Render nothing: write only synth.json, rig.yaml and the ground truth (and the "
+                 "--gt-map); no images, frames.csv or perception")
+      ->excludes("--instance-ids")
+      ->excludes("--masks")
+      ->excludes("--motion-blur");
+  CLI::Option* gt_map =
+      command
+          ->add_option("--gt-map", flags->gt_map,
+                       "Also write the ground-truth scene graph to this map folder as one new "
+                       "version (the map is created when absent)")
+          ->type_name("MAPDIR");
+  command
+      ->add_option("--keyframe-every", gt_options->keyframe_every,
+                   "Ground-truth map: every N-th frame is a keyframe")
+      ->check(CLI::Range(1, 100000))
+      ->needs(gt_map)
+      ->capture_default_str();
+  command
+      ->add_option("--gt-points-per-keyframe", gt_options->points_per_keyframe,
+                   "Ground-truth map: surface points ray cast per keyframe (0 = none)")
+      ->check(CLI::Range(0, 100000))
+      ->needs(gt_map)
+      ->capture_default_str();
+  command
+      ->add_option("--embedding-dim", gt_options->embedding_dimension,
+                   "Ground-truth map: dimension of the synthetic object embeddings "
+                   "(mcoo-synthetic-class-v1)")
+      ->check(CLI::Range(1, 65536))
+      ->needs(gt_map)
+      ->capture_default_str();
 
-  command->callback([&context, flags, options]() {
+  command->callback([&context, flags, options, gt_options]() {
     synthetic::SynthOptions run = *options;
     run.out_dir = flags->out;
-    run.write_perception = !flags->no_perception;
+    run.write_images = !flags->no_images;
+    run.write_perception = !flags->no_perception && !flags->no_images;
     if (flags->perfect) {
       run.perception.errors = synthetic::PerceptionErrorOptions::None();
     } else if (!flags->errors_path.empty()) {
       run.perception.errors = synthetic::ReadPerceptionErrorOptions(flags->errors_path);
     }
-    ProgressBar bar("synth", static_cast<size_t>(run.drive.frames), context.Err(),
-                    context.stderr_is_terminal);
-    const synthetic::SynthSummary summary = synthetic::WriteSyntheticSequence(
-        run, [&bar](int done, int) { bar.Update(static_cast<size_t>(done)); });
-    bar.Finish();
-    PrintSummary(context, run, summary);
+    if (!flags->gt_map.empty()) {
+      gt_options->Check();  // before rendering: fail fast on bad options
+      // Refuse a folder that is not a map before spending time on images.
+      if (!MapStore::IsMap(flags->gt_map)) {
+        std::error_code error;
+        if (std::filesystem::exists(flags->gt_map, error) &&
+            (!std::filesystem::is_directory(flags->gt_map, error) ||
+             !std::filesystem::is_empty(flags->gt_map, error))) {
+          ThrowInputError(flags->gt_map, "exists and is not an mcoo map (nor an empty folder)");
+        }
+      }
+    }
+    std::optional<ProgressBar> bar;
+    if (run.write_images) {
+      bar.emplace("synth", static_cast<size_t>(run.drive.frames), context.Err(),
+                  context.stderr_is_terminal);
+    }
+    const synthetic::SynthSummary summary =
+        synthetic::WriteSyntheticSequence(run, [&bar](int done, int) {
+          if (bar) bar->Update(static_cast<size_t>(done));
+        });
+    if (bar) bar->Finish();
+    std::optional<GtMapReport> gt;
+    if (!flags->gt_map.empty()) gt = WriteGtMap(run, *gt_options, flags->gt_map);
+    PrintSummary(context, run, summary, gt);
   });
 }
 

@@ -52,6 +52,7 @@ add_library(mcoo_slam
   synthetic/renderer.cc
   synthetic/perception_sim.cc
   synthetic/synthetic_sequence.cc
+  synthetic/gt_scene_graph.cc
 )
 target_include_directories(mcoo_slam PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(mcoo_slam

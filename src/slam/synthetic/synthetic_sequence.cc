@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <memory>
 #include <set>
 #include <system_error>
 #include <vector>
@@ -127,6 +128,7 @@ std::string MetadataJson(const SynthOptions& options, const Rig& rig, const Synt
       {"frames", options.drive.frames},
       {"rate_hz", options.drive.rate_hz},
       {"speed_mps", options.drive.speed_mps},
+      {"images", options.write_images},
       {"image_format", options.image_format},
       {"motion_blur", options.render.motion_blur},
       {"world_frame", "x east, y north, z up, metres; road surface at z = 0"},
@@ -222,12 +224,18 @@ std::string RoadsJson(const RoadNetwork& roads) {
   return document.dump(1) + "\n";
 }
 
-SynthSummary WriteSyntheticSequence(const SynthOptions& requested, const SynthProgress& progress) {
-  const auto start_time = std::chrono::steady_clock::now();
+SynthOptions ResolveSynthSeeds(const SynthOptions& requested) {
   SynthOptions options = requested;
   options.world.seed = options.seed;
   options.drive.seed = options.seed;
   options.perception.seed = Mix64(options.seed, 0x7065726365ULL);  // "perce"
+  return options;
+}
+
+SynthSummary WriteSyntheticSequence(const SynthOptions& requested, const SynthProgress& progress) {
+  const auto start_time = std::chrono::steady_clock::now();
+  SynthOptions options = ResolveSynthSeeds(requested);
+  if (!options.write_images) options.write_perception = false;
   options.Check();
   const fs::path& out = options.out_dir;
   PrepareOutputFolder(out);
@@ -235,7 +243,12 @@ SynthSummary WriteSyntheticSequence(const SynthOptions& requested, const SynthPr
   const Rig rig = MakeRigPreset(options.rig);
   const SyntheticWorld world(options.world);
   const Drive drive(world.roads(), options.drive);
-  Renderer renderer(world, rig, options.render, Mix64(options.seed, 0x72656e646572ULL));
+  // Without images the renderer (and its ray cache) is not needed.
+  std::unique_ptr<Renderer> renderer;
+  if (options.write_images) {
+    renderer = std::make_unique<Renderer>(world, rig, options.render,
+                                          Mix64(options.seed, 0x72656e646572ULL));
+  }
   std::vector<std::string> labels;
   for (const WorldObject& object : world.objects()) labels.push_back(object.class_name);
   PerceptionSimulator perception(rig, labels, options.perception);
@@ -254,6 +267,7 @@ SynthSummary WriteSyntheticSequence(const SynthOptions& requested, const SynthPr
 
   std::error_code error;
   for (const RigCamera& camera : rig.cameras()) {
+    if (!options.write_images) break;
     fs::create_directories(out / "images" / camera.name, error);
     if (options.write_instance_ids) fs::create_directories(out / "instances" / camera.name, error);
   }
@@ -269,11 +283,11 @@ SynthSummary WriteSyntheticSequence(const SynthOptions& requested, const SynthPr
   }
   const int frames = options.drive.frames;
   const int threads = WorkerCount(options.render.threads);
-  const int samples = renderer.ShutterSamples();
+  const int samples = renderer ? renderer->ShutterSamples() : 1;
   std::vector<NativeFrameRow> rows;
   rows.reserve(frames);
   std::vector<CameraImage> images;
-  for (int k = 0; k < frames; ++k) {
+  for (int k = 0; options.write_images && k < frames; ++k) {
     const DriveFrame& frame = drive.frames()[k];
     const double time_s = k / options.drive.rate_hz;
     std::vector<Rigid3d> shutter;
@@ -285,7 +299,7 @@ SynthSummary WriteSyntheticSequence(const SynthOptions& requested, const SynthPr
         shutter.push_back(drive.PoseAt(time_s + offset));
       }
     }
-    renderer.Render(k, time_s, shutter, &images);
+    renderer->Render(k, time_s, shutter, &images);
 
     char name[32];
     std::snprintf(name, sizeof(name), "%06d", k);
@@ -324,7 +338,7 @@ SynthSummary WriteSyntheticSequence(const SynthOptions& requested, const SynthPr
     rows.push_back(std::move(row));
     if (progress) progress(k + 1, frames);
   }
-  WriteFramesCsv(out / "frames.csv", rig, rows);
+  if (options.write_images) WriteFramesCsv(out / "frames.csv", rig, rows);
 
   SynthSummary summary;
   summary.out_dir = out;

@@ -26,6 +26,9 @@ struct SynthOptions {
   RenderOptions render;
   PerceptionSimOptions perception;  // error rates and detectability threshold
   bool write_perception = true;     // perception/<frame>.json
+  // images/, frames.csv and perception/ (perception comes from the rendered
+  // instance ids); false writes only synth.json, rig.yaml and the ground truth.
+  bool write_images = true;
   bool write_instance_ids = false;  // instances/<camera>/<frame>.png: 16-bit instance ids, 0 = none
   std::string image_format = "png";  // "png" (lossless) or "jpg"
   int jpeg_quality = 95;             // for image_format "jpg"
@@ -46,6 +49,10 @@ struct SynthSummary {
   PerceptionStats perception;  // what the error injection produced
   double seconds = 0.0;        // wall time of the whole run
 };
+
+// The options with `seed` copied into the world, drive and perception seeds,
+// as WriteSyntheticSequence uses them: build the same world and drive from it.
+SynthOptions ResolveSynthSeeds(const SynthOptions& options);
 
 // Called after each written frame with (frames done, frames total).
 using SynthProgress = std::function<void(int, int)>;
