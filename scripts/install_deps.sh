@@ -15,6 +15,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev
   librocksdb-dev libflann-dev liboctomap-dev libtinygltf-dev
   libhnswlib-dev libfaiss-dev
+  libcpp-httplib-dev
 )
 
 missing=()

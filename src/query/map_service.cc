@@ -1,0 +1,78 @@
+#include "query/map_service.h"
+
+#include <cmath>
+
+#include "graph/util/error.h"
+
+namespace mcoo::query {
+
+void MapServiceOptions::Check() const {
+  if (!(refresh_interval_s >= 0.0) || !std::isfinite(refresh_interval_s)) {
+    ThrowInputError("MapServiceOptions.refresh_interval_s", "must be finite and >= 0");
+  }
+  if (cached_versions < 1) ThrowInputError("MapServiceOptions.cached_versions", "must be >= 1");
+  limits.Check();
+  index.Check();
+}
+
+MapService::MapService(std::unique_ptr<MapStore> store, MapServiceOptions options)
+    : store_(std::move(store)), options_(std::move(options)) {
+  if (!store_) ThrowInputError("MapService", "no map store given");
+  options_.Check();
+  last_refresh_ = std::chrono::steady_clock::now();
+}
+
+std::unique_ptr<MapService> MapService::Open(const std::string& map_dir,
+                                             MapServiceOptions options) {
+  MapStoreOptions store_options;
+  store_options.mode = MapOpenMode::kReadOnly;
+  return std::make_unique<MapService>(MapStore::Open(map_dir, store_options), std::move(options));
+}
+
+void MapService::RefreshIfDue() {
+  const auto now = std::chrono::steady_clock::now();
+  if (std::chrono::duration<double>(now - last_refresh_).count() >= options_.refresh_interval_s) {
+    store_->Refresh();
+    last_refresh_ = now;
+  }
+}
+
+MapVersion MapService::Latest() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  RefreshIfDue();
+  return store_->latest_version();
+}
+
+std::shared_ptr<const QueryEngine> MapService::Engine(MapVersion version) {
+  // One lock for lookups and loads: loads are rare (a new or evicted
+  // version) and two requests for the same new version must not load twice.
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (version == 0) {
+    RefreshIfDue();
+    version = store_->latest_version();
+    if (version == 0) ThrowInputError(store_->path(), "the map is empty (nothing committed yet)");
+  } else if (version > store_->latest_version()) {
+    // Maybe committed since the last refresh.
+    store_->Refresh();
+    last_refresh_ = std::chrono::steady_clock::now();
+  }
+  if (version > store_->latest_version()) {
+    throw NotFoundError(InputMessage(
+        "version", "no version " + std::to_string(version) + " (the map has versions 1.." +
+                       std::to_string(store_->latest_version()) + ")"));
+  }
+  for (auto it = cache_.begin(); it != cache_.end(); ++it) {
+    if (it->first == version) {
+      cache_.splice(cache_.begin(), cache_, it);
+      return cache_.front().second;
+    }
+  }
+  auto graph = std::make_shared<const SceneGraph>(store_->Load(version));
+  auto engine = std::make_shared<const QueryEngine>(std::move(graph), version, options_.limits,
+                                                    options_.index);
+  cache_.emplace_front(version, engine);
+  while (cache_.size() > options_.cached_versions) cache_.pop_back();
+  return engine;
+}
+
+}  // namespace mcoo::query

@@ -1,0 +1,65 @@
+#pragma once
+
+// A map opened for serving: the store (a read-only secondary instance) and
+// query engines for the versions asked for, cached, so that requests share
+// one loaded graph and its indexes. Versions committed by a writer while the
+// service runs become visible at the next refresh (at most every
+// refresh_interval_s, checked when a request asks for the latest version).
+
+#include <chrono>
+#include <cstddef>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
+
+#include "graph/index/embedding_index.h"
+#include "graph/store/map_store.h"
+#include "query/query_engine.h"
+
+namespace mcoo::query {
+
+struct MapServiceOptions {
+  // Seconds between MapStore::Refresh calls (>= 0; 0: at every request for
+  // the latest version).
+  double refresh_interval_s = 1.0;
+  // Loaded versions kept in memory, most recently used first (>= 1).
+  size_t cached_versions = 4;
+  // Bounds applied by every engine.
+  QueryLimits limits;
+  // Embedding index options of every engine.
+  EmbeddingIndexOptions index;
+
+  // Throws InputError naming the violated constraint.
+  void Check() const;
+};
+
+class MapService {
+ public:
+  MapService(std::unique_ptr<MapStore> store, MapServiceOptions options = {});
+  // Opens `map_dir` read-only.
+  static std::unique_ptr<MapService> Open(const std::string& map_dir,
+                                          MapServiceOptions options = {});
+
+  // The engine of `version` (0: the latest, refreshed when due). Throws
+  // InputError for an empty map and NotFoundError for a version the map
+  // does not have.
+  std::shared_ptr<const QueryEngine> Engine(MapVersion version = 0);
+  // The latest version, refreshed when due.
+  MapVersion Latest();
+  const MapStore& store() const { return *store_; }
+  const MapServiceOptions& options() const { return options_; }
+
+ private:
+  void RefreshIfDue();
+
+  std::unique_ptr<MapStore> store_;
+  MapServiceOptions options_;
+  std::mutex mutex_;
+  std::chrono::steady_clock::time_point last_refresh_;
+  // Most recently used first.
+  std::list<std::pair<MapVersion, std::shared_ptr<const QueryEngine>>> cache_;
+};
+
+}  // namespace mcoo::query
