@@ -27,7 +27,7 @@ struct RunOutcome {
 
 // Runs SLAM over the sequence; `edit` may change (or drop, by returning
 // false) each multi-frame before tracking.
-RunOutcome Run(const std::filesystem::path& sequence, bool async,
+RunOutcome RunSlam(const std::filesystem::path& sequence, bool async,
                const std::function<bool(MultiFrame*)>& edit = {}) {
   std::unique_ptr<SequenceReader> reader = OpenSequence(sequence);
   SlamOptions options;
@@ -63,25 +63,25 @@ void ExpectAccurate(const RunOutcome& outcome, double max_percent, double max_sc
 }
 
 TEST(SlamSystem, Surround4SyncMeetsTheAccuracyTarget) {
-  const RunOutcome outcome = Run(testing::Surround4Sequence(kFrames), false);
+  const RunOutcome outcome = RunSlam(testing::Surround4Sequence(kFrames), false);
   ExpectAccurate(outcome, 0.5, 0.01);
   EXPECT_GE(outcome.keyframes, 5u);
   EXPECT_GE(outcome.points, 1000u);
 }
 
 TEST(SlamSystem, Surround4AsyncMapping) {
-  const RunOutcome outcome = Run(testing::Surround4Sequence(kFrames), true);
+  const RunOutcome outcome = RunSlam(testing::Surround4Sequence(kFrames), true);
   ExpectAccurate(outcome, 0.5, 0.01);
 }
 
 TEST(SlamSystem, StereoPinholePair) {
-  const RunOutcome outcome = Run(testing::PresetSequence("stereo", kFrames), false);
+  const RunOutcome outcome = RunSlam(testing::PresetSequence("stereo", kFrames), false);
   ExpectAccurate(outcome, 0.5, 0.01);
 }
 
 TEST(SlamSystem, KeepsTrackingWhenACameraGoesBlackOrMissing) {
   const RunOutcome outcome =
-      Run(testing::Surround4Sequence(kFrames), false, [](MultiFrame* frame) {
+      RunSlam(testing::Surround4Sequence(kFrames), false, [](MultiFrame* frame) {
         if (frame->index >= 10 && frame->index < 20) frame->images[0].setTo(0);  // black front
         if (frame->index >= 22 && frame->index < 28) frame->images[3] = cv::Mat();  // right gone
         return true;
@@ -91,7 +91,7 @@ TEST(SlamSystem, KeepsTrackingWhenACameraGoesBlackOrMissing) {
 
 TEST(SlamSystem, BridgesDroppedFrames) {
   const RunOutcome outcome =
-      Run(testing::Surround4Sequence(kFrames), false, [](MultiFrame* frame) {
+      RunSlam(testing::Surround4Sequence(kFrames), false, [](MultiFrame* frame) {
         return frame->index != 12 && frame->index != 13 && frame->index != 25;
       });
   EXPECT_EQ(outcome.frames, static_cast<size_t>(kFrames - 3));

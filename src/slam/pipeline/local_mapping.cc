@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <iterator>
+#include <optional>
 #include <set>
 
 #include "slam/geometry/triangulation.h"
@@ -19,62 +21,6 @@ Rigid3d WorldFromCam(const SlamMap& map, const Keyframe& keyframe, int camera) {
   return keyframe.world_from_body * map.body_from_cam()[static_cast<size_t>(camera)];
 }
 
-// Creates a point observed by the given (keyframe, camera, keypoint) triples
-// if the rays triangulate well. Returns true when created.
-bool TriangulateAndAdd(const TriangulationOptions& options,
-                       const std::vector<PointObservation>& observations, SlamMap* map) {
-  std::vector<BearingRay> rays;
-  rays.reserve(observations.size());
-  for (const PointObservation& observation : observations) {
-    const Keyframe& keyframe = map->keyframe(observation.keyframe);
-    BearingRay ray;
-    ray.world_from_body = keyframe.world_from_body;
-    ray.body_from_cam = map->body_from_cam()[static_cast<size_t>(observation.camera)];
-    ray.bearing_in_cam = keyframe.features.cameras[static_cast<size_t>(observation.camera)]
-                             .bearings[static_cast<size_t>(observation.keypoint)];
-    rays.push_back(ray);
-  }
-  const std::optional<TriangulatedPoint> point = TriangulateBearings(options, rays);
-  if (!point) return false;
-  const PointObservation& first = observations.front();
-  const Keyframe& keyframe = map->keyframe(first.keyframe);
-  const cv::Mat descriptor = keyframe.features.cameras[static_cast<size_t>(first.camera)]
-                                 .descriptors.row(first.keypoint)
-                                 .clone();
-  const MapPointId id = map->AddPoint(point->point_in_world, descriptor, first.keyframe);
-  for (const PointObservation& observation : observations) {
-    map->AddObservation(id, observation.keyframe, observation.camera, observation.keypoint);
-  }
-  map->UpdatePointNormal(id);
-  return true;
-}
-
-// Matches two views of the map along their epipolar geometry and
-// triangulates the matches into new points.
-int TriangulateViews(const MappingOptions& options, KeyframeId keyframe_a, int camera_a,
-                     KeyframeId keyframe_b, int camera_b, SlamMap* map) {
-  const Keyframe& a = map->keyframe(keyframe_a);
-  const Keyframe& b = map->keyframe(keyframe_b);
-  const CameraFeatures& features_a = a.features.cameras[static_cast<size_t>(camera_a)];
-  const CameraFeatures& features_b = b.features.cameras[static_cast<size_t>(camera_b)];
-  if (features_a.size() == 0 || features_b.size() == 0) return 0;
-  const std::vector<bool> free_a = FreeKeypoints(a, camera_a);
-  const std::vector<bool> free_b = FreeKeypoints(b, camera_b);
-  const std::vector<FeatureMatch> matches =
-      MatchEpipolar(features_a, WorldFromCam(*map, a, camera_a), free_a, features_b,
-                    WorldFromCam(*map, b, camera_b), free_b,
-                    2.0 * options.triangulation.max_error_deg, options.match);
-  int created = 0;
-  for (const FeatureMatch& match : matches) {
-    created += TriangulateAndAdd(options.triangulation,
-                                 {{keyframe_a, camera_a, match.index_a},
-                                  {keyframe_b, camera_b, match.index_b}},
-                                 map)
-                   ? 1
-                   : 0;
-  }
-  return created;
-}
 
 }  // namespace
 
@@ -149,7 +95,8 @@ std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& 
 }
 
 std::vector<std::pair<int, int>> OverlappingCameraPairs(const Rig& rig,
-                                                        double min_overlap_fraction) {
+                                                        double min_overlap_fraction,
+                                                        double max_axis_angle_deg) {
   std::vector<std::pair<int, int>> pairs;
   if (rig.size() < 2) return pairs;
   RigReportOptions options;
@@ -157,7 +104,8 @@ std::vector<std::pair<int, int>> OverlappingCameraPairs(const Rig& rig,
   options.use_masks = false;
   const RigReport report = ComputeRigReport(rig, options);
   for (const CameraPairReport& pair : report.pairs) {
-    if (pair.metric_triangulation && pair.overlap_fraction >= min_overlap_fraction) {
+    if (pair.metric_triangulation && pair.overlap_fraction >= min_overlap_fraction &&
+        pair.axis_angle_deg <= max_axis_angle_deg) {
       pairs.emplace_back(static_cast<int>(pair.first), static_cast<int>(pair.second));
     }
   }
@@ -171,44 +119,126 @@ std::vector<bool> FreeKeypoints(const Keyframe& keyframe, int camera) {
   return free;
 }
 
+std::vector<ViewPairTask> PlanTriangulation(const MappingOptions& options,
+                                            const std::vector<std::pair<int, int>>& pairs,
+                                            KeyframeId keyframe, bool within, bool across,
+                                            const SlamMap& map) {
+  std::vector<ViewPairTask> tasks;
+  const auto add = [&](KeyframeId keyframe_a, int camera_a, KeyframeId keyframe_b, int camera_b) {
+    const Keyframe& a = map.keyframe(keyframe_a);
+    const Keyframe& b = map.keyframe(keyframe_b);
+    ViewPairTask task;
+    task.a = {keyframe_a, camera_a, 0};
+    task.b = {keyframe_b, camera_b, 0};
+    task.features_a = &a.features.cameras[static_cast<size_t>(camera_a)];
+    task.features_b = &b.features.cameras[static_cast<size_t>(camera_b)];
+    if (task.features_a->size() == 0 || task.features_b->size() == 0) return;
+    task.world_from_body_a = a.world_from_body;
+    task.world_from_body_b = b.world_from_body;
+    task.free_a = FreeKeypoints(a, camera_a);
+    task.free_b = FreeKeypoints(b, camera_b);
+    tasks.push_back(std::move(task));
+  };
+  if (within) {
+    for (const auto& [first, second] : pairs) add(keyframe, first, keyframe, second);
+  }
+  if (!across) return tasks;
+  std::vector<KeyframeId> neighbours =
+      map.LocalKeyframes(keyframe, static_cast<size_t>(options.triangulation_keyframes));
+  // Early in a map (or after a weak stretch) the previous keyframe may share
+  // few points; always include it.
+  std::optional<KeyframeId> previous;
+  auto it = map.keyframes().find(keyframe);
+  if (it != map.keyframes().begin()) {
+    previous = std::prev(it)->first;
+    if (std::find(neighbours.begin(), neighbours.end(), *previous) == neighbours.end()) {
+      neighbours.push_back(*previous);
+    }
+  }
+  const int cameras = static_cast<int>(map.num_cameras());
+  for (const KeyframeId neighbour : neighbours) {
+    for (int camera = 0; camera < cameras; ++camera) add(keyframe, camera, neighbour, camera);
+  }
+  // Overlapping cameras see the same places from consecutive keyframes when
+  // the rig turns (front now, left a moment later).
+  if (previous) {
+    for (const auto& [first, second] : pairs) {
+      add(keyframe, first, *previous, second);
+      add(keyframe, second, *previous, first);
+    }
+  }
+  return tasks;
+}
+
+std::vector<PointCandidate> MatchAndTriangulate(const MappingOptions& options,
+                                                const std::vector<Rigid3d>& body_from_cam,
+                                                const std::vector<ViewPairTask>& tasks) {
+  std::vector<PointCandidate> candidates;
+  for (const ViewPairTask& task : tasks) {
+    const Rigid3d& cam_a = body_from_cam[static_cast<size_t>(task.a.camera)];
+    const Rigid3d& cam_b = body_from_cam[static_cast<size_t>(task.b.camera)];
+    const std::vector<FeatureMatch> matches = MatchEpipolar(
+        *task.features_a, task.world_from_body_a * cam_a, task.free_a, *task.features_b,
+        task.world_from_body_b * cam_b, task.free_b, 2.0 * options.triangulation.max_error_deg,
+        options.match);
+    for (const FeatureMatch& match : matches) {
+      std::vector<BearingRay> rays(2);
+      rays[0].world_from_body = task.world_from_body_a;
+      rays[0].body_from_cam = cam_a;
+      rays[0].bearing_in_cam = task.features_a->bearings[static_cast<size_t>(match.index_a)];
+      rays[1].world_from_body = task.world_from_body_b;
+      rays[1].body_from_cam = cam_b;
+      rays[1].bearing_in_cam = task.features_b->bearings[static_cast<size_t>(match.index_b)];
+      const std::optional<TriangulatedPoint> point = TriangulateBearings(options.triangulation, rays);
+      if (!point) continue;
+      PointCandidate candidate;
+      candidate.a = {task.a.keyframe, task.a.camera, match.index_a};
+      candidate.b = {task.b.keyframe, task.b.camera, match.index_b};
+      candidate.position_world = point->point_in_world;
+      candidates.push_back(candidate);
+    }
+  }
+  return candidates;
+}
+
+int AddTriangulatedPoints(const std::vector<PointCandidate>& candidates, SlamMap* map) {
+  int created = 0;
+  const auto is_free = [&](const PointObservation& observation) {
+    if (!map->HasKeyframe(observation.keyframe)) return false;
+    return map->keyframe(observation.keyframe)
+               .point_ids[static_cast<size_t>(observation.camera)]
+                         [static_cast<size_t>(observation.keypoint)] == kNoMapPoint;
+  };
+  for (const PointCandidate& candidate : candidates) {
+    // An earlier candidate of this batch may have taken a keypoint.
+    if (!is_free(candidate.a) || !is_free(candidate.b)) continue;
+    const Keyframe& first = map->keyframe(candidate.a.keyframe);
+    const cv::Mat descriptor = first.features.cameras[static_cast<size_t>(candidate.a.camera)]
+                                   .descriptors.row(candidate.a.keypoint)
+                                   .clone();
+    const MapPointId id = map->AddPoint(candidate.position_world, descriptor, candidate.a.keyframe);
+    map->AddObservation(id, candidate.a.keyframe, candidate.a.camera, candidate.a.keypoint);
+    map->AddObservation(id, candidate.b.keyframe, candidate.b.camera, candidate.b.keypoint);
+    map->UpdatePointNormal(id);
+    ++created;
+  }
+  return created;
+}
+
 int TriangulateWithinKeyframe(const MappingOptions& options,
                               const std::vector<std::pair<int, int>>& pairs, KeyframeId keyframe,
                               SlamMap* map) {
-  int created = 0;
-  for (const auto& [first, second] : pairs) {
-    created += TriangulateViews(options, keyframe, first, keyframe, second, map);
-  }
-  return created;
+  const std::vector<ViewPairTask> tasks =
+      PlanTriangulation(options, pairs, keyframe, true, false, *map);
+  return AddTriangulatedPoints(MatchAndTriangulate(options, map->body_from_cam(), tasks), map);
 }
 
 int TriangulateAcrossKeyframes(const MappingOptions& options,
                                const std::vector<std::pair<int, int>>& pairs, KeyframeId keyframe,
                                SlamMap* map) {
-  std::vector<KeyframeId> neighbours =
-      map->LocalKeyframes(keyframe, static_cast<size_t>(options.triangulation_keyframes));
-  // Early in a map (or after a weak stretch) the previous keyframe may share
-  // few points; always include it.
-  auto previous = map->keyframes().find(keyframe);
-  if (previous != map->keyframes().begin()) {
-    --previous;
-    if (std::find(neighbours.begin(), neighbours.end(), previous->first) == neighbours.end()) {
-      neighbours.push_back(previous->first);
-    }
-  }
-  const int cameras = static_cast<int>(map->num_cameras());
-  int created = 0;
-  for (const KeyframeId neighbour : neighbours) {
-    for (int camera = 0; camera < cameras; ++camera) {
-      created += TriangulateViews(options, keyframe, camera, neighbour, camera, map);
-    }
-    // Overlapping cameras see the same places from different keyframes when
-    // the rig turns (front now, left a moment later).
-    for (const auto& [first, second] : pairs) {
-      created += TriangulateViews(options, keyframe, first, neighbour, second, map);
-      created += TriangulateViews(options, keyframe, second, neighbour, first, map);
-    }
-  }
-  return created;
+  const std::vector<ViewPairTask> tasks =
+      PlanTriangulation(options, pairs, keyframe, false, true, *map);
+  return AddTriangulatedPoints(MatchAndTriangulate(options, map->body_from_cam(), tasks), map);
 }
 
 int FuseNeighbourPoints(const MappingOptions& options, const Rig& rig, KeyframeId keyframe,

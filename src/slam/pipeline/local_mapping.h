@@ -31,11 +31,48 @@ std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& 
 // Camera pairs of a rig whose fields of view overlap enough for points to be
 // triangulated inside one multi-frame (the sampled overlap exceeds
 // `min_overlap_fraction` of the smaller view and the baseline is non-zero).
+// Pairs whose optical axes are more than `max_axis_angle_deg` apart (front
+// and back fisheyes that only share their extreme edges) are left out.
 std::vector<std::pair<int, int>> OverlappingCameraPairs(const Rig& rig,
-                                                        double min_overlap_fraction = 0.02);
+                                                        double min_overlap_fraction = 0.02,
+                                                        double max_axis_angle_deg = 120.0);
 
 // Free (unassociated) keypoints of one camera of a keyframe.
 std::vector<bool> FreeKeypoints(const Keyframe& keyframe, int camera);
+
+// Triangulation in three steps, so that the expensive middle one runs
+// without holding the map: plan which views to match (reads the map), match
+// and triangulate (reads only keyframe features, which never change once a
+// keyframe exists, and the copies in the tasks), then add the points
+// (writes the map; keypoints taken meanwhile are skipped).
+struct ViewPairTask {
+  PointObservation a;  // keypoint field unused
+  PointObservation b;
+  const CameraFeatures* features_a = nullptr;
+  const CameraFeatures* features_b = nullptr;
+  Rigid3d world_from_body_a;
+  Rigid3d world_from_body_b;
+  std::vector<bool> free_a;
+  std::vector<bool> free_b;
+};
+struct PointCandidate {
+  PointObservation a;
+  PointObservation b;
+  Eigen::Vector3d position_world = Eigen::Vector3d::Zero();
+};
+// Views of `keyframe` to match: its overlapping camera pairs (when
+// `within`), and each camera against the same camera of the most covisible
+// keyframes and the previous keyframe, plus overlapping pairs against the
+// previous keyframe (when `across`).
+std::vector<ViewPairTask> PlanTriangulation(const MappingOptions& options,
+                                            const std::vector<std::pair<int, int>>& pairs,
+                                            KeyframeId keyframe, bool within, bool across,
+                                            const SlamMap& map);
+std::vector<PointCandidate> MatchAndTriangulate(const MappingOptions& options,
+                                                const std::vector<Rigid3d>& body_from_cam,
+                                                const std::vector<ViewPairTask>& tasks);
+// Returns the number of points added.
+int AddTriangulatedPoints(const std::vector<PointCandidate>& candidates, SlamMap* map);
 
 // New points from matches between overlapping cameras of one keyframe.
 // Returns the number created.

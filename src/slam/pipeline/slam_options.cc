@@ -39,6 +39,7 @@ std::vector<Field> Fields(SlamOptions* o) {
   InitializationOptions& i = o->initialization;
   return {
       {"threads", &o->threads},
+      {"threshold_pixel_deg", &o->threshold_pixel_deg},
       {"features.max_features", &f.max_features},
       {"features.grid_cols", &f.grid_cols},
       {"features.grid_rows", &f.grid_rows},
@@ -199,6 +200,25 @@ void SlamOptions::Check() const {
   mapping.Check();
   initialization.Check();
   RequireRange(threads, 0, 256, "threads");
+  RequireRange(threshold_pixel_deg, 0.0, 10.0, "threshold_pixel_deg");
+}
+
+SlamOptions ScaleAngularThresholds(const SlamOptions& options, double factor) {
+  SlamOptions scaled = options;
+  for (double* angle : {&scaled.tracking.ransac.ransac_max_error_deg,
+                        &scaled.tracking.ransac.refinement.loss_scale_deg,
+                        &scaled.tracking.ransac.refinement.max_error_deg,
+                        &scaled.tracking.refinement.loss_scale_deg,
+                        &scaled.tracking.refinement.max_error_deg,
+                        &scaled.mapping.triangulation.max_error_deg,
+                        &scaled.mapping.bundle_adjustment.loss_scale_deg,
+                        &scaled.mapping.bundle_adjustment.bearing_sigma_deg,
+                        &scaled.initialization.relative_pose.ransac_max_error_deg,
+                        &scaled.initialization.relative_pose.loss_scale_deg,
+                        &scaled.initialization.relative_pose.max_error_deg}) {
+    *angle *= factor;
+  }
+  return scaled;
 }
 
 void ParseSlamConfig(const std::string& yaml, const std::string& source, SlamOptions* options) {
@@ -230,29 +250,51 @@ void ReadSlamConfig(const std::filesystem::path& path, SlamOptions* options) {
 
 std::string SlamConfigToYaml(const SlamOptions& options) {
   SlamOptions copy = options;
-  YAML::Node root;
+  std::ostringstream out;
+  out << "# mcoo run: effective SLAM configuration\n";
+  // The table lists keys grouped by their parents, so the nesting can be
+  // written as it goes: open the maps a key needs beyond the common prefix.
+  std::vector<std::string> open;
   for (const Field& field : Fields(&copy)) {
     std::vector<std::string> parts;
     std::stringstream split(field.key);
     for (std::string part; std::getline(split, part, '.');) parts.push_back(part);
-    // yaml-cpp nodes are handles: walk down creating maps, then assign.
-    std::vector<YAML::Node> path{root};
-    for (size_t p = 0; p + 1 < parts.size(); ++p) path.push_back(path.back()[parts[p]]);
-    YAML::Node leaf = path.back()[parts.back()];
+    size_t common = 0;
+    while (common < open.size() && common + 1 < parts.size() && open[common] == parts[common]) {
+      ++common;
+    }
+    open.resize(common);
+    for (size_t p = common; p + 1 < parts.size(); ++p) {
+      out << std::string(2 * p, ' ') << parts[p] << ":\n";
+      open.push_back(parts[p]);
+    }
+    out << std::string(2 * (parts.size() - 1), ' ') << parts.back() << ": ";
     std::visit(
         [&](auto* pointer) {
           using T = std::remove_pointer_t<decltype(pointer)>;
           if constexpr (std::is_same_v<T, RobustLoss>) {
-            leaf = std::string(RobustLossName(*pointer));
+            out << RobustLossName(*pointer);
+          } else if constexpr (std::is_same_v<T, bool>) {
+            out << (*pointer ? "true" : "false");
+          } else if constexpr (std::is_same_v<T, double>) {
+            // The shortest text that reads back to the same double.
+            for (int precision = 6; precision <= 17; ++precision) {
+              std::ostringstream number;
+              number.precision(precision);
+              number << *pointer;
+              if (precision == 17 || std::stod(number.str()) == *pointer) {
+                out << number.str();
+                break;
+              }
+            }
           } else {
-            leaf = *pointer;
+            out << *pointer;
           }
         },
         field.pointer);
+    out << "\n";
   }
-  YAML::Emitter out;
-  out << root;
-  return std::string("# mcoo run: effective SLAM configuration\n") + out.c_str() + "\n";
+  return out.str();
 }
 
 }  // namespace mcoo

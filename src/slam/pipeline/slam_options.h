@@ -91,7 +91,7 @@ struct InitializationOptions {
   // Two-view initialization (no overlap, or too few stereo points): matches
   // and the median parallax between the first and the current multi-frame.
   int min_matches = 100;
-  double min_parallax_deg = 1.5;
+  double min_parallax_deg = 3.0;
   int min_points = 60;
   // Frames to wait for parallax before the first multi-frame is replaced.
   int max_frames = 30;
@@ -108,6 +108,12 @@ struct SlamOptions {
   InitializationOptions initialization;
   // Threads for feature extraction (0 = one per core).
   int threads = 0;
+  // The angular thresholds above (the *_deg fields of tracking, mapping and
+  // initialization) are tuned for cameras whose central pixel subtends this
+  // angle (a 640-pixel-wide 200-degree fisheye). They are scaled by the
+  // rig's finest central pixel angle over this value, so that they mean the
+  // same number of pixels on a narrow pinhole camera; 0 uses them as given.
+  double threshold_pixel_deg = 0.3;
 
   // Throws InputError naming the field ("mapping.local_ba_keyframes") that is
   // out of range.
@@ -120,6 +126,9 @@ struct SlamOptions {
 // into `options` (fields not named keep their values). Unknown keys, wrong
 // types and out-of-range values throw InputError naming the file and key.
 void ReadSlamConfig(const std::filesystem::path& path, SlamOptions* options);
+// The options with every angular threshold multiplied by `factor`.
+SlamOptions ScaleAngularThresholds(const SlamOptions& options, double factor);
+
 void ParseSlamConfig(const std::string& yaml, const std::string& source, SlamOptions* options);
 
 // Every option as YAML (the effective configuration, readable back by

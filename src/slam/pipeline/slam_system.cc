@@ -53,6 +53,20 @@ cv::Mat ToGray(const cv::Mat& image) {
 
 }  // namespace
 
+double FinestPixelAngleDeg(const Rig& rig) {
+  double finest = 0.0;
+  for (const RigCamera& camera : rig.cameras()) {
+    const Eigen::Vector2d centre(0.5 * camera.model->width(), 0.5 * camera.model->height());
+    const auto a = camera.model->Unproject(centre);
+    const auto b = camera.model->Unproject(centre + Eigen::Vector2d(1.0, 0.0));
+    if (!a || !b) continue;
+    const double angle =
+        std::acos(std::clamp(a->normalized().dot(b->normalized()), -1.0, 1.0)) * kRadToDeg;
+    if (angle > 0.0 && (finest == 0.0 || angle < finest)) finest = angle;
+  }
+  return finest;
+}
+
 std::string_view TrackingStateName(TrackingState state) {
   switch (state) {
     case TrackingState::kNotInitialized:
@@ -73,6 +87,12 @@ SlamSystem::SlamSystem(Rig rig, SlamOptions options)
       }()) {
   options_.Check();
   if (rig_.empty()) ThrowInputError("rig", "has no cameras");
+  if (options_.threshold_pixel_deg > 0.0) {
+    const double pixel_deg = FinestPixelAngleDeg(rig_);
+    if (pixel_deg > 0.0) {
+      options_ = ScaleAngularThresholds(options_, pixel_deg / options_.threshold_pixel_deg);
+    }
+  }
   body_from_cam_ = map_.body_from_cam();
   for (const RigCamera& camera : rig_.cameras()) {
     cv::Mat mask;
@@ -227,6 +247,8 @@ FrameResult SlamSystem::Track(const MultiFrame& frame) {
     InsertKeyframe(frame, pose, std::move(features), associations);
     result.keyframe = true;
   }
+  spdlog::debug("frame {}: {} keypoints, {} matches, {} inliers{}", frame.frame, result.keypoints,
+                result.matches, result.inliers, result.keyframe ? ", keyframe" : "");
   {
     std::lock_guard<std::mutex> lock(map_mutex_);
     const Keyframe& reference = map_.keyframe(reference_keyframe_);
@@ -598,23 +620,34 @@ KeyframeId SlamSystem::InsertKeyframe(const MultiFrame& frame, const Rigid3d& po
 
 void SlamSystem::ProcessKeyframe(KeyframeId id, bool more_pending) {
   const MappingOptions& options = options_.mapping;
+  int fused = 0;
+  int created = 0;
+  int outliers = 0;
+  size_t culled = 0;
   {
     ScopedStage stage(&timer_, "map_points");
-    std::lock_guard<std::mutex> lock(map_mutex_);
-    if (!map_.HasKeyframe(id)) return;
-    for (const auto& camera_ids : map_.keyframe(id).point_ids) {
-      for (const MapPointId point : camera_ids) {
-        if (point != kNoMapPoint && map_.HasPoint(point)) {
-          map_.UpdatePointDescriptor(point);
-          map_.UpdatePointNormal(point);
+    std::vector<ViewPairTask> tasks;
+    {
+      std::lock_guard<std::mutex> lock(map_mutex_);
+      if (!map_.HasKeyframe(id)) return;
+      for (const auto& camera_ids : map_.keyframe(id).point_ids) {
+        for (const MapPointId point : camera_ids) {
+          if (point != kNoMapPoint && map_.HasPoint(point)) {
+            map_.UpdatePointDescriptor(point);
+            map_.UpdatePointNormal(point);
+          }
         }
       }
+      fused = FuseNeighbourPoints(options, rig_, id, &map_);
+      tasks = PlanTriangulation(options, overlapping_pairs_, id, options.intra_frame_triangulation,
+                                true, map_);
     }
-    FuseNeighbourPoints(options, rig_, id, &map_);
-    if (options.intra_frame_triangulation) {
-      TriangulateWithinKeyframe(options, overlapping_pairs_, id, &map_);
-    }
-    TriangulateAcrossKeyframes(options, overlapping_pairs_, id, &map_);
+    // Matching and triangulation read only keyframe features (immutable)
+    // and the copies in the tasks: tracking goes on meanwhile.
+    const std::vector<PointCandidate> candidates =
+        MatchAndTriangulate(options, body_from_cam_, tasks);
+    std::lock_guard<std::mutex> lock(map_mutex_);
+    created = AddTriangulatedPoints(candidates, &map_);
   }
   if (!more_pending) {
     ScopedStage stage(&timer_, "local_ba");
@@ -631,14 +664,16 @@ void SlamSystem::ProcessKeyframe(KeyframeId id, bool more_pending) {
       const BundleAdjustmentSummary summary =
           BundleAdjust(options.bundle_adjustment, &bundle->data);
       std::lock_guard<std::mutex> lock(map_mutex_);
-      ApplyLocalBundle(*bundle, summary, &map_);
+      outliers = ApplyLocalBundle(*bundle, summary, &map_);
     }
   }
   {
     ScopedStage stage(&timer_, "cull_points");
     std::lock_guard<std::mutex> lock(map_mutex_);
-    map_.CullPoints(options.culling, id);
+    culled = map_.CullPoints(options.culling, id).size();
   }
+  spdlog::debug("keyframe {}: {} fused, {} new points, {} outlier observations, {} culled", id,
+                fused, created, outliers, culled);
 }
 
 void SlamSystem::MappingLoop() {

@@ -45,6 +45,9 @@ enum class TrackingState {
 };
 std::string_view TrackingStateName(TrackingState state);  // "not_initialized", ...
 
+// The angle (degrees) the central pixel of the rig's finest camera subtends.
+double FinestPixelAngleDeg(const Rig& rig);
+
 // What tracking did with one multi-frame.
 struct FrameResult {
   size_t index = 0;  // position in the sequence listing
