@@ -3,11 +3,13 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iomanip>
 #include <memory>
 #include <optional>
 #include <sstream>
 #include <system_error>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -19,6 +21,7 @@
 #include "slam/rig/rig_presets.h"
 #include "slam/synthetic/drive.h"
 #include "slam/synthetic/gt_scene_graph.h"
+#include "slam/synthetic/object_catalog.h"
 #include "slam/synthetic/synthetic_sequence.h"
 #include "slam/synthetic/world.h"
 
@@ -72,6 +75,35 @@ GtMapReport WriteGtMap(const synthetic::SynthOptions& requested,
   report.map = synthetic::WriteGroundTruthMap(graph, map_dir, session);
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;
+}
+
+// --class-embedding: the class prototype as a JSON array, a file that
+// `mcoo query --embedding` reads.
+void WriteClassEmbedding(const CommandContext& context, const std::string& class_name,
+                         int dimension, const std::string& path) {
+  std::error_code error;
+  if (std::filesystem::is_directory(path, error)) {
+    ThrowInputError(path, "is a folder; --class-embedding writes --out as a file");
+  }
+  const std::vector<float> prototype = synthetic::SyntheticClassEmbedding(class_name, dimension);
+  std::ofstream file(path, std::ios::binary | std::ios::trunc);
+  if (!file) ThrowInputError(path, "cannot open for writing");
+  file << json(prototype).dump() << "\n";
+  if (!file.flush()) ThrowInputError(path, "write failed");
+  const bool known = synthetic::FindObjectClass(class_name) != nullptr;
+  const EmbeddingModel model = synthetic::SyntheticEmbeddingModel(dimension);
+  if (context.json) {
+    context.PrintJson({{"out", path},
+                       {"class", class_name},
+                       {"model", model.name},
+                       {"dimension", model.dimension},
+                       {"known_class", known}});
+    return;
+  }
+  context.Out() << "wrote " << path << ": prototype of '" << class_name << "' in "
+                << model.ToString()
+                << (known ? "" : " (not a class of the synthetic world: its own direction)")
+                << "\n";
 }
 
 void PrintSummary(const CommandContext& context, const synthetic::SynthOptions& options,
@@ -173,6 +205,7 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
     std::string out;
     std::string errors_path;
     std::string gt_map;
+    std::string class_embedding;
     bool perfect = false;
     bool no_perception = false;
     bool no_images = false;
@@ -253,15 +286,31 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
       ->check(CLI::Range(0, 100000))
       ->needs(gt_map)
       ->capture_default_str();
+  CLI::Option* embedding_dim =
+      command
+          ->add_option("--embedding-dim", gt_options->embedding_dimension,
+                       "Ground-truth map and --class-embedding: dimension of the synthetic "
+                       "object embeddings (mcoo-synthetic-class-v1)")
+          ->check(CLI::Range(1, 65536))
+          ->capture_default_str();
   command
-      ->add_option("--embedding-dim", gt_options->embedding_dimension,
-                   "Ground-truth map: dimension of the synthetic object embeddings "
-                   "(mcoo-synthetic-class-v1)")
-      ->check(CLI::Range(1, 65536))
-      ->needs(gt_map)
-      ->capture_default_str();
+      ->add_option("--class-embedding", flags->class_embedding,
+                   "Write the prototype vector of this class in the synthetic embedding model "
+                   "to --out (a file) as a JSON array and render nothing: the query vector "
+                   "that finds the class in --gt-map maps")
+      ->type_name("CLASS")
+      ->excludes(gt_map)
+      ->excludes("--no-images");
 
-  command->callback([&context, flags, options, gt_options]() {
+  command->callback([&context, flags, options, gt_options, embedding_dim]() {
+    if (embedding_dim->count() > 0 && flags->gt_map.empty() && flags->class_embedding.empty()) {
+      throw CLI::ValidationError("--embedding-dim", "requires --gt-map or --class-embedding");
+    }
+    if (!flags->class_embedding.empty()) {
+      WriteClassEmbedding(context, flags->class_embedding, gt_options->embedding_dimension,
+                          flags->out);
+      return;
+    }
     synthetic::SynthOptions run = *options;
     run.out_dir = flags->out;
     run.write_images = !flags->no_images;

@@ -12,6 +12,7 @@
 #include "cli/cli_test_util.h"
 #include "graph/store/map_store.h"
 #include "graph/trajectory/trajectory_io.h"
+#include "slam/synthetic/gt_scene_graph.h"
 #include "test_util.h"
 
 namespace mcoo::cli {
@@ -205,6 +206,50 @@ TEST(SynthGtMapTest, WithImagesAndHumanOutput) {
   EXPECT_GE(points, 700u);
 }
 
+TEST(SynthGtMapTest, ClassEmbeddingWritesTheQueryVector) {
+  TempDir dir;
+  const std::string file = (dir / "car.json").string();
+  const CliResult result = RunCli(
+      {"synth", "--class-embedding", "car", "--embedding-dim", "64", "--out", file, "--json"});
+  ASSERT_EQ(result.code, 0) << result.err;
+  const json summary = json::parse(result.out);
+  EXPECT_EQ(summary["model"], "mcoo-synthetic-class-v1");
+  EXPECT_EQ(summary["dimension"], 64);
+  EXPECT_EQ(summary["known_class"], true);
+  const json vector = json::parse(ReadFile(file));
+  const std::vector<float> expected = synthetic::SyntheticClassEmbedding("car", 64);
+  ASSERT_EQ(vector.size(), expected.size());
+  for (size_t i = 0; i < expected.size(); ++i) EXPECT_EQ(vector[i].get<float>(), expected[i]);
+  EXPECT_FALSE(fs::exists(dir / "car.json" / "synth.json"));  // nothing rendered
+
+  // It is the direction the objects of that class in a gt-map cluster around.
+  const std::string map = (dir / "map").string();
+  std::vector<std::string> args = GtArgs(dir / "seq", map);
+  args.back() = "64";  // --embedding-dim
+  ASSERT_EQ(RunCli(args).code, 0);
+  const SceneGraph graph = MapStore::Open(map)->LoadLatest();
+  int cars = 0;
+  for (const NodeId id : graph.NodesOfType(NodeType::kObject)) {
+    const Node& node = graph.GetNode(id);
+    double cosine = 0.0;
+    for (size_t i = 0; i < expected.size(); ++i) cosine += node.embedding[i] * expected[i];
+    if (node.As<ObjectAttributes>().label == "car") {
+      EXPECT_GT(cosine, 0.8);
+      ++cars;
+    } else {
+      EXPECT_LT(cosine, 0.7) << node.As<ObjectAttributes>().label;
+    }
+  }
+  EXPECT_GT(cars, 10);
+
+  const CliResult unknown =
+      RunCli({"synth", "--class-embedding", "zebra", "--out", (dir / "z.json").string()});
+  ASSERT_EQ(unknown.code, 0) << unknown.err;
+  EXPECT_TRUE(Contains(unknown.out, "512-d")) << unknown.out;
+  EXPECT_TRUE(Contains(unknown.out, "not a class")) << unknown.out;
+  EXPECT_EQ(json::parse(ReadFile(dir / "z.json")).size(), 512u);
+}
+
 TEST(SynthGtMapTest, BadOptionsAreOneLineErrors) {
   TempDir dir;
   const auto expect_error = [&](std::vector<std::string> args, int code,
@@ -230,6 +275,11 @@ TEST(SynthGtMapTest, BadOptionsAreOneLineErrors) {
   expect_error(with({"--gt-map", map, "--embedding-dim", "0"}), 2, "--embedding-dim");
   expect_error(with({"--keyframe-every", "2"}), 2, "--gt-map");  // needs --gt-map
   expect_error(with({"--instance-ids"}), 2, "--no-images");
+  expect_error(with({"--embedding-dim", "8"}), 2, "--embedding-dim");  // needs a user
+  expect_error({"synth", "--class-embedding", "car", "--gt-map", map, "--out", "x.json"}, 2,
+               "--gt-map");
+  expect_error({"synth", "--class-embedding", "car", "--out", dir.path().string()}, 1,
+               "is a folder");
   EXPECT_FALSE(fs::exists(map));
 
   // A folder that is neither a map nor empty is refused before any work.
