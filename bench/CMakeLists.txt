@@ -12,3 +12,8 @@ add_executable(knn_bench knn_bench.cc)
 target_include_directories(knn_bench PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(knn_bench PRIVATE mcoo_graph faiss OpenMP::OpenMP_CXX)
 target_compile_options(knn_bench PRIVATE ${MCOO_WARNINGS})
+
+add_executable(query_bench query_bench.cc)
+target_include_directories(query_bench PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(query_bench PRIVATE mcoo_query Threads::Threads)
+target_compile_options(query_bench PRIVATE ${MCOO_WARNINGS})

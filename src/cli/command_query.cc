@@ -120,8 +120,8 @@ std::vector<float> ReadEmbeddingFile(const std::string& path) {
     for (const std::string& token : SplitWhitespace(spaced)) {
       const std::optional<double> value = ParseDouble(token);
       if (!value) {
-        ThrowInputError(path, "value " + std::to_string(index) + " ('" + token +
-                                  "') is not a number");
+        ThrowInputError(path,
+                        "value " + std::to_string(index) + " ('" + token + "') is not a number");
       }
       values.push_back(static_cast<float>(*value));
       ++index;
@@ -192,8 +192,9 @@ void PrintHits(std::ostream& out, const json& hits) {
   rows.push_back(header);
   size_t rank = 0;
   for (const json& hit : hits) {
-    std::vector<std::string> row = {std::to_string(++rank), std::to_string(hit["id"].get<uint64_t>()),
-                                    hit["type"].get<std::string>(), hit["label"].get<std::string>()};
+    std::vector<std::string> row = {
+        std::to_string(++rank), std::to_string(hit["id"].get<uint64_t>()),
+        hit["type"].get<std::string>(), hit["label"].get<std::string>()};
     if (score) row.push_back(hit.contains("score") ? FormatNumber(hit["score"], 3) : "-");
     if (distance) row.push_back(hit.contains("distance") ? FormatNumber(hit["distance"], 2) : "-");
     if (along) row.push_back(hit.contains("along") ? FormatNumber(hit["along"], 2) : "-");
@@ -241,10 +242,11 @@ void PrintLookup(std::ostream& out, const json& answer) {
   out << "  children  " << answer["children_total"].get<size_t>() << "\n";
   for (const json& child : answer["children"]) {
     out << "    " << child["id"].get<uint64_t>() << "  " << child["type"].get<std::string>()
-        << (child["label"].get<std::string>().empty() ? "" : "  " + child["label"].get<std::string>())
+        << (child["label"].get<std::string>().empty() ? ""
+                                                      : "  " + child["label"].get<std::string>())
         << "\n";
   }
-  out << "  edges     " << answer["edges"].size() << "\n";
+  out << "  edges     " << answer["edges_total"].get<size_t>() << "\n";
   for (const json& edge : answer["edges"]) {
     out << "    " << edge["type"].get<std::string>() << "  " << edge["source"].get<uint64_t>()
         << " -> " << edge["target"].get<uint64_t>() << "  weight "
@@ -306,8 +308,8 @@ void RegisterQueryCommand(CLI::App& app, CommandContext& context) {
       ThrowInputError("--map", remote ? "give --map or --server, not both"
                                       : "missing: give --map DIR (or --server URL)");
     }
-    const int modes = (flags->list ? 1 : 0) + (!flags->node.empty() ? 1 : 0) +
-                      (!flags->relation.empty() ? 1 : 0);
+    const int modes =
+        (flags->list ? 1 : 0) + (!flags->node.empty() ? 1 : 0) + (!flags->relation.empty() ? 1 : 0);
     if (modes > 1) ThrowInputError("query", "give one of --list, --node and --relation");
     const bool search = modes == 0;
     if (search && flags->text.empty() && flags->embedding_file.empty()) {
@@ -340,11 +342,13 @@ void RegisterQueryCommand(CLI::App& app, CommandContext& context) {
     if (search) {
       json body = json::object();
       if (!flags->text.empty()) body["text"] = flags->text;
-      if (!flags->embedding_file.empty()) body["embedding"] = ReadEmbeddingFile(flags->embedding_file);
+      if (!flags->embedding_file.empty())
+        body["embedding"] = ReadEmbeddingFile(flags->embedding_file);
       if (!flags->model.empty()) body["model"] = flags->model;
       if (!flags->k.empty()) body["k"] = CountFlag(flags->k, "--k");
       if (!flags->layer.empty()) body["layer"] = flags->layer;
-      if (!flags->min_score.empty()) body["min_score"] = NumberFlag(flags->min_score, "--min-score");
+      if (!flags->min_score.empty())
+        body["min_score"] = NumberFlag(flags->min_score, "--min-score");
       const json filters = FiltersFromFlags(*flags, true, true, true);
       if (!filters.empty()) body["filters"] = filters;
       if (remote) {
@@ -363,8 +367,8 @@ void RegisterQueryCommand(CLI::App& app, CommandContext& context) {
       json body = {{"relation", relation}};
       if (!flags->layer.empty()) body["layer"] = flags->layer;
       const auto need = [&](const std::string& value, const std::string& flag) {
-        if (value.empty()) ThrowInputError(flag, "missing (needed by --relation " +
-                                                     flags->relation + ")");
+        if (value.empty())
+          ThrowInputError(flag, "missing (needed by --relation " + flags->relation + ")");
         return value;
       };
       json filters;

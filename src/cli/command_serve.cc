@@ -12,9 +12,9 @@
 #include <string>
 #include <thread>
 
+#include <spdlog/spdlog.h>
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
-#include <spdlog/spdlog.h>
 
 #include "cli/app.h"
 #include "graph/util/error.h"
@@ -84,8 +84,8 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
       app.add_subcommand("serve", "Serve a map over HTTP (/api/v1) with the web viewer");
   AddCommonFlags(command, &context);
   command->add_option("--map", flags->map, "Map directory")->required();
-  command->add_option("--host", flags->host,
-                      "Address to bind (non-loopback addresses need --token)")
+  command
+      ->add_option("--host", flags->host, "Address to bind (non-loopback addresses need --token)")
       ->capture_default_str();
   command->add_option("--port", flags->port, "TCP port (0: any free port)")->capture_default_str();
   command->add_option("--token", flags->token,
@@ -97,8 +97,9 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
       ->capture_default_str();
   command->add_option("--max-body", flags->max_body, "Largest request body in bytes")
       ->capture_default_str();
-  command->add_option("--refresh", flags->refresh,
-                      "Seconds between checks for newly committed versions")
+  command
+      ->add_option("--refresh", flags->refresh,
+                   "Seconds between checks for newly committed versions")
       ->capture_default_str();
   command->add_flag("--no-access-log", flags->no_access_log, "No log line per request");
 
@@ -117,13 +118,16 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
     query::MapServiceOptions service_options;
     const std::optional<double> refresh = ParseDouble(flags->refresh);
     if (!refresh || *refresh < 0.0) {
-      ThrowInputError("--refresh", "must be a number of seconds >= 0, got '" + flags->refresh +
-                                       "'");
+      ThrowInputError("--refresh",
+                      "must be a number of seconds >= 0, got '" + flags->refresh + "'");
     }
     service_options.refresh_interval_s = *refresh;
+    service_options.warm_up = true;
 
     auto service = query::MapService::Open(flags->map, service_options);
     const MapVersion latest = service->Latest();
+    // Load the latest version (and start its index build) before serving.
+    if (latest != 0) service->Engine();
     query::HttpServer server(std::move(service), options);
     const int port = server.Bind();
 
@@ -176,9 +180,10 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
     spdlog::info("server stopped{}",
                  signal_number != 0 ? " by signal " + std::to_string(signal_number) : "");
     if (!context.json) {
-      context.Out() << "stopped" << (signal_number == SIGINT    ? " (SIGINT)"
-                                     : signal_number == SIGTERM ? " (SIGTERM)"
-                                                                : "")
+      context.Out() << "stopped"
+                    << (signal_number == SIGINT    ? " (SIGINT)"
+                        : signal_number == SIGTERM ? " (SIGTERM)"
+                                                   : "")
                     << "\n";
     }
   });

@@ -15,8 +15,8 @@
 #include <utility>
 
 #include <httplib.h>
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include "graph/export/map_export.h"
 #include "graph/util/error.h"
@@ -42,36 +42,54 @@ double MillisecondsSince(Clock::time_point start) {
 
 std::string ErrorCode(int status) {
   switch (status) {
-    case 400: return "bad_request";
-    case 401: return "unauthorized";
-    case 403: return "forbidden";
-    case 404: return "not_found";
-    case 405: return "method_not_allowed";
-    case 408: return "request_timeout";
-    case 413: return "payload_too_large";
-    case 414: return "uri_too_long";
-    case 416: return "range_not_satisfiable";
-    case 500: return "internal";
-    case 503: return "unavailable";
-    default: return status >= 500 ? "internal" : "error";
+    case 400:
+      return "bad_request";
+    case 401:
+      return "unauthorized";
+    case 403:
+      return "forbidden";
+    case 404:
+      return "not_found";
+    case 405:
+      return "method_not_allowed";
+    case 408:
+      return "request_timeout";
+    case 413:
+      return "payload_too_large";
+    case 414:
+      return "uri_too_long";
+    case 416:
+      return "range_not_satisfiable";
+    case 500:
+      return "internal";
+    case 503:
+      return "unavailable";
+    default:
+      return status >= 500 ? "internal" : "error";
   }
 }
 
 std::string DefaultMessage(int status) {
   switch (status) {
-    case 400: return "malformed request";
-    case 401: return "missing or wrong bearer token";
-    case 404: return "unknown endpoint";
-    case 413: return "request body too large";
-    case 414: return "request URI too long";
-    default: return "request failed with HTTP status " + std::to_string(status);
+    case 400:
+      return "malformed request";
+    case 401:
+      return "missing or wrong bearer token";
+    case 404:
+      return "unknown endpoint";
+    case 413:
+      return "request body too large";
+    case 414:
+      return "request URI too long";
+    default:
+      return "request failed with HTTP status " + std::to_string(status);
   }
 }
 
 void SetError(httplib::Response& res, int status, const std::string& message) {
   res.status = status;
-  const json body = {{"error", {{"code", ErrorCode(status)}, {"message", message},
-                                {"status", status}}}};
+  const json body = {
+      {"error", {{"code", ErrorCode(status)}, {"message", message}, {"status", status}}}};
   res.set_content(body.dump(), kJsonType);
 }
 
@@ -128,22 +146,32 @@ std::string ContentTypeOf(const fs::path& path) {
 
 std::string ExportContentType(ExportFormat format) {
   switch (format) {
-    case ExportFormat::kJson: return "application/json";
-    case ExportFormat::kGlb: return "model/gltf-binary";
+    case ExportFormat::kJson:
+      return "application/json";
+    case ExportFormat::kGlb:
+      return "model/gltf-binary";
     case ExportFormat::kTum:
-    case ExportFormat::kKitti: return "text/plain; charset=utf-8";
-    default: return "application/octet-stream";
+    case ExportFormat::kKitti:
+      return "text/plain; charset=utf-8";
+    default:
+      return "application/octet-stream";
   }
 }
 
 std::string ExportExtension(ExportFormat format) {
   switch (format) {
-    case ExportFormat::kJson: return "json";
-    case ExportFormat::kGlb: return "glb";
-    case ExportFormat::kPly: return "ply";
-    case ExportFormat::kTum: return "tum";
-    case ExportFormat::kKitti: return "kitti.txt";
-    default: return "bin";
+    case ExportFormat::kJson:
+      return "json";
+    case ExportFormat::kGlb:
+      return "glb";
+    case ExportFormat::kPly:
+      return "ply";
+    case ExportFormat::kTum:
+      return "tum";
+    case ExportFormat::kKitti:
+      return "kitti.txt";
+    default:
+      return "bin";
   }
 }
 
@@ -181,8 +209,9 @@ bool IsLoopbackHost(const std::string& host) {
       return true;
     }
     // ::ffff:127.x.y.z
-    const bool mapped = std::all_of(v6.s6_addr, v6.s6_addr + 10, [](uint8_t b) { return b == 0; }) &&
-                        v6.s6_addr[10] == 0xff && v6.s6_addr[11] == 0xff;
+    const bool mapped =
+        std::all_of(v6.s6_addr, v6.s6_addr + 10, [](uint8_t b) { return b == 0; }) &&
+        v6.s6_addr[10] == 0xff && v6.s6_addr[11] == 0xff;
     return mapped && v6.s6_addr[12] == 127;
   }
   return false;
@@ -202,8 +231,7 @@ struct HttpServer::Impl {
   void Install();
   void ServeStatic(const httplib::Request& req, httplib::Response& res) const;
   void ServeExport(const httplib::Request& req, httplib::Response& res) const;
-  std::shared_ptr<const QueryEngine> EngineFor(const httplib::Request& req,
-                                               const json* body) const;
+  std::shared_ptr<const QueryEngine> EngineFor(const httplib::Request& req, const json* body) const;
 };
 
 std::shared_ptr<const QueryEngine> HttpServer::Impl::EngineFor(const httplib::Request& req,
@@ -248,15 +276,15 @@ void HttpServer::Impl::Install() {
     return httplib::Server::HandlerResponse::Handled;
   });
 
-  server.set_error_handler(httplib::Server::HandlerWithResponse(
-      [](const httplib::Request& req, httplib::Response& res) {
-    if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
-    std::string message = DefaultMessage(res.status);
-    if (res.status == 404) message = "unknown endpoint " + req.method + " " + req.path;
-    if (res.status == 413) res.set_header("Connection", "close");
-    SetError(res, res.status, message);
-    return httplib::Server::HandlerResponse::Handled;
-  }));
+  server.set_error_handler(
+      httplib::Server::HandlerWithResponse([](const httplib::Request& req, httplib::Response& res) {
+        if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
+        std::string message = DefaultMessage(res.status);
+        if (res.status == 404) message = "unknown endpoint " + req.method + " " + req.path;
+        if (res.status == 413) res.set_header("Connection", "close");
+        SetError(res, res.status, message);
+        return httplib::Server::HandlerResponse::Handled;
+      }));
 
   server.set_exception_handler(
       [](const httplib::Request& req, httplib::Response& res, std::exception_ptr error) {
@@ -279,9 +307,9 @@ void HttpServer::Impl::Install() {
 
   if (options.access_log) {
     server.set_logger([](const httplib::Request& req, const httplib::Response& res) {
-      spdlog::info("{}:{} \"{} {}\" {} {}B {:.2f}ms", req.remote_addr, req.remote_port,
-                   req.method, req.target.empty() ? req.path : req.target, res.status,
-                   res.body.size(), MillisecondsSince(request_start));
+      spdlog::info("{}:{} \"{} {}\" {} {}B {:.2f}ms", req.remote_addr, req.remote_port, req.method,
+                   req.target.empty() ? req.path : req.target, res.status, res.body.size(),
+                   MillisecondsSince(request_start));
     });
   }
 
@@ -364,8 +392,9 @@ void HttpServer::Impl::Install() {
 
 void HttpServer::Impl::ServeStatic(const httplib::Request& req, httplib::Response& res) const {
   if (web_root.empty()) {
-    SetError(res, 404, "no web viewer is served (start mcoo serve with --web DIR); the API is "
-                       "under /api/v1");
+    SetError(res, 404,
+             "no web viewer is served (start mcoo serve with --web DIR); the API is "
+             "under /api/v1");
     return;
   }
   // req.path is already percent-decoded, so "%2e%2e" arrives as "..".
@@ -406,12 +435,13 @@ void HttpServer::Impl::ServeStatic(const httplib::Request& req, httplib::Respons
 }
 
 void HttpServer::Impl::ServeExport(const httplib::Request& req, httplib::Response& res) const {
-  static const std::set<std::string> kAllowed = {"format",    "version",    "layer", "session",
+  static const std::set<std::string> kAllowed = {"format",     "version",    "layer", "session",
                                                  "ellipsoids", "embeddings", "points"};
   for (const auto& [name, value] : req.params) {
     if (kAllowed.count(name) == 0) {
-      ThrowInputError(name, "unknown parameter (expected format, version, layer, session, "
-                            "ellipsoids, embeddings, points)");
+      ThrowInputError(name,
+                      "unknown parameter (expected format, version, layer, session, "
+                      "ellipsoids, embeddings, points)");
     }
   }
   if (!req.has_param("format")) ThrowInputError("format", "missing (json, ply, glb, tum, kitti)");
@@ -442,9 +472,9 @@ void HttpServer::Impl::ServeExport(const httplib::Request& req, httplib::Respons
   options.source_version = engine->version();
 
   std::random_device random;
-  const fs::path path = fs::temp_directory_path() /
-                        ("mcoo-export-" + std::to_string(random()) + "-" +
-                         std::to_string(random()) + "." + ExportExtension(format));
+  const fs::path path =
+      fs::temp_directory_path() / ("mcoo-export-" + std::to_string(random()) + "-" +
+                                   std::to_string(random()) + "." + ExportExtension(format));
   try {
     ExportMap(engine->graph(), format, path.string(), options);
   } catch (...) {

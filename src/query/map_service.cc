@@ -1,6 +1,9 @@
 #include "query/map_service.h"
 
 #include <cmath>
+#include <exception>
+
+#include <spdlog/spdlog.h>
 
 #include "graph/util/error.h"
 
@@ -20,6 +23,10 @@ MapService::MapService(std::unique_ptr<MapStore> store, MapServiceOptions option
   if (!store_) ThrowInputError("MapService", "no map store given");
   options_.Check();
   last_refresh_ = std::chrono::steady_clock::now();
+}
+
+MapService::~MapService() {
+  for (auto& [thread, done] : warmers_) thread.join();
 }
 
 std::unique_ptr<MapService> MapService::Open(const std::string& map_dir,
@@ -71,6 +78,29 @@ std::shared_ptr<const QueryEngine> MapService::Engine(MapVersion version) {
   auto engine = std::make_shared<const QueryEngine>(std::move(graph), version, options_.limits,
                                                     options_.index);
   cache_.emplace_front(version, engine);
+  if (options_.warm_up && version == store_->latest_version()) {
+    // The thread shares the engine; an index build in progress only makes
+    // a concurrent first search wait for it (std::call_once).
+    for (auto it = warmers_.begin(); it != warmers_.end();) {
+      if (it->second->load()) {
+        it->first.join();
+        it = warmers_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    auto done = std::make_shared<std::atomic<bool>>(false);
+    warmers_.emplace_back(std::thread([engine, done] {
+                            try {
+                              engine->WarmUp();
+                            } catch (const std::exception& error) {
+                              // The first embedding search will report it.
+                              spdlog::warn("embedding index warm-up failed: {}", error.what());
+                            }
+                            done->store(true);
+                          }),
+                          done);
+  }
   while (cache_.size() > options_.cached_versions) cache_.pop_back();
   return engine;
 }

@@ -6,13 +6,16 @@
 // service runs become visible at the next refresh (at most every
 // refresh_interval_s, checked when a request asks for the latest version).
 
+#include <atomic>
 #include <chrono>
 #include <cstddef>
 #include <list>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <utility>
+#include <vector>
 
 #include "graph/index/embedding_index.h"
 #include "graph/store/map_store.h"
@@ -26,6 +29,9 @@ struct MapServiceOptions {
   double refresh_interval_s = 1.0;
   // Loaded versions kept in memory, most recently used first (>= 1).
   size_t cached_versions = 4;
+  // Build a newly loaded latest version's embedding indexes on a background
+  // thread, so that the first embedding search does not wait for them.
+  bool warm_up = false;
   // Bounds applied by every engine.
   QueryLimits limits;
   // Embedding index options of every engine.
@@ -38,6 +44,10 @@ struct MapServiceOptions {
 class MapService {
  public:
   MapService(std::unique_ptr<MapStore> store, MapServiceOptions options = {});
+  // Waits for warm-up threads.
+  ~MapService();
+  MapService(const MapService&) = delete;
+  MapService& operator=(const MapService&) = delete;
   // Opens `map_dir` read-only.
   static std::unique_ptr<MapService> Open(const std::string& map_dir,
                                           MapServiceOptions options = {});
@@ -60,6 +70,9 @@ class MapService {
   std::chrono::steady_clock::time_point last_refresh_;
   // Most recently used first.
   std::list<std::pair<MapVersion, std::shared_ptr<const QueryEngine>>> cache_;
+  // Warm-up threads and whether each has finished (finished ones are
+  // joined when the next starts, so threads do not pile up per version).
+  std::vector<std::pair<std::thread, std::shared_ptr<std::atomic<bool>>>> warmers_;
 };
 
 }  // namespace mcoo::query

@@ -54,8 +54,8 @@ std::vector<json> FilterParams() {
 }
 
 json Schemas() {
-  const json vec3 = {{"type", "array"}, {"items", {{"type", "number"}}}, {"minItems", 3},
-                     {"maxItems", 3}};
+  const json vec3 = {
+      {"type", "array"}, {"items", {{"type", "number"}}}, {"minItems", 3}, {"maxItems", 3}};
   json schemas;
   schemas["Vec3"] = vec3;
   schemas["Anchor"] = {
@@ -71,8 +71,8 @@ json Schemas() {
       {"type", "object"},
       {"additionalProperties", false},
       {"properties",
-       {{"label", {{"oneOf", {{{"type", "string"}},
-                              {{"type", "array"}, {"items", {{"type", "string"}}}}}}}},
+       {{"label",
+         {{"oneOf", {{{"type", "string"}}, {{"type", "array"}, {"items", {{"type", "string"}}}}}}}},
         {"session", {{"type", "string"}, {"description", "session name or id"}}},
         {"near", Ref("Anchor")},
         {"radius", {{"type", "number"}, {"minimum", 0}}},
@@ -108,16 +108,15 @@ json Schemas() {
         {"min_score", {{"type", "number"}}},
         {"filters", Ref("Filters")},
         {"version", {{"type", "integer"}, {"minimum", 1}}}}}};
-  schemas["SearchResponse"] = {
-      {"type", "object"},
-      {"required", {"results", "method", "version", "took_ms"}},
-      {"properties",
-       {{"results", {{"type", "array"}, {"items", Ref("Hit")}}},
-        {"count", {{"type", "integer"}}},
-        {"method", {{"type", "string"}, {"enum", {"embedding", "label"}}}},
-        {"layer", {{"type", "string"}}},
-        {"version", {{"type", "integer"}}},
-        {"took_ms", {{"type", "number"}}}}}};
+  schemas["SearchResponse"] = {{"type", "object"},
+                               {"required", {"results", "method", "version", "took_ms"}},
+                               {"properties",
+                                {{"results", {{"type", "array"}, {"items", Ref("Hit")}}},
+                                 {"count", {{"type", "integer"}}},
+                                 {"method", {{"type", "string"}, {"enum", {"embedding", "label"}}}},
+                                 {"layer", {{"type", "string"}}},
+                                 {"version", {{"type", "integer"}}},
+                                 {"took_ms", {{"type", "number"}}}}}};
   schemas["QueryRequest"] = {
       {"type", "object"},
       {"required", {"relation"}},
@@ -139,77 +138,74 @@ json Schemas() {
         {"from", Ref("Anchor")},
         {"to", Ref("Anchor")},
         {"width", {{"type", "number"}}}}}};
-  schemas["QueryResponse"] = {
-      {"type", "object"},
-      {"properties",
-       {{"relation", {{"type", "string"}}},
-        {"layer", {{"type", "string"}}},
-        {"results", {{"type", "array"}, {"items", Ref("Hit")}}},
-        {"count", {{"type", "integer"}}},
-        {"version", {{"type", "integer"}}},
-        {"took_ms", {{"type", "number"}}}}}};
-  schemas["NodeList"] = {
-      {"type", "object"},
-      {"properties",
-       {{"nodes", {{"type", "array"}, {"items", Ref("Hit")}}},
-        {"count", {{"type", "integer"}}},
-        {"total", {{"type", "integer"}}},
-        {"offset", {{"type", "integer"}}},
-        {"limit", {{"type", "integer"}}},
-        {"next_cursor", {{"type", {"integer", "null"}}}},
-        {"next_offset", {{"type", {"integer", "null"}}}},
-        {"version", {{"type", "integer"}}},
-        {"took_ms", {{"type", "number"}}}}}};
-  schemas["NodeDetails"] = {
-      {"type", "object"},
-      {"properties",
-       {{"node",
-         {{"type", "object"},
-          {"description", "id, layer, type, label, position, attributes, has_embedding "
-                          "[, embedding][, metadata]"}}},
-        {"parent", {{"oneOf", {Ref("Hit"), {{"type", "null"}}}}}},
-        {"children", {{"type", "array"}, {"items", Ref("Hit")}}},
-        {"children_total", {{"type", "integer"}}},
-        {"edges",
-         {{"type", "array"},
-          {"items",
-           {{"type", "object"},
-            {"properties",
-             {{"source", {{"type", "integer"}}},
-              {"target", {{"type", "integer"}}},
-              {"type", {{"type", "string"}}},
-              {"weight", {{"type", "number"}}}}}}}}},
-        {"version", {{"type", "integer"}}}}}};
-  schemas["MapInfo"] = {
-      {"type", "object"},
-      {"properties",
-       {{"path", {{"type", "string"}}},
-        {"format_version", {{"type", "integer"}}},
-        {"version", {{"type", "integer"}}},
-        {"latest_version", {{"type", "integer"}}},
-        {"environment", {{"type", {"object", "null"}}}},
-        {"summary", {{"type", "object"}}},
-        {"embedding_model", {{"type", {"object", "null"}}}},
-        {"labels", {{"type", "array"}}},
-        {"versions", {{"type", "array"}}},
-        {"search", {{"type", "object"}}},
-        {"limits", {{"type", "object"}}}}}};
+  schemas["QueryResponse"] = {{"type", "object"},
+                              {"properties",
+                               {{"relation", {{"type", "string"}}},
+                                {"layer", {{"type", "string"}}},
+                                {"results", {{"type", "array"}, {"items", Ref("Hit")}}},
+                                {"count", {{"type", "integer"}}},
+                                {"version", {{"type", "integer"}}},
+                                {"took_ms", {{"type", "number"}}}}}};
+  schemas["NodeList"] = {{"type", "object"},
+                         {"properties",
+                          {{"nodes", {{"type", "array"}, {"items", Ref("Hit")}}},
+                           {"count", {{"type", "integer"}}},
+                           {"total", {{"type", "integer"}}},
+                           {"offset", {{"type", "integer"}}},
+                           {"limit", {{"type", "integer"}}},
+                           {"next_cursor", {{"type", {"integer", "null"}}}},
+                           {"next_offset", {{"type", {"integer", "null"}}}},
+                           {"version", {{"type", "integer"}}},
+                           {"took_ms", {{"type", "number"}}}}}};
+  schemas["NodeDetails"] = {{"type", "object"},
+                            {"properties",
+                             {{"node",
+                               {{"type", "object"},
+                                {"description",
+                                 "id, layer, type, label, position, attributes, has_embedding "
+                                 "[, embedding][, metadata]"}}},
+                              {"parent", {{"oneOf", {Ref("Hit"), {{"type", "null"}}}}}},
+                              {"children", {{"type", "array"}, {"items", Ref("Hit")}}},
+                              {"children_total", {{"type", "integer"}}},
+                              {"edges_total", {{"type", "integer"}}},
+                              {"edges",
+                               {{"type", "array"},
+                                {"items",
+                                 {{"type", "object"},
+                                  {"properties",
+                                   {{"source", {{"type", "integer"}}},
+                                    {"target", {{"type", "integer"}}},
+                                    {"type", {{"type", "string"}}},
+                                    {"weight", {{"type", "number"}}}}}}}}},
+                              {"version", {{"type", "integer"}}}}}};
+  schemas["MapInfo"] = {{"type", "object"},
+                        {"properties",
+                         {{"path", {{"type", "string"}}},
+                          {"format_version", {{"type", "integer"}}},
+                          {"version", {{"type", "integer"}}},
+                          {"latest_version", {{"type", "integer"}}},
+                          {"environment", {{"type", {"object", "null"}}}},
+                          {"summary", {{"type", "object"}}},
+                          {"embedding_model", {{"type", {"object", "null"}}}},
+                          {"labels", {{"type", "array"}}},
+                          {"versions", {{"type", "array"}}},
+                          {"search", {{"type", "object"}}},
+                          {"limits", {{"type", "object"}}}}}};
   schemas["Health"] = {{"type", "object"},
                        {"properties",
                         {{"status", {{"type", "string"}}},
                          {"latest_version", {{"type", "integer"}}},
                          {"uptime_s", {{"type", "number"}}}}}};
-  schemas["Error"] = {
-      {"type", "object"},
-      {"required", {"error"}},
-      {"properties",
-       {{"error",
-         {{"type", "object"},
-          {"required", {"code", "message", "status"}},
-          {"properties",
-           {{"code", {{"type", "string"}}},
-            {"message", {{"type", "string"}}},
-            {"status", {{"type", "integer"}}}}}}}}}};
+  schemas["Error"] = {{"type", "object"},
+                      {"required", {"error"}},
+                      {"properties",
+                       {{"error",
+                         {{"type", "object"},
+                          {"required", {"code", "message", "status"}},
+                          {"properties",
+                           {{"code", {{"type", "string"}}},
+                            {"message", {{"type", "string"}}},
+                            {"status", {{"type", "integer"}}}}}}}}}};
   return schemas;
 }
 
@@ -250,14 +246,13 @@ nlohmann::json OpenApiDocument() {
         QueryParam("embedding", "boolean", "Include the embedding vector"),
         VersionParam()}},
       {"responses", WithErrors({{"200", JsonResponse("The node", Ref("NodeDetails"))}})}};
-  json search_params = {
-      QueryParam("q", "string", "Text to search for (alias: text)"),
-      QueryParam("embedding", "string", "Query vector, comma-separated numbers"),
-      QueryParam("model", "string", "Embedding model of the query vector"),
-      QueryParam("k", "integer", "Number of results (default 10)"),
-      QueryParam("layer", "string", "object (default) or segment"),
-      QueryParam("min_score", "number", "Drop results scoring below"),
-      VersionParam()};
+  json search_params = {QueryParam("q", "string", "Text to search for (alias: text)"),
+                        QueryParam("embedding", "string", "Query vector, comma-separated numbers"),
+                        QueryParam("model", "string", "Embedding model of the query vector"),
+                        QueryParam("k", "integer", "Number of results (default 10)"),
+                        QueryParam("layer", "string", "object (default) or segment"),
+                        QueryParam("min_score", "number", "Drop results scoring below"),
+                        VersionParam()};
   for (const json& param : FilterParams()) search_params.push_back(param);
   paths["/search"]["get"] = {
       {"summary", "Similarity search by text or embedding (query parameters)"},
@@ -289,8 +284,7 @@ nlohmann::json OpenApiDocument() {
         QueryParam("session", "string", "tum/kitti: the session when the map has several"),
         QueryParam("ellipsoids", "boolean", "ply: also object ellipsoid meshes"),
         QueryParam("embeddings", "boolean", "json: include embeddings"),
-        QueryParam("points", "boolean", "json: include point chunk points"),
-        VersionParam()}},
+        QueryParam("points", "boolean", "json: include point chunk points"), VersionParam()}},
       {"responses",
        WithErrors({{"200",
                     {{"description", "The exported file (Content-Disposition: attachment)"},
@@ -315,8 +309,7 @@ nlohmann::json OpenApiDocument() {
           {"servers", {{{"url", "/api/v1"}}}},
           {"components",
            {{"schemas", Schemas()},
-            {"responses",
-             {{"Error", JsonResponse("An error", Ref("Error"))}}},
+            {"responses", {{"Error", JsonResponse("An error", Ref("Error"))}}},
             {"securitySchemes", {{"bearer", {{"type", "http"}, {"scheme", "bearer"}}}}}}},
           // Optional: the token is required only when the server was given one.
           {"security", json::array({{{"bearer", json::array()}}, json::object()})},

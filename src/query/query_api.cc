@@ -20,8 +20,7 @@ std::string Join(const std::string& parent, const std::string& key) {
 }
 
 // Throws unless `value` is an object whose keys are all in `allowed`.
-void CheckObject(const json& value, const std::set<std::string>& allowed,
-                 const std::string& what) {
+void CheckObject(const json& value, const std::set<std::string>& allowed, const std::string& what) {
   if (!value.is_object()) ThrowInputError(what.empty() ? "body" : what, "must be a JSON object");
   for (const auto& item : value.items()) {
     if (allowed.count(item.key()) == 0) {
@@ -98,8 +97,8 @@ Box BoxValue(const json& value, const std::string& what) {
     box.min = PointValue(*min, what + ".min");
     box.max = PointValue(*max, what + ".max");
   } else {
-    ThrowInputError(what, "must be {\"min\":[x,y,z],\"max\":[x,y,z]} or 6 numbers, got " +
-                              value.dump());
+    ThrowInputError(what,
+                    "must be {\"min\":[x,y,z],\"max\":[x,y,z]} or 6 numbers, got " + value.dump());
   }
   if ((box.min.array() > box.max.array()).any()) ThrowInputError(what, "min must be <= max");
   return box;
@@ -204,9 +203,9 @@ json FilterParamsToJson(const QueryParams& params) {
 
 NodeId ParseNodeId(const std::string& text, const std::string& what) {
   const std::string trimmed = Trim(text);
-  const bool digits = !trimmed.empty() && trimmed.size() <= 16 &&
-                      std::all_of(trimmed.begin(), trimmed.end(),
-                                  [](char c) { return c >= '0' && c <= '9'; });
+  const bool digits =
+      !trimmed.empty() && trimmed.size() <= 16 &&
+      std::all_of(trimmed.begin(), trimmed.end(), [](char c) { return c >= '0' && c <= '9'; });
   if (digits) {
     const auto id = static_cast<NodeId>(std::stoull(trimmed));
     if (id >= 1 && id <= kMaxNodeId) return id;
@@ -272,8 +271,7 @@ QueryFilter ParseFilter(const json& value, const std::string& what) {
   const json* near = Find(value, "near");
   const json* radius = Find(value, "radius");
   if ((near == nullptr) != (radius == nullptr)) {
-    ThrowInputError(Join(what, near == nullptr ? "radius" : "near"),
-                    "near and radius go together");
+    ThrowInputError(Join(what, near == nullptr ? "radius" : "near"), "near and radius go together");
   }
   if (near != nullptr) {
     filter.near = ParseAnchor(*near, Join(what, "near"));
@@ -300,8 +298,8 @@ SearchRequest ParseSearchRequest(const json& body) {
     if (embedding->size() > 65536) ThrowInputError("embedding", "has more than 65536 values");
     request.embedding.reserve(embedding->size());
     for (size_t i = 0; i < embedding->size(); ++i) {
-      request.embedding.push_back(static_cast<float>(
-          NumberValue((*embedding)[i], "embedding[" + std::to_string(i) + "]")));
+      request.embedding.push_back(
+          static_cast<float>(NumberValue((*embedding)[i], "embedding[" + std::to_string(i) + "]")));
     }
     if (request.embedding.empty()) ThrowInputError("embedding", "is empty");
   }
@@ -329,8 +327,8 @@ MapVersion ParseVersionParam(const QueryParams& params) {
   const std::string* version = Param(params, "version");
   if (version == nullptr) return 0;
   const std::optional<long long> value = ParseInt(*version);
-  if (!value || *value < 1) ThrowInputError("version", "must be an integer >= 1, got '" +
-                                                           *version + "'");
+  if (!value || *value < 1)
+    ThrowInputError("version", "must be an integer >= 1, got '" + *version + "'");
   return static_cast<MapVersion>(*value);
 }
 
@@ -406,8 +404,8 @@ json RunSearch(const QueryEngine& engine, const json& body) {
 }
 
 bool IsRelationName(const std::string& name) {
-  static const std::set<std::string> kNames = {"near",     "within",     "nearest",
-                                               "on_road",  "class_near", "between"};
+  static const std::set<std::string> kNames = {"near",    "within",     "nearest",
+                                               "on_road", "class_near", "between"};
   return kNames.count(RelationKey(name)) != 0;
 }
 
@@ -415,8 +413,7 @@ json RunRelation(const QueryEngine& engine, const json& body) {
   if (!body.is_object()) ThrowInputError("body", "must be a JSON object");
   const json* relation_field = Find(body, "relation");
   if (relation_field == nullptr) {
-    ThrowInputError("relation",
-                    "missing (near, within, nearest, on_road, class_near or between)");
+    ThrowInputError("relation", "missing (near, within, nearest, on_road, class_near or between)");
   }
   const std::string relation = RelationKey(StringValue(*relation_field, "relation"));
   const std::set<std::string> common = {"relation", "layer", "filters", "version"};
@@ -448,14 +445,12 @@ json RunRelation(const QueryEngine& engine, const json& body) {
                          FilterField(body), layer);
   } else if (relation == "class_near") {
     allow({"label", "near_label", "distance"});
-    hits = engine.ClassNear(StringValue(required("label"), "label"),
-                            StringValue(required("near_label"), "near_label"),
-                            NumberValue(required("distance"), "distance"), FilterField(body),
-                            layer);
+    hits = engine.ClassNear(
+        StringValue(required("label"), "label"), StringValue(required("near_label"), "near_label"),
+        NumberValue(required("distance"), "distance"), FilterField(body), layer);
   } else if (relation == "between") {
     allow({"from", "to", "width"});
-    hits = engine.Between(ParseAnchor(required("from"), "from"),
-                          ParseAnchor(required("to"), "to"),
+    hits = engine.Between(ParseAnchor(required("from"), "from"), ParseAnchor(required("to"), "to"),
                           NumberValue(required("width"), "width"), FilterField(body), layer);
   } else {
     ThrowInputError("relation", "unknown relation '" + relation +
@@ -486,10 +481,10 @@ json RunList(const QueryEngine& engine, const QueryParams& params) {
           {"total", response.total},
           {"offset", request.offset},
           {"limit", response.limit},
-          {"next_cursor", response.next_after == kInvalidNodeId ? json(nullptr)
-                                                                : json(response.next_after)},
-          {"next_offset", response.next_after == kInvalidNodeId ? json(nullptr)
-                                                                : json(response.next_offset)},
+          {"next_cursor",
+           response.next_after == kInvalidNodeId ? json(nullptr) : json(response.next_after)},
+          {"next_offset",
+           response.next_after == kInvalidNodeId ? json(nullptr) : json(response.next_offset)},
           {"version", engine.version()}};
 }
 
@@ -510,6 +505,7 @@ json RunLookup(const QueryEngine& engine, NodeId id, bool embedding) {
           {"children", std::move(children)},
           {"children_total", details.children_total},
           {"edges", std::move(edges)},
+          {"edges_total", details.edges_total},
           {"version", engine.version()}};
 }
 
@@ -532,35 +528,36 @@ json MapInfoJson(const MapStore& store, const QueryEngine& engine) {
     std::stable_sort(sorted.begin(), sorted.end(),
                      [](const auto& a, const auto& b) { return a.second > b.second; });
     for (const auto& [label, count] : sorted) {
-      labels.push_back({{"label", label}, {"layer", LayerName(LayerOf(type))},
-                        {"type", NodeTypeName(type)}, {"count", count}});
+      labels.push_back({{"label", label},
+                        {"layer", LayerName(LayerOf(type))},
+                        {"type", NodeTypeName(type)},
+                        {"count", count}});
     }
   }
   json versions = json::array();
   for (const VersionInfo& info : store.Log()) versions.push_back(info.ToJson());
   const std::optional<EmbeddingModel>& model = graph.embedding_model();
   const QueryLimits& limits = engine.limits();
-  return {
-      {"path", store.path()},
-      {"format_version", store.format_version()},
-      {"version", engine.version()},
-      {"latest_version", store.latest_version()},
-      {"environment", environment},
-      {"summary", SummarizeGraph(graph).ToJson()},
-      {"embedding_model", model ? json{{"name", model->name}, {"dimension", model->dimension}}
-                                : json(nullptr)},
-      {"labels", labels},
-      {"versions", versions},
-      {"search",
-       {{"layers", {"object", "segment"}},
-        {"text_method", "label"},
-        {"embedding", model.has_value()},
-        {"relations", {"near", "nearest", "on_road", "class_near", "between"}}}},
-      {"limits",
-       {{"max_k", limits.max_k},
-        {"max_page_size", limits.max_page_size},
-        {"default_page_size", limits.default_page_size},
-        {"max_distance_m", limits.max_distance_m}}}};
+  return {{"path", store.path()},
+          {"format_version", store.format_version()},
+          {"version", engine.version()},
+          {"latest_version", store.latest_version()},
+          {"environment", environment},
+          {"summary", SummarizeGraph(graph).ToJson()},
+          {"embedding_model",
+           model ? json{{"name", model->name}, {"dimension", model->dimension}} : json(nullptr)},
+          {"labels", labels},
+          {"versions", versions},
+          {"search",
+           {{"layers", {"object", "segment"}},
+            {"text_method", "label"},
+            {"embedding", model.has_value()},
+            {"relations", {"near", "nearest", "on_road", "class_near", "between"}}}},
+          {"limits",
+           {{"max_k", limits.max_k},
+            {"max_page_size", limits.max_page_size},
+            {"default_page_size", limits.default_page_size},
+            {"max_distance_m", limits.max_distance_m}}}};
 }
 
 }  // namespace mcoo::query

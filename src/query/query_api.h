@@ -60,7 +60,7 @@ nlohmann::json RunRelation(const QueryEngine& engine, const nlohmann::json& body
 // "version"}; `attributes` adds each node's full attributes.
 nlohmann::json RunList(const QueryEngine& engine, const QueryParams& params);
 // {"node": {...NodeToJson, "label"}, "parent", "children", "children_total",
-// "edges", "version"}.
+// "edges", "edges_total", "version"}.
 nlohmann::json RunLookup(const QueryEngine& engine, NodeId id, bool embedding);
 // Map metadata: {"path", "format_version", "version", "latest_version",
 // "environment", "summary", "embedding_model", "labels", "versions",

@@ -14,8 +14,7 @@ using nlohmann::json;
 // server (or the connection) said.
 json Answer(const httplib::Result& result, const std::string& what) {
   if (!result) {
-    ThrowInputError(what, "no answer from the server (" + httplib::to_string(result.error()) +
-                              ")");
+    ThrowInputError(what, "no answer from the server (" + httplib::to_string(result.error()) + ")");
   }
   json body;
   try {
@@ -52,8 +51,7 @@ QueryClient::QueryClient(const std::string& url, QueryClientOptions options)
     ThrowInputError("--server", "must be an http:// URL, got '" + url + "'");
   }
   if (base.find('/', base.find("//") + 2) != std::string::npos) {
-    ThrowInputError("--server", "must be http://host:port (optionally /api/v1), got '" + url +
-                                    "'");
+    ThrowInputError("--server", "must be http://host:port (optionally /api/v1), got '" + url + "'");
   }
   impl_->url = base;
   impl_->options = options;
@@ -71,9 +69,9 @@ const std::string& QueryClient::url() const { return impl_->url; }
 
 json QueryClient::Get(const std::string& path, const QueryParams& params) const {
   const std::string full = impl_->prefix + path;
-  return Answer(impl_->client->Get(full, httplib::Params(params.begin(), params.end()),
-                                   httplib::Headers()),
-                impl_->url + full);
+  return Answer(
+      impl_->client->Get(full, httplib::Params(params.begin(), params.end()), httplib::Headers()),
+      impl_->url + full);
 }
 
 json QueryClient::Post(const std::string& path, const json& body) const {

@@ -67,6 +67,7 @@ void QueryLimits::Check() const {
   require(max_distance_m > 0.0 && std::isfinite(max_distance_m), "max_distance_m",
           "must be finite and > 0");
   require(max_children >= 1, "max_children", "must be >= 1");
+  require(max_edges >= 1, "max_edges", "must be >= 1");
 }
 
 std::string SearchLayerName(SearchLayer layer) {
@@ -114,10 +115,7 @@ struct QueryEngine::ResolvedFilter {
 
 QueryEngine::QueryEngine(std::shared_ptr<const SceneGraph> graph, uint64_t version,
                          QueryLimits limits, EmbeddingIndexOptions index_options)
-    : graph_(std::move(graph)),
-      version_(version),
-      limits_(limits),
-      index_options_(index_options) {
+    : graph_(std::move(graph)), version_(version), limits_(limits), index_options_(index_options) {
   if (!graph_) ThrowInputError("QueryEngine", "no graph given");
   limits_.Check();
   index_options_.Check();
@@ -170,6 +168,11 @@ const EmbeddingIndex& QueryEngine::Index(SearchLayer layer) const {
   return *indexes_[slot];
 }
 
+void QueryEngine::WarmUp() const {
+  if (!graph_->embedding_model()) return;
+  for (const SearchLayer layer : {SearchLayer::kObject, SearchLayer::kSegment}) Index(layer);
+}
+
 Eigen::Vector3d QueryEngine::Resolve(const Anchor& anchor, const std::string& what) const {
   if (anchor.point) {
     if (!anchor.point->allFinite()) ThrowInputError(what, "the point is not finite");
@@ -201,9 +204,8 @@ NodeId QueryEngine::ResolveSession(const std::string& session) const {
   for (const NodeId id : sessions) {
     names += (names.empty() ? "" : ", ") + graph_->GetNode(id).As<SessionAttributes>().name;
   }
-  throw NotFoundError(InputMessage(
-      "session", "no session '" + session + "' (sessions: " + (names.empty() ? "none" : names) +
-                     ")"));
+  throw NotFoundError(InputMessage("session", "no session '" + session + "' (sessions: " +
+                                                  (names.empty() ? "none" : names) + ")"));
 }
 
 void QueryEngine::CheckDistance(double value, const std::string& what, bool allow_zero) const {
@@ -460,8 +462,8 @@ std::vector<QueryHit> QueryEngine::Within(const Anchor& anchor, double radius_m,
 std::vector<QueryHit> QueryEngine::Nearest(const Anchor& anchor, size_t k,
                                            const QueryFilter& filter, SearchLayer layer) const {
   if (k < 1 || k > limits_.max_k) {
-    ThrowInputError("k", "must be in [1, " + std::to_string(limits_.max_k) + "], got " +
-                             std::to_string(k));
+    ThrowInputError(
+        "k", "must be in [1, " + std::to_string(limits_.max_k) + "], got " + std::to_string(k));
   }
   const Eigen::Vector3d centre = Resolve(anchor, "anchor");
   const ResolvedFilter resolved = ResolveFilter(filter);
@@ -635,14 +637,16 @@ NodeDetails QueryEngine::Lookup(NodeId id) const {
     details.children.push_back(&graph_->GetNode(children[i]));
   }
   details.edges = graph_->EdgesOf(id);
+  details.edges_total = details.edges.size();
+  if (details.edges.size() > limits_.max_edges) details.edges.resize(limits_.max_edges);
   return details;
 }
 
 ListResponse QueryEngine::List(const ListRequest& request) const {
   const size_t limit = request.limit == 0 ? limits_.default_page_size : request.limit;
   if (limit > limits_.max_page_size) {
-    ThrowInputError("limit", "must be in [1, " + std::to_string(limits_.max_page_size) +
-                                 "], got " + std::to_string(limit));
+    ThrowInputError("limit", "must be in [1, " + std::to_string(limits_.max_page_size) + "], got " +
+                                 std::to_string(limit));
   }
   if (request.type && request.layer && LayerOf(*request.type) != *request.layer) {
     ThrowInputError("type", NodeTypeName(*request.type) + " nodes are not in the " +
@@ -689,7 +693,8 @@ ListResponse QueryEngine::List(const ListRequest& request) const {
     // end of the page.
     for (int t = 0; t < kNumNodeTypes; ++t) {
       const NodeType type = NodeTypeFromIndex(t);
-      if ((request.type && type != *request.type) || (request.layer && LayerOf(type) != *request.layer)) {
+      if ((request.type && type != *request.type) ||
+          (request.layer && LayerOf(type) != *request.layer)) {
         continue;
       }
       response.total += graph_->CountOfType(type);

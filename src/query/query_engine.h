@@ -56,8 +56,9 @@ struct QueryLimits {
   size_t default_page_size = 100;
   // Largest radius, corridor width or class distance in metres (> 0).
   double max_distance_m = 1e6;
-  // Children listed by a node lookup (the rest are counted) (>= 1).
+  // Children and edges listed by a node lookup (the rest are counted) (>= 1).
   size_t max_children = 1000;
+  size_t max_edges = 1000;
 
   // Throws InputError naming the violated constraint.
   void Check() const;
@@ -186,14 +187,15 @@ struct NodeDetails {
   const Node* parent = nullptr;
   std::vector<const Node*> children;  // at most limits.max_children
   size_t children_total = 0;
-  std::vector<const Edge*> edges;     // every edge at the node, key order
+  std::vector<const Edge*> edges;  // at most limits.max_edges, key order
+  size_t edges_total = 0;
 };
 
 class QueryEngine {
  public:
   // `graph` is the version to answer from; `version` is reported back.
-  QueryEngine(std::shared_ptr<const SceneGraph> graph, uint64_t version,
-              QueryLimits limits = {}, EmbeddingIndexOptions index_options = {});
+  QueryEngine(std::shared_ptr<const SceneGraph> graph, uint64_t version, QueryLimits limits = {},
+              EmbeddingIndexOptions index_options = {});
   ~QueryEngine();
   QueryEngine(const QueryEngine&) = delete;
   QueryEngine& operator=(const QueryEngine&) = delete;
@@ -201,6 +203,10 @@ class QueryEngine {
   const SceneGraph& graph() const { return *graph_; }
   uint64_t version() const { return version_; }
   const QueryLimits& limits() const { return limits_; }
+
+  // Builds the embedding indexes now instead of at the first embedding
+  // search (which would otherwise wait for it: seconds at 1e5 vectors).
+  void WarmUp() const;
 
   // --- Search --------------------------------------------------------------
   // Most similar first, at most k. Throws InputError for a request without

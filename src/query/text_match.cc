@@ -105,8 +105,7 @@ std::string Singular(std::string_view token) {
   const auto irregular = IrregularPlurals().find(token);
   if (irregular != IrregularPlurals().end()) return irregular->second;
   const auto ends_with = [&](std::string_view suffix) {
-    return token.size() > suffix.size() + 1 &&
-           token.substr(token.size() - suffix.size()) == suffix;
+    return token.size() > suffix.size() + 1 && token.substr(token.size() - suffix.size()) == suffix;
   };
   std::string word(token);
   if (ends_with("ies")) return word.substr(0, word.size() - 3) + "y";
@@ -165,9 +164,9 @@ double LabelMatchScore(std::string_view query, std::string_view label) {
   double best = Jaccard(std::set<std::string>(query_tokens.begin(), query_tokens.end()), label_set);
   for (const std::string& expansion : SynonymExpansions(query)) {
     const std::vector<std::string> tokens = LabelTokens(expansion);
-    best = std::max(best,
-                    kSynonymWeight * Jaccard(std::set<std::string>(tokens.begin(), tokens.end()),
-                                             label_set));
+    best =
+        std::max(best, kSynonymWeight *
+                           Jaccard(std::set<std::string>(tokens.begin(), tokens.end()), label_set));
   }
   return best;
 }

@@ -51,7 +51,7 @@ TEST(McooBinary, ErrorsGoToStderrAsOneLine) {
   EXPECT_EQ(usage.exit_code, 2);
   EXPECT_NE(usage.err.find("--rig"), std::string::npos) << usage.err;
 
-  Process planned = RunBinary("serve --map maps/x");
+  Process planned = RunBinary("merge --map maps/x");
   EXPECT_EQ(planned.exit_code, 3);
   EXPECT_NE(planned.err.find("not implemented"), std::string::npos) << planned.err;
 }

@@ -172,6 +172,7 @@ TEST_F(HttpServerTest, NodesPageAndLookup) {
   EXPECT_EQ(node["node"]["type"], "object");
   EXPECT_EQ(node["parent"]["type"], "road_segment");
   EXPECT_FALSE(node["edges"].empty());
+  EXPECT_EQ(node["edges_total"], node["edges"].size());
   EXPECT_FALSE(node["node"].contains("embedding"));
   const json with_embedding = GetJson("/api/v1/nodes/" + std::to_string(seen[0]) + "?embedding=1");
   EXPECT_EQ(with_embedding["node"]["embedding"].size(), 16u);
@@ -229,8 +230,7 @@ TEST_F(HttpServerTest, SearchByTextAndEmbedding) {
   ExpectError(PostJson("/api/v1/search", R"([1, 2, 3])", 400), 400);
   ExpectError(PostJson("/api/v1/search", R"({"embedding": [1, 2, 3]})", 400), 400);
   ExpectError(PostJson("/api/v1/search", R"({"embedding": [1, "x"]})", 400), 400);
-  ExpectError(PostJson("/api/v1/search", R"({"text": "car", "filters": {"road": 99}})", 404),
-              404);
+  ExpectError(PostJson("/api/v1/search", R"({"text": "car", "filters": {"road": 99}})", 404), 404);
   ExpectError(GetJson("/api/v1/search?k=5", 400), 400);
   ExpectError(GetJson("/api/v1/search?q=car&k=1e9", 400), 400);
   ExpectError(GetJson("/api/v1/search?q=car&version=7", 404), 404);
@@ -239,8 +239,9 @@ TEST_F(HttpServerTest, SearchByTextAndEmbedding) {
 }
 
 TEST_F(HttpServerTest, RelationalQueries) {
-  const json near = PostJson(
-      "/api/v1/query", R"({"relation":"near","anchor":[5,0,1],"radius":10,"filters":{"label":"car"}})");
+  const json near =
+      PostJson("/api/v1/query",
+               R"({"relation":"near","anchor":[5,0,1],"radius":10,"filters":{"label":"car"}})");
   EXPECT_EQ(near["relation"], "near");
   double last = 0.0;
   for (const json& hit : near["results"]) {
@@ -249,14 +250,16 @@ TEST_F(HttpServerTest, RelationalQueries) {
     EXPECT_GE(hit["distance"].get<double>(), last);
     last = hit["distance"].get<double>();
   }
-  const json nearest = PostJson("/api/v1/query", R"({"relation":"nearest","anchor":{"point":[0,0,0]},"k":4})");
+  const json nearest =
+      PostJson("/api/v1/query", R"({"relation":"nearest","anchor":{"point":[0,0,0]},"k":4})");
   EXPECT_EQ(nearest["results"].size(), 4u);
   const NodeId road = FirstOfType("road_segment");
   const json on_road =
       PostJson("/api/v1/query", json({{"relation", "on_road"}, {"road", road}}).dump());
   EXPECT_FALSE(on_road["results"].empty());
-  const json class_near = PostJson(
-      "/api/v1/query", R"({"relation":"class-near","label":"car","near_label":"tree","distance":20})");
+  const json class_near =
+      PostJson("/api/v1/query",
+               R"({"relation":"class-near","label":"car","near_label":"tree","distance":20})");
   for (const json& hit : class_near["results"]) {
     EXPECT_EQ(hit["label"], "car");
     EXPECT_TRUE(hit.contains("related"));
@@ -391,6 +394,22 @@ TEST_F(HttpServerTest, VersionsCommittedWhileServingBecomeVisible) {
   EXPECT_EQ(GetJson("/api/v1/nodes/" + std::to_string(added))["node"]["id"], added);
   ExpectError(GetJson("/api/v1/nodes/" + std::to_string(added) + "?version=1", 404), 404);
   EXPECT_EQ(GetJson("/api/v1/map?version=1")["version"], 1);
+}
+
+TEST_F(HttpServerTest, ServiceWarmsUpAndCachesVersions) {
+  MapServiceOptions options;
+  options.warm_up = true;
+  options.cached_versions = 1;
+  auto service = MapService::Open(map_dir_, options);
+  const auto engine = service->Engine();
+  EXPECT_EQ(engine->version(), 1u);
+  EXPECT_EQ(service->Engine(1).get(), engine.get());  // cached
+  SearchRequest request;
+  request.embedding = std::vector<float>(16, 0.25f);
+  EXPECT_EQ(engine->Search(request).method, SearchMethod::kEmbedding);
+  EXPECT_THROW(service->Engine(5), NotFoundError);
+  options.cached_versions = 0;
+  EXPECT_THROW(options.Check(), InputError);
 }
 
 }  // namespace

@@ -116,8 +116,7 @@ TEST_F(QueryEngineTest, NearestMatchesBruteForce) {
     if (id != anchor) keyed.emplace_back((Center(id) - Center(anchor)).norm(), id);
   }
   const std::vector<NodeId> expected_around = SortedBy(keyed);
-  EXPECT_EQ(Ids(around),
-            std::vector<NodeId>(expected_around.begin(), expected_around.begin() + 3));
+  EXPECT_EQ(Ids(around), std::vector<NodeId>(expected_around.begin(), expected_around.begin() + 3));
 }
 
 TEST_F(QueryEngineTest, WithinRadiusAndFiltersMatchBruteForce) {
@@ -252,27 +251,27 @@ TEST_F(QueryEngineTest, ListingPagesByCursorAndOffset) {
                         graph_->NodesOfType(NodeType::kKeyframe)),
         std::make_tuple(std::optional<NodeType>(), std::optional<Layer>(Layer::kPoint),
                         point_layer)}) {
-  const std::vector<NodeId>& all = expected;
-  for (const bool by_cursor : {true, false}) {
-    ListRequest request;
-    request.type = type;
-    request.layer = layer;
-    request.limit = 7;
-    std::vector<NodeId> seen;
-    for (int page = 0; page < 100; ++page) {
-      const ListResponse response = engine_.List(request);
-      EXPECT_EQ(response.total, all.size());
-      for (const QueryHit& hit : response.hits) seen.push_back(hit.node->id);
-      if (response.next_after == kInvalidNodeId) break;
-      EXPECT_EQ(response.hits.size(), 7u);
-      if (by_cursor) {
-        request.after = response.next_after;
-      } else {
-        request.offset = response.next_offset;
+    const std::vector<NodeId>& all = expected;
+    for (const bool by_cursor : {true, false}) {
+      ListRequest request;
+      request.type = type;
+      request.layer = layer;
+      request.limit = 7;
+      std::vector<NodeId> seen;
+      for (int page = 0; page < 100; ++page) {
+        const ListResponse response = engine_.List(request);
+        EXPECT_EQ(response.total, all.size());
+        for (const QueryHit& hit : response.hits) seen.push_back(hit.node->id);
+        if (response.next_after == kInvalidNodeId) break;
+        EXPECT_EQ(response.hits.size(), 7u);
+        if (by_cursor) {
+          request.after = response.next_after;
+        } else {
+          request.offset = response.next_offset;
+        }
       }
+      EXPECT_EQ(seen, all);
     }
-    EXPECT_EQ(seen, all);
-  }
   }
   ListRequest session_filter;
   session_filter.type = NodeType::kKeyframe;
@@ -470,12 +469,15 @@ TEST_F(QueryEngineTest, LookupGivesParentChildrenAndEdges) {
 
   QueryLimits limits;
   limits.max_children = 2;
+  limits.max_edges = 3;
   const QueryEngine bounded(graph_, 1, limits);
   const NodeId environment = graph_->NodesOfType(NodeType::kEnvironment).front();
   const NodeDetails root = bounded.Lookup(environment);
   EXPECT_EQ(root.children.size(), 2u);
   EXPECT_EQ(root.children_total, graph_->Children(environment).size());
   EXPECT_GT(root.children_total, 2u);
+  EXPECT_EQ(root.edges.size(), 3u);
+  EXPECT_EQ(root.edges_total, graph_->EdgesOf(environment).size());
 }
 
 TEST(QueryLimitsTest, CheckNamesTheField) {
