@@ -52,6 +52,13 @@ add_library(mcoo_slam
   synthetic/renderer.cc
   synthetic/perception_sim.cc
   synthetic/synthetic_sequence.cc
+  objects/ellipse.cc
+  objects/ellipsoid.cc
+  objects/object_observation.cc
+  objects/ellipsoid_estimation.cc
+  objects/hungarian.cc
+  objects/object_mapper.cc
+  objects/object_graph.cc
   synthetic/gt_scene_graph.cc
 )
 target_include_directories(mcoo_slam PUBLIC ${PROJECT_SOURCE_DIR}/src)

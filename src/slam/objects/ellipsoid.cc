@@ -1,0 +1,138 @@
+#include "slam/objects/ellipsoid.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include <Eigen/Eigenvalues>
+
+namespace mcoo::objects {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Fraction of `samples` uniform points inside `from` that also lie in `to`.
+double FractionInside(const Ellipsoid& from, const Ellipsoid& to, int samples, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  const Eigen::Matrix3d rotation = from.rotation.toRotationMatrix();
+  int inside = 0;
+  for (int i = 0; i < samples; ++i) {
+    // Uniform in the unit ball: a random direction and radius u^(1/3).
+    Eigen::Vector3d direction(normal(rng), normal(rng), normal(rng));
+    const double norm = direction.norm();
+    if (norm <= 0.0) continue;
+    const double radius = std::cbrt(uniform(rng));
+    const Eigen::Vector3d local = (radius / norm) * direction;
+    const Eigen::Vector3d world =
+        from.center + rotation * local.cwiseProduct(from.semi_axes);
+    if (to.Contains(world)) ++inside;
+  }
+  return static_cast<double>(inside) / std::max(1, samples);
+}
+
+}  // namespace
+
+double Ellipsoid::Volume() const { return 4.0 / 3.0 * kPi * semi_axes.prod(); }
+
+bool Ellipsoid::Contains(const Eigen::Vector3d& point) const {
+  const Eigen::Vector3d local = rotation.conjugate() * (point - center);
+  return local.cwiseQuotient(semi_axes).squaredNorm() <= 1.0;
+}
+
+Eigen::Matrix4d EllipsoidToDualQuadric(const Ellipsoid& ellipsoid) {
+  const Eigen::Matrix3d r = ellipsoid.rotation.normalized().toRotationMatrix();
+  const Eigen::Matrix3d shape = r * ellipsoid.semi_axes.cwiseAbs2().asDiagonal() * r.transpose();
+  const Eigen::Vector3d& c = ellipsoid.center;
+  Eigen::Matrix4d dual = Eigen::Matrix4d::Zero();
+  dual.topLeftCorner<3, 3>() = shape - c * c.transpose();
+  dual.topRightCorner<3, 1>() = -c;
+  dual.bottomLeftCorner<1, 3>() = -c.transpose();
+  dual(3, 3) = -1.0;
+  return dual;
+}
+
+std::optional<Ellipsoid> DualQuadricToEllipsoid(const Eigen::Matrix4d& dual_quadric) {
+  if (!dual_quadric.allFinite() || dual_quadric(3, 3) == 0.0) return std::nullopt;
+  Eigen::Matrix4d q = dual_quadric / -dual_quadric(3, 3);
+  q = 0.5 * (q + q.transpose()).eval();
+  Ellipsoid ellipsoid;
+  ellipsoid.center = -q.topRightCorner<3, 1>();
+  const Eigen::Matrix3d shape =
+      q.topLeftCorner<3, 3>() + ellipsoid.center * ellipsoid.center.transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(shape);
+  if (eig.info() != Eigen::Success || !(eig.eigenvalues()[0] > 0.0)) return std::nullopt;
+  // Largest axis first, as a right-handed frame.
+  Eigen::Matrix3d axes;
+  axes.col(0) = eig.eigenvectors().col(2);
+  axes.col(1) = eig.eigenvectors().col(1);
+  axes.col(2) = axes.col(0).cross(axes.col(1));
+  ellipsoid.semi_axes = Eigen::Vector3d(std::sqrt(eig.eigenvalues()[2]),
+                                        std::sqrt(eig.eigenvalues()[1]),
+                                        std::sqrt(eig.eigenvalues()[0]));
+  ellipsoid.rotation = Eigen::Quaterniond(axes).normalized();
+  return ellipsoid;
+}
+
+std::optional<Eigen::Vector2d> LocalPlane::Project(const Eigen::Vector3d& point_in_world,
+                                                   double min_z) const {
+  const Eigen::Vector3d p = plane_from_world * point_in_world;
+  if (!(p.z() > min_z)) return std::nullopt;
+  return Eigen::Vector2d(p.x() / p.z(), p.y() / p.z());
+}
+
+Eigen::Quaterniond PlaneFromCamRotation(const Eigen::Vector3d& axis_in_cam) {
+  const Eigen::Vector3d z = axis_in_cam.normalized();
+  // x: the camera's x made orthogonal to z; the camera's y when x is parallel.
+  Eigen::Vector3d x = Eigen::Vector3d::UnitX() - z.x() * z;
+  if (x.norm() < 1e-6) x = Eigen::Vector3d::UnitY() - z.y() * z;
+  x.normalize();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Matrix3d cam_from_plane;
+  cam_from_plane << x, y, z;
+  return Eigen::Quaterniond(cam_from_plane.transpose()).normalized();
+}
+
+LocalPlane MakeLocalPlane(const Rigid3d& world_from_cam, const Eigen::Vector3d& axis_in_cam) {
+  const Rigid3d plane_from_cam(PlaneFromCamRotation(axis_in_cam), Eigen::Vector3d::Zero());
+  LocalPlane plane;
+  plane.plane_from_world = plane_from_cam * world_from_cam.Inverse();
+  return plane;
+}
+
+std::optional<Eigen::Matrix3d> ProjectEllipsoidDualConic(const Ellipsoid& ellipsoid,
+                                                         const LocalPlane& plane) {
+  const Eigen::Matrix<double, 3, 4> p = plane.ProjectionMatrix();
+  const Eigen::Matrix3d dual = p * EllipsoidToDualQuadric(ellipsoid) * p.transpose();
+  // With Q*(3,3) = -1, C*(2,2) = sigma_z^2 - z_c^2: negative exactly when the
+  // ellipsoid lies entirely on one side of the plane z = 0 through the camera.
+  // The projective algebra cannot tell front from back: check the centre's depth.
+  if (!(dual(2, 2) < 0.0) || !((plane.plane_from_world * ellipsoid.center).z() > 0.0)) {
+    return std::nullopt;
+  }
+  return Eigen::Matrix3d(dual / -dual(2, 2));
+}
+
+std::optional<Ellipse2d> ProjectEllipsoid(const Ellipsoid& ellipsoid, const LocalPlane& plane) {
+  const std::optional<Eigen::Matrix3d> dual = ProjectEllipsoidDualConic(ellipsoid, plane);
+  if (!dual) return std::nullopt;
+  return DualConicToEllipse(*dual);
+}
+
+double EllipsoidIoU(const Ellipsoid& first, const Ellipsoid& second, int samples) {
+  const double v1 = first.Volume();
+  const double v2 = second.Volume();
+  if (!(v1 > 0.0) || !(v2 > 0.0)) return 0.0;
+  if ((first.center - second.center).norm() >
+      first.semi_axes.maxCoeff() + second.semi_axes.maxCoeff()) {
+    return 0.0;
+  }
+  const int half = std::max(1, samples / 2);
+  const double in_second = FractionInside(first, second, half, 0x5eed1) * v1;
+  const double in_first = FractionInside(second, first, half, 0x5eed2) * v2;
+  const double intersection = 0.5 * (in_second + in_first);
+  return std::clamp(intersection / (v1 + v2 - intersection), 0.0, 1.0);
+}
+
+}  // namespace mcoo::objects

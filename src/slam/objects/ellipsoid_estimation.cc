@@ -1,0 +1,448 @@
+#include "slam/objects/ellipsoid_estimation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+
+#include <ceres/autodiff_cost_function.h>
+#include <ceres/loss_function.h>
+#include <ceres/manifold.h>
+#include <ceres/problem.h>
+#include <ceres/rotation.h>
+#include <ceres/solver.h>
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+
+#include "graph/util/error.h"
+
+namespace mcoo::objects {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kSqrt2 = 1.41421356237309504880;
+
+// The Wasserstein residual of one observation, templated for Ceres' Jets.
+// Working in the plane frame, P = [I|0] and C* = S_p - c_p c_p^T.
+struct WassersteinCost {
+  Eigen::Matrix3d plane_from_world_rotation;
+  Eigen::Vector3d plane_from_world_translation;
+  Eigen::Vector2d observed_mean;
+  Eigen::Matrix2d observed_sqrt;
+  double inverse_sigma = 1.0;
+
+  template <typename T>
+  bool operator()(const T* center, const T* angle_axis, const T* log_axes, T* residual) const {
+    using Matrix3 = Eigen::Matrix<T, 3, 3>;
+    using Vector3 = Eigen::Matrix<T, 3, 1>;
+    using Matrix2 = Eigen::Matrix<T, 2, 2>;
+    using Vector2 = Eigen::Matrix<T, 2, 1>;
+    T rotation_data[9];
+    ceres::AngleAxisToRotationMatrix(angle_axis, rotation_data);  // column-major
+    const Eigen::Map<const Matrix3> world_from_object(rotation_data);
+    const Matrix3 plane_from_object = plane_from_world_rotation.cast<T>() * world_from_object;
+    Vector3 squared_axes;
+    for (int k = 0; k < 3; ++k) squared_axes[k] = exp(T(2.0) * log_axes[k]);
+    const Matrix3 shape =
+        plane_from_object * squared_axes.asDiagonal() * plane_from_object.transpose();
+    const Vector3 c = plane_from_world_rotation.cast<T>() *
+                          Eigen::Map<const Vector3>(center) +
+                      plane_from_world_translation.cast<T>();
+    Matrix3 dual = shape - c * c.transpose();
+    const T denominator = -dual(2, 2);
+    if (!(denominator > T(0.0)) || !(c[2] > T(0.0))) return false;
+    dual /= denominator;
+    const Vector2 mean(-dual(0, 2), -dual(1, 2));
+    const Matrix2 covariance = dual.template topLeftCorner<2, 2>() + mean * mean.transpose();
+    const T det = covariance(0, 0) * covariance(1, 1) - covariance(0, 1) * covariance(1, 0);
+    if (!(det > T(0.0))) return false;
+    const T s = sqrt(det);
+    const T t = sqrt(covariance(0, 0) + covariance(1, 1) + T(2.0) * s);
+    const Matrix2 root = (covariance + s * Matrix2::Identity()) / t;
+    const T inv_sigma(inverse_sigma);
+    residual[0] = (mean[0] - T(observed_mean[0])) * inv_sigma;
+    residual[1] = (mean[1] - T(observed_mean[1])) * inv_sigma;
+    residual[2] = (root(0, 0) - T(observed_sqrt(0, 0))) * inv_sigma;
+    residual[3] = (root(1, 1) - T(observed_sqrt(1, 1))) * inv_sigma;
+    residual[4] = T(kSqrt2) * (T(0.5) * (root(0, 1) + root(1, 0)) - T(observed_sqrt(0, 1))) *
+                  inv_sigma;
+    return true;
+  }
+};
+
+struct CentreCost {
+  Eigen::Vector3d target;
+  double sqrt_weight = 1.0;
+  template <typename T>
+  bool operator()(const T* center, T* residual) const {
+    for (int k = 0; k < 3; ++k) residual[k] = T(sqrt_weight) * (center[k] - T(target[k]));
+    return true;
+  }
+};
+
+struct ShapePriorCost {
+  double sqrt_weight = 1.0;
+  template <typename T>
+  bool operator()(const T* log_axes, T* residual) const {
+    const T mean = (log_axes[0] + log_axes[1] + log_axes[2]) / T(3.0);
+    for (int k = 0; k < 3; ++k) residual[k] = T(sqrt_weight) * (log_axes[k] - mean);
+    return true;
+  }
+};
+
+using WassersteinAutoDiff = ceres::AutoDiffCostFunction<WassersteinCost, 5, 3, 3, 3>;
+
+WassersteinCost MakeCost(const ObjectObservation& observation, double sigma) {
+  WassersteinCost cost;
+  cost.plane_from_world_rotation = observation.plane.plane_from_world.rotation.toRotationMatrix();
+  cost.plane_from_world_translation = observation.plane.plane_from_world.translation;
+  cost.observed_mean = observation.gaussian.mean;
+  cost.observed_sqrt = SqrtSpd2(observation.gaussian.covariance);
+  cost.inverse_sigma = 1.0 / sigma;
+  return cost;
+}
+
+Eigen::Vector3d CameraCentre(const LocalPlane& plane) {
+  return plane.plane_from_world.Inverse().translation;
+}
+
+Eigen::Vector3d CentreRay(const ObjectObservation& observation) {
+  const Eigen::Vector3d in_plane(observation.ellipse.center.x(), observation.ellipse.center.y(),
+                                 1.0);
+  return (observation.plane.plane_from_world.rotation.conjugate() * in_plane).normalized();
+}
+
+Ellipsoid FromShape(const Eigen::Vector3d& center, const Eigen::Matrix3d& shape, double min_axis,
+                    double max_axis) {
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(0.5 * (shape + shape.transpose()));
+  Eigen::Matrix3d axes;
+  axes.col(0) = eig.eigenvectors().col(2);
+  axes.col(1) = eig.eigenvectors().col(1);
+  axes.col(2) = axes.col(0).cross(axes.col(1));
+  Ellipsoid ellipsoid;
+  ellipsoid.center = center;
+  ellipsoid.rotation = Eigen::Quaterniond(axes).normalized();
+  for (int k = 0; k < 3; ++k) {
+    const double value = std::max(0.0, eig.eigenvalues()[2 - k]);
+    ellipsoid.semi_axes[k] = std::clamp(std::sqrt(value), min_axis, max_axis);
+  }
+  return ellipsoid;
+}
+
+// Least-squares intersection of the centre rays; nullopt without parallax.
+std::optional<Eigen::Vector3d> IntersectRays(
+    const std::vector<const ObjectObservation*>& observations, double min_parallax_rad) {
+  if (observations.size() < 2) return std::nullopt;
+  Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  double max_angle = 0.0;
+  std::vector<Eigen::Vector3d> rays;
+  for (const ObjectObservation* observation : observations) {
+    const Eigen::Vector3d ray = CentreRay(*observation);
+    for (const Eigen::Vector3d& other : rays) {
+      max_angle = std::max(max_angle, std::acos(std::clamp(ray.dot(other), -1.0, 1.0)));
+    }
+    rays.push_back(ray);
+    const Eigen::Matrix3d projector = Eigen::Matrix3d::Identity() - ray * ray.transpose();
+    a += projector;
+    b += projector * CameraCentre(observation->plane);
+  }
+  if (max_angle < min_parallax_rad) return std::nullopt;
+  const Eigen::Vector3d point = a.ldlt().solve(b);
+  if (!point.allFinite()) return std::nullopt;
+  for (const ObjectObservation* observation : observations) {
+    if ((observation->plane.plane_from_world * point).z() <= 0.0) return std::nullopt;
+  }
+  return point;
+}
+
+}  // namespace
+
+void EllipsoidInitOptions::Check() const {
+  if (!(min_parallax_deg >= 0.0 && min_parallax_deg < 90.0)) {
+    ThrowInputError("init.min_parallax_deg", "must be in [0, 90)");
+  }
+  if (!(min_semi_axis_m > 0.0 && max_semi_axis_m > min_semi_axis_m)) {
+    ThrowInputError("init.max_semi_axis_m", "must exceed min_semi_axis_m > 0");
+  }
+  if (min_points < 3) ThrowInputError("init.min_points", "must be at least 3");
+}
+
+void EllipsoidRefineOptions::Check() const {
+  if (!(sigma > 0.0)) ThrowInputError("refine.sigma", "must be > 0");
+  if (!(huber_scale > 0.0)) ThrowInputError("refine.huber_scale", "must be > 0");
+  if (!(centre_weight_per_observation >= 0.0)) {
+    ThrowInputError("refine.centre_weight_per_observation", "must be >= 0");
+  }
+  if (!(max_centre_weight >= 0.0)) ThrowInputError("refine.max_centre_weight", "must be >= 0");
+  if (!(shape_prior_weight >= 0.0)) ThrowInputError("refine.shape_prior_weight", "must be >= 0");
+  if (max_iterations < 0) ThrowInputError("refine.max_iterations", "must be >= 0");
+  if (!(min_semi_axis_m > 0.0 && max_semi_axis_m > min_semi_axis_m)) {
+    ThrowInputError("refine.max_semi_axis_m", "must exceed min_semi_axis_m > 0");
+  }
+}
+
+std::optional<Ellipsoid> InitializeEllipsoidFromConics(
+    const std::vector<const ObjectObservation*>& observations,
+    const EllipsoidInitOptions& options) {
+  const int n = static_cast<int>(observations.size());
+  if (n < 3) return std::nullopt;
+  // Normalize the world: origin near the object, unit distance to the cameras.
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  if (const std::optional<Eigen::Vector3d> point =
+          IntersectRays(observations, options.min_parallax_deg * kPi / 180.0)) {
+    origin = *point;
+  } else {
+    for (const ObjectObservation* o : observations) origin += CameraCentre(o->plane);
+    origin /= n;
+  }
+  double scale = 0.0;
+  for (const ObjectObservation* o : observations) {
+    scale += (CameraCentre(o->plane) - origin).norm();
+  }
+  scale /= n;
+  if (!(scale > 1e-9)) return std::nullopt;
+
+  // Unknowns: the 10 entries of symmetric Q* (upper triangle), then one scale per view.
+  constexpr int kIndex[4][4] = {{0, 1, 2, 3}, {1, 4, 5, 6}, {2, 5, 7, 8}, {3, 6, 8, 9}};
+  constexpr int kPairs[6][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
+  Eigen::MatrixXd system = Eigen::MatrixXd::Zero(6 * n, 10 + n);
+  for (int v = 0; v < n; ++v) {
+    const ObjectObservation& o = *observations[v];
+    const Eigen::Matrix3d r = o.plane.plane_from_world.rotation.toRotationMatrix();
+    Eigen::Matrix<double, 3, 4> p;
+    p.leftCols<3>() = r;
+    p.col(3) = (r * origin + o.plane.plane_from_world.translation) / scale;
+    Eigen::Matrix3d conic = EllipseToDualConic(o.ellipse);
+    conic /= conic.norm();
+    for (int e = 0; e < 6; ++e) {
+      const int i = kPairs[e][0];
+      const int j = kPairs[e][1];
+      for (int k = 0; k < 4; ++k) {
+        for (int l = 0; l < 4; ++l) {
+          system(6 * v + e, kIndex[k][l]) += p(i, k) * p(j, l);
+        }
+      }
+      system(6 * v + e, 10 + v) = -conic(i, j);
+    }
+  }
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(system, Eigen::ComputeFullV);
+  const Eigen::VectorXd solution = svd.matrixV().col(10 + n - 1);
+  Eigen::Matrix4d dual;
+  for (int k = 0; k < 4; ++k) {
+    for (int l = 0; l < 4; ++l) dual(k, l) = solution[kIndex[k][l]];
+  }
+  std::optional<Ellipsoid> normalized = DualQuadricToEllipsoid(dual);
+  if (!normalized) return std::nullopt;
+  Ellipsoid ellipsoid = *normalized;
+  ellipsoid.center = scale * normalized->center + origin;
+  ellipsoid.semi_axes = scale * normalized->semi_axes;
+  if (!(ellipsoid.semi_axes.maxCoeff() <= options.max_semi_axis_m) ||
+      !(ellipsoid.semi_axes.minCoeff() >= 0.2 * options.min_semi_axis_m)) {
+    return std::nullopt;
+  }
+  ellipsoid.semi_axes = ellipsoid.semi_axes.cwiseMax(options.min_semi_axis_m);
+  for (const ObjectObservation* o : observations) {
+    if (!ProjectEllipsoidDualConic(ellipsoid, o->plane)) return std::nullopt;
+  }
+  return ellipsoid;
+}
+
+std::optional<Ellipsoid> InitializeEllipsoidFromRays(
+    const std::vector<const ObjectObservation*>& observations,
+    const EllipsoidInitOptions& options) {
+  const std::optional<Eigen::Vector3d> center =
+      IntersectRays(observations, options.min_parallax_deg * kPi / 180.0);
+  if (!center) return std::nullopt;
+  // Unknowns: S00 S01 S02 S11 S12 S22; per view B^T S B = depth^2 M.
+  constexpr int kIndex[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+  Eigen::Matrix<double, 6, 6> normal = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
+  double mean_variance = 0.0;
+  for (const ObjectObservation* o : observations) {
+    const double depth = (o->plane.plane_from_world * *center).z();
+    const Eigen::Matrix<double, 3, 2> basis =
+        o->plane.plane_from_world.rotation.conjugate().toRotationMatrix().leftCols<2>();
+    const Eigen::Matrix2d target = depth * depth * o->ellipse.ShapeMatrix();
+    mean_variance += 0.5 * target.trace();
+    constexpr int kPairs[3][2] = {{0, 0}, {0, 1}, {1, 1}};
+    for (const auto& pair : kPairs) {
+      Eigen::Matrix<double, 6, 1> row = Eigen::Matrix<double, 6, 1>::Zero();
+      for (int k = 0; k < 3; ++k) {
+        for (int l = 0; l < 3; ++l) row[kIndex[k][l]] += basis(k, pair[0]) * basis(l, pair[1]);
+      }
+      normal += row * row.transpose();
+      rhs += row * target(pair[0], pair[1]);
+    }
+  }
+  mean_variance /= static_cast<double>(observations.size());
+  // A weak pull towards a sphere of the mean size fills unobserved directions.
+  const double lambda = 0.05;
+  const Eigen::Matrix<double, 6, 1> sphere =
+      (Eigen::Matrix<double, 6, 1>() << mean_variance, 0, 0, mean_variance, 0, mean_variance)
+          .finished();
+  normal += lambda * Eigen::Matrix<double, 6, 6>::Identity();
+  rhs += lambda * sphere;
+  const Eigen::Matrix<double, 6, 1> s = normal.ldlt().solve(rhs);
+  Eigen::Matrix3d shape;
+  for (int k = 0; k < 3; ++k) {
+    for (int l = 0; l < 3; ++l) shape(k, l) = s[kIndex[k][l]];
+  }
+  if (!shape.allFinite()) return std::nullopt;
+  return FromShape(*center, shape, options.min_semi_axis_m, options.max_semi_axis_m);
+}
+
+std::optional<Ellipsoid> InitializeEllipsoidFromPoints(const std::vector<Eigen::Vector3d>& points,
+                                                       const EllipsoidInitOptions& options) {
+  if (static_cast<int>(points.size()) < options.min_points) return std::nullopt;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& p : points) centroid += p;
+  centroid /= static_cast<double>(points.size());
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  for (const Eigen::Vector3d& p : points) {
+    covariance += (p - centroid) * (p - centroid).transpose();
+  }
+  covariance /= static_cast<double>(points.size());
+  // Semi-axes of two standard deviations.
+  return FromShape(centroid, 4.0 * covariance, options.min_semi_axis_m, options.max_semi_axis_m);
+}
+
+bool EvaluateWassersteinResidual(const ObjectObservation& observation, double sigma,
+                                 const double* center, const double* angle_axis,
+                                 const double* log_axes, double* residual, double* jacobian) {
+  WassersteinAutoDiff cost(new WassersteinCost(MakeCost(observation, sigma)));
+  const double* parameters[3] = {center, angle_axis, log_axes};
+  double blocks[3][15];
+  double* jacobians[3] = {blocks[0], blocks[1], blocks[2]};
+  if (!cost.Evaluate(parameters, residual, jacobian != nullptr ? jacobians : nullptr)) {
+    return false;
+  }
+  if (jacobian != nullptr) {
+    for (int r = 0; r < 5; ++r) {
+      for (int b = 0; b < 3; ++b) {
+        for (int c = 0; c < 3; ++c) jacobian[r * 9 + 3 * b + c] = blocks[b][r * 3 + c];
+      }
+    }
+  }
+  return true;
+}
+
+double TotalWasserstein(const std::vector<const ObjectObservation*>& observations,
+                        const Ellipsoid& ellipsoid, double failure_cost) {
+  double total = 0.0;
+  for (const ObjectObservation* o : observations) {
+    const std::optional<Eigen::Matrix3d> dual = ProjectEllipsoidDualConic(ellipsoid, o->plane);
+    const std::optional<Gaussian2d> predicted =
+        dual ? DualConicToGaussian(*dual) : std::optional<Gaussian2d>();
+    total += predicted ? Wasserstein2SquaredFrobenius(*predicted, o->gaussian) : failure_cost;
+  }
+  return total;
+}
+
+Ellipsoid MakeUpright(const Ellipsoid& ellipsoid) {
+  const Eigen::Matrix3d r = ellipsoid.rotation.toRotationMatrix();
+  int vertical = 0;
+  for (int k = 1; k < 3; ++k) {
+    if (std::abs(r(2, k)) > std::abs(r(2, vertical))) vertical = k;
+  }
+  const int first = vertical == 0 ? 1 : 0;
+  const int second = vertical == 2 ? 1 : 2;
+  const Eigen::Vector3d x = r.col(first);
+  const double yaw = std::atan2(x.y(), x.x());
+  Ellipsoid upright = ellipsoid;
+  upright.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
+  upright.semi_axes = Eigen::Vector3d(ellipsoid.semi_axes[first], ellipsoid.semi_axes[second],
+                                      ellipsoid.semi_axes[vertical]);
+  return upright;
+}
+
+EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation*>& observations,
+                                       const std::optional<Eigen::Vector3d>& point_centroid,
+                                       const EllipsoidRefineOptions& options,
+                                       Ellipsoid* ellipsoid) {
+  EllipsoidRefineSummary summary;
+  Ellipsoid start = options.gravity_aligned ? MakeUpright(*ellipsoid) : *ellipsoid;
+  double center[3] = {start.center.x(), start.center.y(), start.center.z()};
+  double angle_axis[3];
+  {
+    const Eigen::AngleAxisd aa(start.rotation.normalized());
+    const Eigen::Vector3d v = aa.angle() * aa.axis();
+    for (int k = 0; k < 3; ++k) angle_axis[k] = v[k];
+    if (options.gravity_aligned) angle_axis[0] = angle_axis[1] = 0.0;
+  }
+  double log_axes[3];
+  for (int k = 0; k < 3; ++k) {
+    log_axes[k] = std::log(std::clamp(start.semi_axes[k], options.min_semi_axis_m * 1.001,
+                                      options.max_semi_axis_m * 0.999));
+  }
+
+  ceres::Problem::Options problem_options;
+  problem_options.manifold_ownership = ceres::TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  std::vector<const ObjectObservation*> used;
+  for (const ObjectObservation* o : observations) {
+    if (o->truncated) continue;
+    auto* cost = new WassersteinAutoDiff(new WassersteinCost(MakeCost(*o, options.sigma)));
+    double residual[5];
+    const double* parameters[3] = {center, angle_axis, log_axes};
+    // Residuals that fail at the start (ellipsoid behind the plane) would
+    // make the problem infeasible; leave them out.
+    if (!cost->Evaluate(parameters, residual, nullptr)) {
+      delete cost;
+      continue;
+    }
+    problem.AddResidualBlock(cost, new ceres::HuberLoss(options.huber_scale), center, angle_axis,
+                             log_axes);
+    used.push_back(o);
+  }
+  summary.residuals = static_cast<int>(used.size());
+  if (used.empty()) return summary;
+  if (point_centroid) {
+    const double weight =
+        std::min(options.centre_weight_per_observation * static_cast<double>(used.size()),
+                 options.max_centre_weight);
+    if (weight > 0.0) {
+      auto* cost = new ceres::AutoDiffCostFunction<CentreCost, 3, 3>(
+          new CentreCost{*point_centroid, std::sqrt(weight)});
+      problem.AddResidualBlock(cost, nullptr, center);
+    }
+  }
+  if (options.shape_prior_weight > 0.0) {
+    auto* cost = new ceres::AutoDiffCostFunction<ShapePriorCost, 3, 3>(new ShapePriorCost{
+        std::sqrt(options.shape_prior_weight * static_cast<double>(used.size()))});
+    problem.AddResidualBlock(cost, nullptr, log_axes);
+  }
+  if (options.gravity_aligned) {
+    problem.SetManifold(angle_axis, new ceres::SubsetManifold(3, {0, 1}));
+  }
+  for (int k = 0; k < 3; ++k) {
+    problem.SetParameterLowerBound(log_axes, k, std::log(options.min_semi_axis_m));
+    problem.SetParameterUpperBound(log_axes, k, std::log(options.max_semi_axis_m));
+  }
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.max_num_iterations = options.max_iterations;
+  solver_options.num_threads = 1;
+  solver_options.logging_type = ceres::SILENT;
+  solver_options.minimizer_progress_to_stdout = false;
+  ceres::Solver::Summary solver_summary;
+  ceres::Solve(solver_options, &problem, &solver_summary);
+  summary.initial_cost = solver_summary.initial_cost;
+  summary.final_cost = solver_summary.final_cost;
+  summary.iterations = static_cast<int>(solver_summary.iterations.size());
+  summary.converged = solver_summary.termination_type == ceres::CONVERGENCE;
+
+  Ellipsoid refined;
+  refined.center = Eigen::Vector3d(center[0], center[1], center[2]);
+  const Eigen::Vector3d v(angle_axis[0], angle_axis[1], angle_axis[2]);
+  const double angle = v.norm();
+  refined.rotation = angle > 0.0 ? Eigen::Quaterniond(Eigen::AngleAxisd(angle, v / angle))
+                                 : Eigen::Quaterniond::Identity();
+  for (int k = 0; k < 3; ++k) refined.semi_axes[k] = std::exp(log_axes[k]);
+  if (refined.center.allFinite() && refined.semi_axes.allFinite()) *ellipsoid = refined;
+  summary.rms_wasserstein =
+      std::sqrt(TotalWasserstein(used, *ellipsoid) / static_cast<double>(used.size()));
+  return summary;
+}
+
+}  // namespace mcoo::objects

@@ -1,0 +1,107 @@
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "slam/objects/ellipsoid.h"
+#include "slam/objects/object_observation.h"
+
+namespace mcoo::objects {
+
+// Estimation of one ellipsoid from its observations: linear initialization,
+// fallbacks, and the Ceres refinement on Wasserstein residuals. The
+// observations' planes must be current (ObjectMapper re-derives them from
+// the keyframe poses before calling these).
+
+struct EllipsoidInitOptions {
+  double min_parallax_deg = 2.0;  // rays closer in angle than this do not fix the centre
+  double min_semi_axis_m = 0.05;  // initial semi-axes are clamped to [min, max]
+  double max_semi_axis_m = 20.0;
+  int min_points = 5;             // fewest map points for the point fallback
+
+  // Throws InputError naming the field that is out of range.
+  void Check() const;
+};
+
+// The linear dual-quadric estimate (Rubino et al.): every observation's dual
+// conic C*_i ~ P_i Q* P_i^T is linear in the 10 entries of Q*, with one
+// unknown scale per view; the null vector of the stacked system (after
+// normalizing the world around the observations) gives Q*. Needs three or
+// more observations; nullopt when the system is degenerate or its solution
+// is not an ellipsoid in front of every camera.
+std::optional<Ellipsoid> InitializeEllipsoidFromConics(
+    const std::vector<const ObjectObservation*>& observations,
+    const EllipsoidInitOptions& options = {});
+
+// The centre as the least-squares intersection of the rays through the
+// ellipses' centres, and the shape as the 3x3 covariance whose projections
+// B_i^T S B_i best match every ellipse scaled to the ray depth. Works with
+// two views of enough parallax (a regularizer towards a sphere fills
+// directions no view constrains). nullopt without parallax.
+std::optional<Ellipsoid> InitializeEllipsoidFromRays(
+    const std::vector<const ObjectObservation*>& observations,
+    const EllipsoidInitOptions& options = {});
+
+// Centroid and principal extents (2 standard deviations, clamped) of map
+// points; nullopt with fewer than options.min_points.
+std::optional<Ellipsoid> InitializeEllipsoidFromPoints(const std::vector<Eigen::Vector3d>& points,
+                                                       const EllipsoidInitOptions& options = {});
+
+struct EllipsoidRefineOptions {
+  double sigma = 0.01;           // plane-unit noise of the Wasserstein residual (~2 px at f=200)
+  double huber_scale = 3.0;      // robust loss threshold, in units of sigma
+  // The centre term w_c |c - c_points|^2 (1/m^2) with
+  // w_c = min(centre_weight_per_observation * n_observations, max_centre_weight).
+  double centre_weight_per_observation = 0.2;
+  double max_centre_weight = 50.0;
+  // Weak prior against needle/pancake collapse: sqrt(w * n) (log a_k - mean log a)
+  // per axis. Views from one side leave the depth extent free, and outlines
+  // of partly occluded objects push it to the bound without it.
+  double shape_prior_weight = 0.02;
+  // Keep the ellipsoid upright (yaw only about world z), for gravity-aligned maps.
+  bool gravity_aligned = false;
+  int max_iterations = 30;
+  double min_semi_axis_m = 0.04;  // the log-parametrized axes are bounded to [min, max]
+  double max_semi_axis_m = 30.0;
+
+  // Throws InputError naming the field that is out of range.
+  void Check() const;
+};
+
+struct EllipsoidRefineSummary {
+  int residuals = 0;           // observations used
+  double initial_cost = 0.0;   // Ceres cost
+  double final_cost = 0.0;
+  double rms_wasserstein = 0.0;  // sqrt(mean W2) over observations after, plane units
+  int iterations = 0;
+  bool converged = false;
+};
+
+// The 5-D residual whose squared norm is W2_frobenius(predicted, observed) /
+// sigma^2: [mean difference (2), sqrt-covariance difference (xx, yy,
+// sqrt(2) xy)]. Parameters: centre (3), angle-axis world_from_object (3),
+// log semi-axes (3). False when the ellipsoid is not in front of the plane.
+// `jacobian` (5x9 row-major, nullable) is d(residual)/d(centre, angle-axis,
+// log axes), by automatic differentiation, as the optimizer uses it.
+bool EvaluateWassersteinResidual(const ObjectObservation& observation, double sigma,
+                                 const double* center, const double* angle_axis,
+                                 const double* log_axes, double* residual, double* jacobian);
+
+// Refines `ellipsoid` over the observations (truncated ones are skipped)
+// plus the centre term towards `point_centroid` when given.
+EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation*>& observations,
+                                       const std::optional<Eigen::Vector3d>& point_centroid,
+                                       const EllipsoidRefineOptions& options,
+                                       Ellipsoid* ellipsoid);
+
+// Sum of W2_frobenius over the observations at `ellipsoid` (observations
+// whose prediction fails count `failure_cost` each).
+double TotalWasserstein(const std::vector<const ObjectObservation*>& observations,
+                        const Ellipsoid& ellipsoid, double failure_cost = 1.0);
+
+// The closest upright ellipsoid (one axis along world z, yaw only).
+Ellipsoid MakeUpright(const Ellipsoid& ellipsoid);
+
+}  // namespace mcoo::objects

@@ -1,0 +1,92 @@
+#include "slam/objects/object_graph.h"
+
+#include <set>
+
+namespace mcoo::objects {
+
+ObjectAttributes ToObjectAttributes(const ObjectLandmark& object) {
+  ObjectAttributes attributes;
+  attributes.center = object.ellipsoid.center;
+  attributes.semi_axes = object.ellipsoid.semi_axes;
+  attributes.rotation = object.ellipsoid.rotation.normalized();
+  attributes.label = object.label;
+  attributes.label_score = object.label_score;
+  attributes.observation_count = object.observation_count();
+  attributes.first_seen_ns = object.first_seen_ns;
+  attributes.last_seen_ns = object.last_seen_ns;
+  return attributes;
+}
+
+size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
+                                const std::map<int64_t, NodeId>& keyframe_nodes,
+                                NodeId session, IdGenerator& ids, ObjectNodeIds* object_nodes,
+                                SceneGraph* graph, const ObjectGraphOptions& options) {
+  std::set<ObjectId> written;
+  for (const auto& [id, object] : mapper.objects()) {
+    if (!object.initialized || object.observation_count() < options.min_observations) continue;
+    NodeId node_id = kInvalidNodeId;
+    const auto known = object_nodes->find(id);
+    if (known != object_nodes->end() && graph->HasNode(known->second)) {
+      node_id = known->second;
+    } else {
+      node_id = graph->NewNodeId(ids);
+      (*object_nodes)[id] = node_id;
+    }
+    ObjectAttributes attributes = ToObjectAttributes(object);
+    attributes.session = session;
+    Node node(node_id, attributes);
+    nlohmann::json metadata = nlohmann::json::object();
+    metadata["mcoo_object_id"] = id;
+    nlohmann::json votes = nlohmann::json::object();
+    for (const auto& [label, value] : object.label_votes) votes[label] = value;
+    metadata["label_votes"] = votes;
+    metadata["rms_wasserstein"] = object.rms_wasserstein;
+    if (options.write_observations) {
+      nlohmann::json list = nlohmann::json::array();
+      for (const ObjectObservation& o : object.observations) {
+        nlohmann::json entry = {{"keyframe", o.keyframe_id}, {"camera", o.camera},
+                                {"timestamp_ns", o.timestamp_ns}, {"label", o.label},
+                                {"score", o.score}, {"truncated", o.truncated}};
+        if (o.track_id) entry["track_id"] = *o.track_id;
+        list.push_back(std::move(entry));
+      }
+      metadata["observations"] = std::move(list);
+    }
+    if (options.write_point_ids) {
+      nlohmann::json point_ids = nlohmann::json::array();
+      for (const auto& [point, position] : object.points) point_ids.push_back(point);
+      metadata["point_ids"] = std::move(point_ids);
+    }
+    node.metadata = std::move(metadata);
+    graph->UpsertNode(std::move(node));
+    written.insert(id);
+
+    // Observation edges: drop the old ones, add the current counts.
+    std::vector<EdgeKey> stale;
+    for (const Edge* edge : graph->EdgesOf(node_id, EdgeType::kObservation)) {
+      stale.push_back(edge->key());
+    }
+    for (const EdgeKey& key : stale) graph->RemoveEdge(key);
+    std::map<int64_t, int> per_keyframe;
+    for (const ObjectObservation& o : object.observations) ++per_keyframe[o.keyframe_id];
+    for (const auto& [keyframe, count] : per_keyframe) {
+      const auto keyframe_node = keyframe_nodes.find(keyframe);
+      if (keyframe_node == keyframe_nodes.end() || !graph->HasNode(keyframe_node->second)) {
+        continue;
+      }
+      graph->AddEdge(Edge(keyframe_node->second, node_id, EdgeType::kObservation, count));
+    }
+  }
+  // Objects gone from the mapper (pruned, merged) leave the graph.
+  for (auto it = object_nodes->begin(); it != object_nodes->end();) {
+    if (written.count(it->first) == 0) {
+      graph->RemoveNode(it->second);
+      it = object_nodes->erase(it);
+    } else {
+      ++it;
+    }
+  }
+  return written.size();
+}
+
+}  // namespace mcoo::objects

@@ -1,0 +1,537 @@
+#include "slam/objects/object_mapper.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "graph/util/error.h"
+#include "slam/objects/hungarian.h"
+
+namespace mcoo::objects {
+
+void AssociationOptions::Check() const {
+  if (!(wasserstein_scale > 0.0)) ThrowInputError("association.wasserstein_scale", "must be > 0");
+  if (!(accept_score >= 0.0 && accept_score <= 1.0)) {
+    ThrowInputError("association.accept_score", "must be in [0, 1]");
+  }
+  if (!(assign_score >= 0.0 && assign_score <= 1.0)) {
+    ThrowInputError("association.assign_score", "must be in [0, 1]");
+  }
+  if (!(cross_label_factor >= 0.0 && cross_label_factor <= 1.0)) {
+    ThrowInputError("association.cross_label_factor", "must be in [0, 1]");
+  }
+  if (!(min_detection_score >= 0.0 && min_detection_score <= 1.0)) {
+    ThrowInputError("association.min_detection_score", "must be in [0, 1]");
+  }
+  if (!(max_candidate_distance_m > 0.0)) {
+    ThrowInputError("association.max_candidate_distance_m", "must be > 0");
+  }
+  if (!(memory_horizon_s > 0.0)) ThrowInputError("association.memory_horizon_s", "must be > 0");
+}
+
+void ObjectMapperOptions::Check() const {
+  observation.Check();
+  init.Check();
+  refine.Check();
+  association.Check();
+  if (min_init_observations < 2) ThrowInputError("min_init_observations", "must be at least 2");
+  if (min_init_keyframes < 1) ThrowInputError("min_init_keyframes", "must be at least 1");
+  if (refine_always_below < 0) ThrowInputError("refine_always_below", "must be >= 0");
+  if (refine_interval < 1) ThrowInputError("refine_interval", "must be at least 1");
+  if (min_observations < 1) ThrowInputError("min_observations", "must be at least 1");
+  if (prune_after_keyframes < 0) ThrowInputError("prune_after_keyframes", "must be >= 0");
+  if (!(max_axis_ratio >= 1.0)) ThrowInputError("max_axis_ratio", "must be >= 1");
+  if (!(max_semi_axis_m > 0.0)) ThrowInputError("max_semi_axis_m", "must be > 0");
+  if (!(max_rms_wasserstein > 0.0)) ThrowInputError("max_rms_wasserstein", "must be > 0");
+  if (!(merge_iou > 0.0 && merge_iou <= 1.0)) ThrowInputError("merge_iou", "must be in (0, 1]");
+}
+
+std::string AssociationScoreName(AssociationScore score) {
+  switch (score) {
+    case AssociationScore::kWeighted:
+      return "weighted";
+    case AssociationScore::kIoU:
+      return "iou";
+    case AssociationScore::kWasserstein:
+      return "wasserstein";
+  }
+  return "weighted";
+}
+
+std::optional<AssociationScore> ParseAssociationScore(const std::string& name) {
+  if (name == "weighted") return AssociationScore::kWeighted;
+  if (name == "iou") return AssociationScore::kIoU;
+  if (name == "wasserstein") return AssociationScore::kWasserstein;
+  return std::nullopt;
+}
+
+std::optional<Eigen::Vector3d> ObjectLandmark::PointCentroid() const {
+  if (points.empty()) return std::nullopt;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (const auto& [id, position] : points) sum += position;
+  return Eigen::Vector3d(sum / static_cast<double>(points.size()));
+}
+
+ObjectMapper::ObjectMapper(const ObjectMapperOptions& options) : options_(options) {
+  options_.Check();
+}
+
+const ObjectLandmark* ObjectMapper::FindObject(ObjectId id) const {
+  const auto it = objects_.find(id);
+  return it == objects_.end() ? nullptr : &it->second;
+}
+
+std::optional<Ellipse2d> ObjectMapper::PredictEllipse(const ObjectLandmark& object,
+                                                      const ObjectObservation& observation) const {
+  if (!object.initialized) return std::nullopt;
+  return ProjectEllipsoid(object.ellipsoid, observation.plane);
+}
+
+double ObjectMapper::Score(const ObjectLandmark& object,
+                           const ObjectObservation& observation) const {
+  const std::optional<Ellipse2d> predicted = PredictEllipse(object, observation);
+  if (!predicted) return 0.0;
+  const double scale = options_.association.wasserstein_scale;
+  switch (options_.association.score) {
+    case AssociationScore::kWeighted:
+      return WassersteinScore(*predicted, observation.ellipse, scale);
+    case AssociationScore::kIoU:
+      return EllipseIoU(*predicted, observation.ellipse);
+    case AssociationScore::kWasserstein: {
+      const double w2 =
+          Wasserstein2Squared(EllipseToGaussian(*predicted), observation.gaussian);
+      return std::exp(-std::sqrt(w2) / scale);
+    }
+  }
+  return 0.0;
+}
+
+double ObjectMapper::GroupScore(const ObjectLandmark& object,
+                                const std::vector<ObjectObservation>& observations,
+                                const Group& group) const {
+  double sum = 0.0;
+  for (const size_t member : group.members) sum += Score(object, observations[member]);
+  return sum / static_cast<double>(std::max<size_t>(1, group.members.size()));
+}
+
+ObjectId ObjectMapper::NewObject() {
+  const ObjectId id = next_id_++;
+  ObjectLandmark& object = objects_[id];
+  object.id = id;
+  return id;
+}
+
+void ObjectMapper::UpdateLabel(ObjectLandmark* object) const {
+  double total = 0.0;
+  double best = -1.0;
+  for (const auto& [label, votes] : object->label_votes) {
+    total += votes;
+    if (votes > best) {
+      best = votes;
+      object->label = label;
+    }
+  }
+  object->label_score = total > 0.0 ? best / total : 0.0;
+}
+
+void ObjectMapper::AddObservation(ObjectLandmark* object, ObjectObservation observation) {
+  if (object->observations.empty()) {
+    object->first_seen_ns = observation.timestamp_ns;
+    object->first_keyframe = observation.keyframe_id;
+  }
+  object->first_seen_ns = std::min(object->first_seen_ns, observation.timestamp_ns);
+  object->last_seen_ns = std::max(object->last_seen_ns, observation.timestamp_ns);
+  object->last_keyframe = std::max(object->last_keyframe, observation.keyframe_id);
+  object->label_votes[observation.label] += std::max(observation.score, 1e-3);
+  for (size_t k = 0; k < observation.point_ids.size(); ++k) {
+    object->points[observation.point_ids[k]] = observation.point_positions[k];
+  }
+  if (observation.track_id) {
+    track_memory_[{observation.camera, *observation.track_id}] = {object->id,
+                                                                  observation.timestamp_ns};
+  }
+  object->observations.push_back(std::move(observation));
+  UpdateLabel(object);
+}
+
+KeyframeObjectsReport ObjectMapper::AddKeyframe(
+    int64_t keyframe_id, int64_t timestamp_ns, const Rigid3d& world_from_body, const Rig& rig,
+    const std::vector<CameraPerception>& detections_per_camera, const PointsInDetections* points) {
+  const AssociationOptions& association = options_.association;
+  keyframe_poses_[keyframe_id] = world_from_body;
+  ++keyframe_count_;
+  KeyframeObjectsReport report;
+
+  // 1. Observations.
+  std::vector<ObjectObservation> observations;
+  for (size_t c = 0; c < detections_per_camera.size(); ++c) {
+    const CameraPerception& perception = detections_per_camera[c];
+    const int camera = perception.camera_index >= 0 ? perception.camera_index : static_cast<int>(c);
+    if (camera < 0 || camera >= static_cast<int>(rig.size())) {
+      ThrowInputError("perception camera " + std::to_string(camera),
+                      "no such camera in the rig (" + std::to_string(rig.size()) + " cameras)");
+    }
+    const RigCamera& rig_camera = rig.camera(static_cast<size_t>(camera));
+    for (size_t k = 0; k < perception.detections.size(); ++k) {
+      const Detection& detection = perception.detections[k];
+      DetectionAssociation entry;
+      entry.camera = camera;
+      entry.detection = static_cast<int>(k);
+      report.detections.push_back(entry);
+      if (detection.score < association.min_detection_score) continue;
+      std::optional<ObjectObservation> observation =
+          MakeObservation(detection, *rig_camera.model, world_from_body, rig_camera.body_from_cam,
+                          options_.observation);
+      if (!observation) continue;
+      observation->keyframe_id = keyframe_id;
+      observation->timestamp_ns = timestamp_ns;
+      observation->camera = camera;
+      observation->detection = static_cast<int>(k);
+      if (points != nullptr && c < points->size() && k < (*points)[c].size()) {
+        const DetectionPoints& inside = (*points)[c][k];
+        const size_t count = std::min(inside.ids.size(), inside.positions.size());
+        observation->point_ids.assign(inside.ids.begin(), inside.ids.begin() + count);
+        observation->point_positions.assign(inside.positions.begin(),
+                                            inside.positions.begin() + count);
+      }
+      observations.push_back(std::move(*observation));
+    }
+  }
+  auto report_index = [&](const ObjectObservation& o) -> DetectionAssociation& {
+    for (DetectionAssociation& d : report.detections) {
+      if (d.camera == o.camera && d.detection == o.detection) return d;
+    }
+    return report.detections.front();  // unreachable: every observation has an entry
+  };
+
+  // 2. Groups: one per view group, singletons without one.
+  std::vector<Group> groups;
+  {
+    std::map<int64_t, size_t> by_view_group;
+    for (size_t i = 0; i < observations.size(); ++i) {
+      const ObjectObservation& o = observations[i];
+      if (o.view_group) {
+        const auto [it, inserted] = by_view_group.emplace(*o.view_group, groups.size());
+        if (inserted) groups.emplace_back();
+        groups[it->second].members.push_back(i);
+      } else {
+        groups.emplace_back();
+        groups.back().members.push_back(i);
+      }
+    }
+    for (Group& group : groups) {
+      double best = -1.0;
+      for (const size_t m : group.members) {
+        if (observations[m].score > best) {
+          best = observations[m].score;
+          group.label = observations[m].label;
+        }
+      }
+    }
+  }
+
+  // 3. Temporal memory: follow the tracker links of the group's members,
+  // then check them geometrically.
+  const int64_t horizon_ns = static_cast<int64_t>(association.memory_horizon_s * 1e9);
+  std::map<ObjectId, size_t> claimed;  // object -> group
+  for (size_t g = 0; g < groups.size(); ++g) {
+    Group& group = groups[g];
+    std::map<ObjectId, int> votes;
+    for (const size_t m : group.members) {
+      const ObjectObservation& o = observations[m];
+      if (!o.track_id) continue;
+      const auto it = track_memory_.find({o.camera, *o.track_id});
+      if (it == track_memory_.end()) continue;
+      if (timestamp_ns - it->second.second > horizon_ns) continue;
+      if (objects_.count(it->second.first) == 0) continue;
+      ++votes[it->second.first];
+    }
+    ObjectId candidate = kNoObject;
+    int best_votes = 0;
+    for (const auto& [id, count] : votes) {
+      if (count > best_votes ||
+          (count == best_votes && objects_.at(id).last_seen_ns > objects_.at(candidate).last_seen_ns)) {
+        best_votes = count;
+        candidate = id;
+      }
+    }
+    if (candidate == kNoObject) continue;
+    const ObjectLandmark& object = objects_.at(candidate);
+    double score = 1.0;
+    if (object.initialized) {
+      score = GroupScore(object, observations, group);
+      if (score < association.accept_score) {
+        group.rejected_link = true;
+        ++report.rejected_links;
+        continue;
+      }
+    }
+    // Two groups following links to one object: the better one keeps it.
+    const auto previous = claimed.find(candidate);
+    if (previous != claimed.end()) {
+      Group& other = groups[previous->second];
+      const bool better = score > other.score ||
+                          (score == other.score && group.members.size() > other.members.size());
+      if (!better) continue;
+      other.object = kNoObject;
+      other.stage = AssociationStage::kIgnored;
+    }
+    group.object = candidate;
+    group.stage = AssociationStage::kMemory;
+    group.score = object.initialized ? score : 0.0;
+    claimed[candidate] = g;
+  }
+
+  // 4. Geometric re-assignment of the remaining groups among candidate objects.
+  std::vector<size_t> open_groups;
+  for (size_t g = 0; g < groups.size(); ++g) {
+    if (groups[g].object == kNoObject) open_groups.push_back(g);
+  }
+  std::vector<ObjectId> candidates;
+  for (const auto& [id, object] : objects_) {
+    if (!object.initialized || claimed.count(id) != 0) continue;
+    if ((object.ellipsoid.center - world_from_body.translation).norm() >
+        association.max_candidate_distance_m) {
+      continue;
+    }
+    candidates.push_back(id);
+  }
+  if (!open_groups.empty() && !candidates.empty()) {
+    Eigen::MatrixXd score = Eigen::MatrixXd::Zero(static_cast<int>(open_groups.size()),
+                                                  static_cast<int>(candidates.size()));
+    for (size_t i = 0; i < open_groups.size(); ++i) {
+      const Group& group = groups[open_groups[i]];
+      for (size_t j = 0; j < candidates.size(); ++j) {
+        const ObjectLandmark& object = objects_.at(candidates[j]);
+        double factor = 1.0;
+        if (object.label != group.label) {
+          factor = association.cross_label_factor;
+          if (factor <= 0.0) continue;
+        }
+        score(static_cast<int>(i), static_cast<int>(j)) =
+            factor * GroupScore(object, observations, group);
+      }
+    }
+    const std::vector<int> assignment = MaximizeAssignment(score, association.assign_score);
+    for (size_t i = 0; i < open_groups.size(); ++i) {
+      if (assignment[i] < 0) continue;
+      Group& group = groups[open_groups[i]];
+      group.object = candidates[static_cast<size_t>(assignment[i])];
+      group.stage = AssociationStage::kGeometric;
+      group.score = score(static_cast<int>(i), assignment[i]);
+      claimed[group.object] = open_groups[i];
+      ++report.reassigned;
+    }
+  }
+
+  // 5. New objects for what is left; then record everything.
+  std::set<ObjectId> touched;
+  for (Group& group : groups) {
+    if (group.object == kNoObject) {
+      group.object = NewObject();
+      group.stage = AssociationStage::kNewObject;
+      ++report.new_objects;
+    }
+    ObjectLandmark& object = objects_.at(group.object);
+    for (const size_t m : group.members) {
+      DetectionAssociation& entry = report_index(observations[m]);
+      entry.object = group.object;
+      entry.stage = group.stage;
+      entry.score = group.score;
+      entry.rejected_link = group.rejected_link;
+      AddObservation(&object, std::move(observations[m]));
+    }
+    touched.insert(group.object);
+  }
+  for (const ObjectId id : touched) Estimate(&objects_.at(id), false);
+  Prune(false);
+  return report;
+}
+
+void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
+  std::vector<const ObjectObservation*> usable;
+  std::set<std::pair<int64_t, int>> views;
+  std::set<int64_t> keyframes;
+  for (const ObjectObservation& o : object->observations) {
+    if (o.truncated) continue;
+    usable.push_back(&o);
+    keyframes.insert(o.keyframe_id);
+    views.insert({o.keyframe_id, o.camera});
+  }
+  const int count = static_cast<int>(usable.size());
+  const std::optional<Eigen::Vector3d> centroid = object->PointCentroid();
+  if (!object->initialized) {
+    if (count < options_.min_init_observations) return;
+    if (static_cast<int>(keyframes.size()) < options_.min_init_keyframes &&
+        static_cast<int>(views.size()) < options_.min_init_keyframes + 1) {
+      return;
+    }
+    // Every initializer competes; the one whose projections fit best wins.
+    std::vector<Ellipsoid> starts;
+    if (auto e = InitializeEllipsoidFromConics(usable, options_.init)) starts.push_back(*e);
+    if (auto e = InitializeEllipsoidFromRays(usable, options_.init)) starts.push_back(*e);
+    std::vector<Eigen::Vector3d> positions;
+    for (const auto& [id, p] : object->points) positions.push_back(p);
+    if (auto e = InitializeEllipsoidFromPoints(positions, options_.init)) starts.push_back(*e);
+    if (starts.empty()) return;
+    double best_cost = std::numeric_limits<double>::infinity();
+    Ellipsoid best;
+    for (Ellipsoid start : starts) {
+      const EllipsoidRefineSummary summary =
+          RefineEllipsoid(usable, centroid, options_.refine, &start);
+      if (summary.residuals == 0) continue;
+      const double cost = TotalWasserstein(usable, start);
+      if (cost < best_cost) {
+        best_cost = cost;
+        best = start;
+      }
+    }
+    if (!std::isfinite(best_cost)) return;
+    object->ellipsoid = best;
+    object->rms_wasserstein = std::sqrt(best_cost / count);
+    object->initialized = true;
+    object->observations_at_refine = count;
+    return;
+  }
+  const bool due = count < options_.refine_always_below ||
+                   count - object->observations_at_refine >= options_.refine_interval;
+  if (!force && (!due || count == object->observations_at_refine)) return;
+  Ellipsoid ellipsoid = object->ellipsoid;
+  const EllipsoidRefineSummary summary =
+      RefineEllipsoid(usable, centroid, options_.refine, &ellipsoid);
+  if (summary.residuals == 0) return;
+  object->ellipsoid = ellipsoid;
+  object->rms_wasserstein = summary.rms_wasserstein;
+  object->observations_at_refine = count;
+}
+
+void ObjectMapper::UpdateKeyframePoses(const std::map<int64_t, Rigid3d>& world_from_body) {
+  for (const auto& [keyframe, pose] : world_from_body) {
+    const auto it = keyframe_poses_.find(keyframe);
+    if (it != keyframe_poses_.end()) it->second = pose;
+  }
+  const std::map<int64_t, Rigid3d>& poses = keyframe_poses_;
+  for (auto& [id, object] : objects_) {
+    for (ObjectObservation& o : object.observations) {
+      const auto it = poses.find(o.keyframe_id);
+      if (it == poses.end()) continue;
+      o.plane.plane_from_world = o.plane_from_body * it->second.Inverse();
+    }
+  }
+}
+
+void ObjectMapper::UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>& positions) {
+  for (auto& [id, object] : objects_) {
+    for (auto& [point, position] : object.points) {
+      const auto it = positions.find(point);
+      if (it != positions.end()) position = it->second;
+    }
+  }
+}
+
+void ObjectMapper::Optimize() {
+  for (auto& [id, object] : objects_) Estimate(&object, true);
+  MergeDuplicates();
+  Prune(false);
+}
+
+bool ObjectMapper::IsDegenerate(const ObjectLandmark& object) const {
+  if (!object.initialized) return false;
+  const Eigen::Vector3d& axes = object.ellipsoid.semi_axes;
+  if (!axes.allFinite() || !object.ellipsoid.center.allFinite()) return true;
+  if (axes.maxCoeff() > options_.max_semi_axis_m) return true;
+  if (axes.maxCoeff() > options_.max_axis_ratio * axes.minCoeff()) return true;
+  return object.rms_wasserstein > options_.max_rms_wasserstein;
+}
+
+void ObjectMapper::RemoveObject(ObjectId id) {
+  objects_.erase(id);
+  for (auto it = track_memory_.begin(); it != track_memory_.end();) {
+    it = it->second.first == id ? track_memory_.erase(it) : std::next(it);
+  }
+}
+
+std::vector<ObjectId> ObjectMapper::Prune(bool final) {
+  std::vector<ObjectId> removed;
+  // The newest keyframe id seen, to measure how long an object has been unseen.
+  int64_t newest = -1;
+  for (const auto& [id, pose] : keyframe_poses_) newest = std::max(newest, id);
+  for (auto& [id, object] : objects_) {
+    bool remove = false;
+    if (IsDegenerate(object)) {
+      if (final) {
+        remove = true;
+      } else {
+        object.initialized = false;
+      }
+    }
+    if (!remove && object.observation_count() < options_.min_observations) {
+      // Keyframe ids are ordered; count keyframes since the last sighting.
+      const int64_t unseen = static_cast<int64_t>(std::distance(
+          keyframe_poses_.upper_bound(object.last_keyframe), keyframe_poses_.end()));
+      remove = final || unseen >= options_.prune_after_keyframes;
+    }
+    if (!remove && final && !object.initialized) remove = true;
+    if (remove) removed.push_back(id);
+  }
+  for (const ObjectId id : removed) RemoveObject(id);
+  return removed;
+}
+
+void ObjectMapper::MergeInto(ObjectLandmark* kept, ObjectLandmark* merged) {
+  for (ObjectObservation& o : merged->observations) {
+    if (o.track_id) track_memory_[{o.camera, *o.track_id}] = {kept->id, o.timestamp_ns};
+    AddObservation(kept, std::move(o));
+  }
+  merged->observations.clear();
+  std::sort(kept->observations.begin(), kept->observations.end(),
+            [](const ObjectObservation& a, const ObjectObservation& b) {
+              return a.timestamp_ns < b.timestamp_ns;
+            });
+  for (auto& [point, position] : merged->points) kept->points[point] = position;
+  kept->first_seen_ns = std::min(kept->first_seen_ns, merged->first_seen_ns);
+  kept->first_keyframe = std::min(kept->first_keyframe, merged->first_keyframe);
+}
+
+std::vector<std::pair<ObjectId, ObjectId>> ObjectMapper::MergeDuplicates() {
+  std::vector<std::pair<ObjectId, ObjectId>> merges;
+  bool changed = true;
+  while (changed) {
+    changed = false;
+    for (auto a = objects_.begin(); a != objects_.end() && !changed; ++a) {
+      if (!a->second.initialized) continue;
+      for (auto b = std::next(a); b != objects_.end(); ++b) {
+        if (!b->second.initialized || a->second.label != b->second.label) continue;
+        // Seen together in one image: two objects, however close.
+        bool together = false;
+        std::set<std::pair<int64_t, int>> views;
+        for (const ObjectObservation& o : a->second.observations) {
+          views.insert({o.keyframe_id, o.camera});
+        }
+        for (const ObjectObservation& o : b->second.observations) {
+          if (views.count({o.keyframe_id, o.camera}) != 0) {
+            together = true;
+            break;
+          }
+        }
+        if (together) continue;
+        if (EllipsoidIoU(a->second.ellipsoid, b->second.ellipsoid, 4000) < options_.merge_iou) {
+          continue;
+        }
+        ObjectLandmark* kept = &a->second;
+        ObjectLandmark* merged = &b->second;
+        if (merged->observation_count() > kept->observation_count()) std::swap(kept, merged);
+        const ObjectId merged_id = merged->id;
+        MergeInto(kept, merged);
+        Estimate(kept, true);
+        merges.emplace_back(kept->id, merged_id);
+        objects_.erase(merged_id);
+        changed = true;
+        break;
+      }
+    }
+  }
+  return merges;
+}
+
+}  // namespace mcoo::objects

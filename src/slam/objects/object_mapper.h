@@ -1,0 +1,217 @@
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <set>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "graph/geometry/rigid3.h"
+#include "slam/objects/ellipsoid.h"
+#include "slam/objects/ellipsoid_estimation.h"
+#include "slam/objects/object_observation.h"
+#include "slam/rig/rig.h"
+#include "slam/sequence/perception.h"
+
+namespace mcoo::objects {
+
+// Object landmarks over a SLAM run: per keyframe, detections become
+// observations, are associated to objects in three stages (tracker ids and
+// view groups through the temporal memory -> geometric check with the
+// Wasserstein score -> Hungarian re-assignment or a new object), and the
+// objects' ellipsoids are initialized and refined. docs/objects.md explains
+// the model and the options.
+
+// How a detection was scored against an object's predicted ellipse.
+enum class AssociationScore {
+  kWeighted,     // IoU * exp(-sqrt(W2) / C): the default
+  kIoU,          // IoU alone (for comparison)
+  kWasserstein,  // exp(-sqrt(W2) / C) alone (for comparison)
+};
+
+struct AssociationOptions {
+  AssociationScore score = AssociationScore::kWeighted;
+  double wasserstein_scale = 0.05;  // C of the score, plane units (tangent of angle)
+  // A tracker link (memory) is kept when the group's mean score reaches this.
+  double accept_score = 0.05;
+  // The Hungarian re-assignment takes pairs scoring at least this.
+  double assign_score = 0.15;
+  // Score factor for a candidate whose majority label differs from the
+  // detection's; 0 = same-label candidates only.
+  double cross_label_factor = 0.0;
+  // Detections scoring lower are ignored.
+  double min_detection_score = 0.0;
+  // Objects farther than this from the body are not candidates.
+  double max_candidate_distance_m = 80.0;
+  // A memory link older than this many seconds is not followed (SAM2 ids
+  // are not reused, but a tracker restarted on a new sequence may be).
+  double memory_horizon_s = 1e9;
+
+  // Throws InputError naming the field that is out of range.
+  void Check() const;
+};
+
+struct ObjectMapperOptions {
+  ObservationOptions observation;
+  EllipsoidInitOptions init;
+  EllipsoidRefineOptions refine;
+  AssociationOptions association;
+  int min_init_observations = 3;  // non-truncated observations before an ellipsoid is estimated
+  int min_init_keyframes = 2;     // ... from at least this many keyframes (or cameras)
+  // Refine an initialized object when it gets new observations, until it has
+  // this many; afterwards every `refine_interval` new observations.
+  int refine_always_below = 30;
+  int refine_interval = 5;
+  // Pruning: objects with fewer observations than `min_observations` once
+  // unseen for `prune_after_keyframes` keyframes. A degenerate ellipsoid is
+  // reset (re-initialized later from all observations) during the run and
+  // removed by the final prune.
+  int min_observations = 4;
+  int prune_after_keyframes = 8;
+  double max_axis_ratio = 40.0;       // longest / shortest semi-axis (signs, poles are thin)
+  double max_semi_axis_m = 15.0;
+  double max_rms_wasserstein = 0.08;  // plane units, after refinement
+  // Merge same-label objects whose ellipsoids overlap this much (3D IoU).
+  double merge_iou = 0.25;
+
+  // Throws InputError naming the field that is out of range.
+  void Check() const;
+};
+
+// An object landmark and everything known about it.
+struct ObjectLandmark {
+  ObjectId id = kNoObject;
+  Ellipsoid ellipsoid;
+  bool initialized = false;
+  std::string label;           // score-weighted majority vote
+  double label_score = 0.0;    // winning share of the votes, in [0, 1]
+  std::map<std::string, double> label_votes;
+  std::vector<ObjectObservation> observations;  // every associated detection
+  int64_t first_seen_ns = 0;
+  int64_t last_seen_ns = 0;
+  int64_t first_keyframe = -1;
+  int64_t last_keyframe = -1;
+  std::map<int64_t, Eigen::Vector3d> points;  // associated map points by id (latest position)
+  double rms_wasserstein = 0.0;  // after the last refinement, plane units
+  int observations_at_refine = 0;
+
+  int64_t observation_count() const { return static_cast<int64_t>(observations.size()); }
+  std::optional<Eigen::Vector3d> PointCentroid() const;
+};
+
+// The map points inside one detection (optional input).
+struct DetectionPoints {
+  std::vector<int64_t> ids;
+  std::vector<Eigen::Vector3d> positions;  // world, same order
+};
+// [camera index][detection index], parallel to the perception.
+using PointsInDetections = std::vector<std::vector<DetectionPoints>>;
+
+// What happened to one detection of a keyframe.
+enum class AssociationStage {
+  kIgnored,     // low score or no ellipse could be fitted
+  kMemory,      // followed its tracker link / view group (temporal memory)
+  kGeometric,   // re-assigned by the Hungarian stage on the score
+  kNewObject,   // started an object
+};
+
+struct DetectionAssociation {
+  int camera = -1;
+  int detection = -1;
+  ObjectId object = kNoObject;
+  AssociationStage stage = AssociationStage::kIgnored;
+  double score = 0.0;            // against the object's predicted ellipse (0 when none)
+  bool rejected_link = false;    // the tracker link failed the geometric check
+};
+
+struct KeyframeObjectsReport {
+  std::vector<DetectionAssociation> detections;
+  int new_objects = 0;
+  int rejected_links = 0;
+  int reassigned = 0;
+};
+
+class ObjectMapper {
+ public:
+  explicit ObjectMapper(const ObjectMapperOptions& options = {});
+
+  // Adds one keyframe: `detections_per_camera` holds each camera's
+  // perception (camera_index resolved, or the vector index is the camera
+  // index); `points` optionally the map points inside each detection.
+  // Associates, updates the touched objects' ellipsoids, and returns what
+  // happened to every detection. Keyframes arrive in time order.
+  KeyframeObjectsReport AddKeyframe(int64_t keyframe_id, int64_t timestamp_ns,
+                                    const Rigid3d& world_from_body, const Rig& rig,
+                                    const std::vector<CameraPerception>& detections_per_camera,
+                                    const PointsInDetections* points = nullptr);
+
+  // New keyframe poses (after bundle adjustment or a loop closure): moves
+  // every observation's plane. Unknown keyframes are ignored.
+  void UpdateKeyframePoses(const std::map<int64_t, Rigid3d>& world_from_body);
+  // New map point positions (ids unknown to an object are ignored).
+  void UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>& positions);
+
+  // Re-estimates every object from all its observations (initializing those
+  // that can be), merges duplicates and prunes; call after poses change and
+  // at the end of a run.
+  void Optimize();
+
+  // Removes under-observed objects and resets degenerate ones (see the
+  // options); with `final` degenerate, never-initialized and under-observed
+  // objects go regardless of when they were seen. Returns the removed ids.
+  std::vector<ObjectId> Prune(bool final = false);
+
+  // Merges same-label objects whose ellipsoids overlap (merge_iou); returns
+  // (kept, merged-away) pairs.
+  std::vector<std::pair<ObjectId, ObjectId>> MergeDuplicates();
+
+  const std::map<ObjectId, ObjectLandmark>& objects() const { return objects_; }
+  const ObjectLandmark* FindObject(ObjectId id) const;
+  const ObjectMapperOptions& options() const { return options_; }
+  // Number of keyframes added.
+  int64_t keyframe_count() const { return keyframe_count_; }
+
+  // The predicted ellipse of an object on an observation's plane, or nullopt.
+  std::optional<Ellipse2d> PredictEllipse(const ObjectLandmark& object,
+                                          const ObjectObservation& observation) const;
+  // The score of an observation against an object (0 when not predictable).
+  double Score(const ObjectLandmark& object, const ObjectObservation& observation) const;
+
+ private:
+  struct Group {
+    std::vector<size_t> members;  // indices into the keyframe's observations
+    std::string label;            // of the highest-scoring member
+    ObjectId object = kNoObject;
+    AssociationStage stage = AssociationStage::kIgnored;
+    double score = 0.0;
+    bool rejected_link = false;
+  };
+
+  double GroupScore(const ObjectLandmark& object, const std::vector<ObjectObservation>& observations,
+                    const Group& group) const;
+  ObjectId NewObject();
+  void AddObservation(ObjectLandmark* object, ObjectObservation observation);
+  void UpdateLabel(ObjectLandmark* object) const;
+  // Initializes or refines the object's ellipsoid; `force` refines regardless of the interval.
+  void Estimate(ObjectLandmark* object, bool force);
+  bool IsDegenerate(const ObjectLandmark& object) const;
+  void RemoveObject(ObjectId id);
+  void MergeInto(ObjectLandmark* kept, ObjectLandmark* merged);
+
+  ObjectMapperOptions options_;
+  std::map<ObjectId, ObjectLandmark> objects_;
+  // Temporal memory, reverse index: (camera, track id) -> object and when seen.
+  std::map<std::pair<int, int64_t>, std::pair<ObjectId, int64_t>> track_memory_;
+  std::map<int64_t, Rigid3d> keyframe_poses_;  // world_from_body
+  ObjectId next_id_ = 1;
+  int64_t keyframe_count_ = 0;
+};
+
+std::string AssociationScoreName(AssociationScore score);  // "weighted", "iou", "wasserstein"
+std::optional<AssociationScore> ParseAssociationScore(const std::string& name);
+
+}  // namespace mcoo::objects

@@ -1,0 +1,166 @@
+#include "slam/objects/object_observation.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "graph/util/error.h"
+#include "slam/sequence/mask_codec.h"
+
+namespace mcoo::objects {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+Polygon2d InscribedBoxEllipse(const std::array<double, 4>& bbox, int count) {
+  Polygon2d outline;
+  const double cx = 0.5 * (bbox[0] + bbox[2]);
+  const double cy = 0.5 * (bbox[1] + bbox[3]);
+  const double rx = 0.5 * (bbox[2] - bbox[0]);
+  const double ry = 0.5 * (bbox[3] - bbox[1]);
+  for (int k = 0; k < count; ++k) {
+    const double t = 2.0 * kPi * k / count;
+    outline.emplace_back(cx + rx * std::cos(t), cy + ry * std::sin(t));
+  }
+  return outline;
+}
+
+}  // namespace
+
+void ObservationOptions::Check() const {
+  if (contour_samples < 12 || contour_samples > 4096) {
+    ThrowInputError("observation.contour_samples", "must be in [12, 4096]");
+  }
+  if (!(border_margin_px >= 0.0)) ThrowInputError("observation.border_margin_px", "must be >= 0");
+  if (!(max_dropped_fraction >= 0.0 && max_dropped_fraction < 1.0)) {
+    ThrowInputError("observation.max_dropped_fraction", "must be in [0, 1)");
+  }
+  if (!(inlier_distance_px >= 0.0)) {
+    ThrowInputError("observation.inlier_distance_px", "must be >= 0");
+  }
+  if (!(min_plane_z > 0.0 && min_plane_z < 1.0)) {
+    ThrowInputError("observation.min_plane_z", "must be in (0, 1)");
+  }
+  if (!(min_semi_axis > 0.0 && max_semi_axis > min_semi_axis)) {
+    ThrowInputError("observation.max_semi_axis", "must exceed min_semi_axis > 0");
+  }
+  fit.Check();
+}
+
+std::vector<Eigen::Vector2d> ResamplePolygon(const Polygon2d& polygon, int count) {
+  std::vector<Eigen::Vector2d> samples;
+  const size_t n = polygon.size();
+  if (n == 0 || count <= 0) return samples;
+  std::vector<double> cumulative(n + 1, 0.0);
+  for (size_t i = 0; i < n; ++i) {
+    cumulative[i + 1] = cumulative[i] + (polygon[(i + 1) % n] - polygon[i]).norm();
+  }
+  const double perimeter = cumulative[n];
+  if (perimeter <= 0.0) return samples;
+  samples.reserve(static_cast<size_t>(count));
+  size_t edge = 0;
+  for (int k = 0; k < count; ++k) {
+    const double s = perimeter * k / count;
+    while (edge + 1 < n && cumulative[edge + 1] < s) ++edge;
+    const double length = cumulative[edge + 1] - cumulative[edge];
+    const double t = length > 0.0 ? (s - cumulative[edge]) / length : 0.0;
+    samples.push_back(polygon[edge] + t * (polygon[(edge + 1) % n] - polygon[edge]));
+  }
+  return samples;
+}
+
+std::optional<ObjectObservation> MakeObservation(const Detection& detection,
+                                                 const CameraModel& camera,
+                                                 const Rigid3d& world_from_body,
+                                                 const Rigid3d& body_from_cam,
+                                                 const ObservationOptions& options) {
+  Polygon2d outline;
+  if (detection.mask) {
+    outline = MaskToContour(DecodeRleMask(*detection.mask));
+  }
+  if (outline.size() < 3) outline = detection.contour;
+  if (outline.size() < 3) outline = InscribedBoxEllipse(detection.bbox, options.contour_samples);
+  const std::vector<Eigen::Vector2d> pixels = ResamplePolygon(outline, options.contour_samples);
+  if (pixels.empty()) return std::nullopt;
+
+  // Back-project; points on the image border are where the mask was cut, not
+  // the object's outline.
+  std::vector<Eigen::Vector3d> bearings;
+  std::vector<Eigen::Vector2d> kept_pixels;
+  bearings.reserve(pixels.size());
+  const double margin = options.border_margin_px;
+  const Eigen::Vector2d image_center(0.5 * (camera.width() - 1), 0.5 * (camera.height() - 1));
+  for (const Eigen::Vector2d& pixel : pixels) {
+    if (pixel.x() < margin - 0.5 || pixel.y() < margin - 0.5 ||
+        pixel.x() > camera.width() - 0.5 - margin || pixel.y() > camera.height() - 0.5 - margin) {
+      continue;
+    }
+    const std::optional<Eigen::Vector3d> bearing = camera.Unproject(pixel);
+    // Near the edge of a fisheye's image circle the mask is cut by the lens:
+    // a point a margin further out (radially) must still unproject.
+    const Eigen::Vector2d outward = pixel - image_center;
+    if (margin > 0.0 && outward.norm() > 1e-9 &&
+        !camera.Unproject(pixel + (margin + 1.0) * outward.normalized())) {
+      continue;
+    }
+    if (bearing) {
+      bearings.push_back(bearing->normalized());
+      kept_pixels.push_back(pixel);
+    }
+  }
+  const int total = static_cast<int>(pixels.size());
+  if (static_cast<int>(bearings.size()) < options.fit.min_points) return std::nullopt;
+  Eigen::Vector3d axis = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& b : bearings) axis += b;
+  if (axis.norm() < 1e-9) return std::nullopt;
+  axis.normalize();
+
+  const Eigen::Quaterniond plane_from_cam = PlaneFromCamRotation(axis);
+  std::vector<Eigen::Vector2d> plane_points;
+  std::vector<Eigen::Vector2d> plane_pixels;
+  plane_points.reserve(bearings.size());
+  for (size_t i = 0; i < bearings.size(); ++i) {
+    const Eigen::Vector3d p = plane_from_cam * bearings[i];
+    if (p.z() < options.min_plane_z) continue;
+    plane_points.emplace_back(p.x() / p.z(), p.y() / p.z());
+    plane_pixels.push_back(kept_pixels[i]);
+  }
+  const int kept = static_cast<int>(plane_points.size());
+  if (kept < options.fit.min_points) return std::nullopt;
+  // Plane units per pixel along this outline: sets the fit's noise floor.
+  double plane_length = 0.0;
+  double pixel_length = 0.0;
+  for (size_t i = 1; i < plane_points.size(); ++i) {
+    plane_length += (plane_points[i] - plane_points[i - 1]).norm();
+    pixel_length += (plane_pixels[i] - plane_pixels[i - 1]).norm();
+  }
+  EllipseFitOptions fit_options = options.fit;
+  if (pixel_length > 0.0) {
+    fit_options.min_inlier_distance = std::max(
+        fit_options.min_inlier_distance, options.inlier_distance_px * plane_length / pixel_length);
+  }
+  const std::optional<EllipseFitResult> fit = FitEllipseRobust(plane_points, fit_options);
+  if (!fit) return std::nullopt;
+  const Ellipse2d& ellipse = fit->ellipse;
+  if (!(ellipse.semi_axes.minCoeff() >= options.min_semi_axis) ||
+      !(ellipse.semi_axes.maxCoeff() <= options.max_semi_axis) ||
+      !(ellipse.center.norm() <= options.max_semi_axis)) {
+    return std::nullopt;
+  }
+
+  ObjectObservation observation;
+  observation.label = detection.label;
+  observation.score = detection.score;
+  observation.track_id = detection.track_id;
+  observation.view_group = detection.view_group;
+  observation.plane_from_body =
+      Rigid3d(plane_from_cam, Eigen::Vector3d::Zero()) * body_from_cam.Inverse();
+  observation.plane.plane_from_world = observation.plane_from_body * world_from_body.Inverse();
+  observation.ellipse = ellipse;
+  observation.gaussian = EllipseToGaussian(ellipse);
+  observation.fit_inlier_ratio = fit->inlier_ratio;
+  const double dropped = 1.0 - static_cast<double>(kept) / total;
+  observation.truncated = dropped > options.max_dropped_fraction;
+  return observation;
+}
+
+}  // namespace mcoo::objects

@@ -1,0 +1,77 @@
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "graph/geometry/rigid3.h"
+#include "slam/camera/camera_model.h"
+#include "slam/objects/ellipse.h"
+#include "slam/objects/ellipsoid.h"
+#include "slam/sequence/perception.h"
+
+namespace mcoo::objects {
+
+using ObjectId = int64_t;
+constexpr ObjectId kNoObject = -1;
+
+// One detection turned into a measurement of an object: its outline's
+// ellipse on the local normalized plane of that (camera, keyframe).
+struct ObjectObservation {
+  int64_t keyframe_id = -1;
+  int64_t timestamp_ns = 0;
+  int camera = -1;        // rig camera index
+  int detection = -1;     // index in that camera's detection list
+  std::string label;
+  double score = 0.0;
+  std::optional<int64_t> track_id;
+  std::optional<int64_t> view_group;
+  LocalPlane plane;       // where `ellipse` lives; moves with the keyframe pose
+  Rigid3d plane_from_body;  // fixed part of the plane: re-derive `plane` after pose updates
+  Ellipse2d ellipse;      // fitted to the back-projected outline
+  Gaussian2d gaussian;    // its Gaussian form
+  // The outline touched the image border (or left the lens's valid region):
+  // the fit extrapolates, so estimation ignores it; association still uses it.
+  bool truncated = false;
+  double fit_inlier_ratio = 0.0;
+  std::vector<int64_t> point_ids;  // map points inside the detection
+  std::vector<Eigen::Vector3d> point_positions;  // their world positions (same order)
+};
+
+struct ObservationOptions {
+  int contour_samples = 72;         // outline points after uniform resampling along the polygon
+  double border_margin_px = 2.0;    // outline points this close to the image edge are dropped
+  double max_dropped_fraction = 0.15;  // more dropped outline points than this = truncated
+  double min_plane_z = 0.1;         // bearings at or beyond ~84 deg off the plane axis are dropped
+  double max_semi_axis = 2.5;       // larger fitted ellipses (plane units) are refused
+  double min_semi_axis = 1e-3;      // smaller ones too
+  // Outline points within this many pixels of the fitted ellipse are inliers
+  // however small the detection (converted to plane units per detection).
+  double inlier_distance_px = 1.5;
+  EllipseFitOptions fit;
+
+  // Throws InputError naming the field that is out of range.
+  void Check() const;
+};
+
+// Builds the observation of `detection` seen by `camera` at world_from_cam:
+// resamples its outline (the contour, else the mask's outer contour, else
+// the ellipse inscribed in the box), back-projects it with the inverse
+// camera model, puts the bearings on the local plane through their mean
+// direction (well-conditioned at any angle off the optical axis, beyond 90
+// degrees included) and fits an ellipse robustly. nullopt when too little of
+// the outline unprojects or no ellipse fits. `body_from_cam` defines the
+// fixed part of the plane (see ObjectObservation::plane_from_body).
+std::optional<ObjectObservation> MakeObservation(const Detection& detection,
+                                                 const CameraModel& camera,
+                                                 const Rigid3d& world_from_body,
+                                                 const Rigid3d& body_from_cam,
+                                                 const ObservationOptions& options = {});
+
+// Points uniformly spaced along a closed polygon's perimeter.
+std::vector<Eigen::Vector2d> ResamplePolygon(const Polygon2d& polygon, int count);
+
+}  // namespace mcoo::objects

@@ -1,0 +1,211 @@
+#include "slam/objects/ellipsoid.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
+
+#include "objects/object_test_util.h"
+#include "slam/camera/camera_model.h"
+#include "slam/objects/object_observation.h"
+#include "slam/rig/rig_presets.h"
+
+namespace mcoo::objects {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+Ellipsoid MakeEllipsoid(const Eigen::Vector3d& center, const Eigen::Vector3d& axes,
+                        const Eigen::Quaterniond& rotation) {
+  Ellipsoid e;
+  e.center = center;
+  e.semi_axes = axes;
+  e.rotation = rotation;
+  return e;
+}
+
+Eigen::Quaterniond RandomRotation(std::mt19937_64& rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized();
+}
+
+TEST(EllipsoidTest, DualQuadricRoundTrip) {
+  std::mt19937_64 rng(1);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Ellipsoid e = MakeEllipsoid(Eigen::Vector3d(1, -2, 3), Eigen::Vector3d(2.0, 1.0, 0.5),
+                                      RandomRotation(rng));
+    const std::optional<Ellipsoid> back = DualQuadricToEllipsoid(-2.5 * EllipsoidToDualQuadric(e));
+    ASSERT_TRUE(back);
+    EXPECT_LT((back->center - e.center).norm(), 1e-9);
+    EXPECT_LT((back->semi_axes - e.semi_axes).norm(), 1e-9);
+    // Same shape matrix (axes' signs are free).
+    const Eigen::Matrix3d r1 = e.rotation.toRotationMatrix();
+    const Eigen::Matrix3d r2 = back->rotation.toRotationMatrix();
+    const Eigen::Matrix3d s1 = r1 * e.semi_axes.cwiseAbs2().asDiagonal() * r1.transpose();
+    const Eigen::Matrix3d s2 = r2 * back->semi_axes.cwiseAbs2().asDiagonal() * r2.transpose();
+    EXPECT_LT((s1 - s2).norm(), 1e-9);
+  }
+  Eigen::Matrix4d not_ellipsoid = Eigen::Matrix4d::Identity();
+  not_ellipsoid(3, 3) = -1.0;
+  not_ellipsoid(0, 0) = -1.0;
+  EXPECT_FALSE(DualQuadricToEllipsoid(not_ellipsoid));
+}
+
+TEST(EllipsoidTest, SphereProjectsToClosedFormCircle) {
+  // A sphere of radius r at distance d on the plane's axis: a circle of
+  // radius r / sqrt(d^2 - r^2) (the tangent of the half-angle it subtends).
+  LocalPlane plane;  // identity: the camera looks along world z
+  for (const double d : {2.0, 5.0, 30.0}) {
+    const double r = 1.0;
+    const Ellipsoid sphere =
+        MakeEllipsoid(Eigen::Vector3d(0, 0, d), Eigen::Vector3d(r, r, r), Eigen::Quaterniond::Identity());
+    const std::optional<Ellipse2d> circle = ProjectEllipsoid(sphere, plane);
+    ASSERT_TRUE(circle);
+    EXPECT_NEAR(circle->center.norm(), 0.0, 1e-12);
+    EXPECT_NEAR(circle->semi_axes.x(), r / std::sqrt(d * d - r * r), 1e-12);
+    EXPECT_NEAR(circle->semi_axes.y(), r / std::sqrt(d * d - r * r), 1e-12);
+  }
+  // Behind or around the camera: no ellipse.
+  EXPECT_FALSE(ProjectEllipsoid(MakeEllipsoid(Eigen::Vector3d(0, 0, -5), Eigen::Vector3d::Ones(),
+                                              Eigen::Quaterniond::Identity()),
+                                plane));
+  EXPECT_FALSE(ProjectEllipsoid(MakeEllipsoid(Eigen::Vector3d(0, 0, 0.5), Eigen::Vector3d::Ones(),
+                                              Eigen::Quaterniond::Identity()),
+                                plane));
+}
+
+// Pinhole check against dense surface sampling: the outline (convex hull)
+// of many projected surface points must be the predicted ellipse.
+TEST(EllipsoidTest, ProjectionMatchesSampledSurfaceOutline) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Ellipsoid e =
+        MakeEllipsoid(Eigen::Vector3d(0.8 * n(rng), 0.5 * n(rng), 6.0 + n(rng)),
+                      Eigen::Vector3d(1.2, 0.7, 0.4), RandomRotation(rng));
+    const Rigid3d world_from_cam(RandomRotation(rng).slerp(0.9, Eigen::Quaterniond::Identity()),
+                                 Eigen::Vector3d(0.2 * n(rng), 0.2 * n(rng), 0.0));
+    const LocalPlane plane = MakeLocalPlane(world_from_cam, Eigen::Vector3d::UnitZ());
+    const std::optional<Ellipse2d> predicted = ProjectEllipsoid(e, plane);
+    ASSERT_TRUE(predicted);
+    std::vector<cv::Point2f> projected;
+    const Eigen::Matrix3d r = e.rotation.toRotationMatrix();
+    for (int i = 0; i < 200; ++i) {
+      for (int j = 0; j < 400; ++j) {
+        const double theta = kPi * (i + 0.5) / 200;
+        const double phi = 2.0 * kPi * j / 400;
+        const Eigen::Vector3d unit(std::sin(theta) * std::cos(phi),
+                                   std::sin(theta) * std::sin(phi), std::cos(theta));
+        const Eigen::Vector3d world = e.center + r * unit.cwiseProduct(e.semi_axes);
+        const std::optional<Eigen::Vector2d> p = plane.Project(world);
+        ASSERT_TRUE(p);
+        projected.emplace_back(static_cast<float>(p->x()), static_cast<float>(p->y()));
+      }
+    }
+    std::vector<cv::Point2f> hull;
+    cv::convexHull(projected, hull);
+    std::vector<Eigen::Vector2d> outline;
+    for (const cv::Point2f& p : hull) outline.emplace_back(p.x, p.y);
+    // Every hull vertex lies on the predicted ellipse (within sampling error).
+    const Eigen::Matrix3d conic = EllipseToDualConic(*predicted).inverse();
+    const double size = predicted->semi_axes.x();
+    for (const Eigen::Vector2d& p : outline) {
+      const Eigen::Vector2d local =
+          Eigen::Rotation2Dd(-predicted->angle) * (p - predicted->center);
+      const double radius = local.cwiseQuotient(predicted->semi_axes).norm();
+      EXPECT_NEAR(radius, 1.0, 2e-3) << "trial " << trial;
+    }
+    (void)conic;
+    (void)size;
+    // The ellipse fitted to the hull is the predicted conic.
+    const std::optional<Ellipse2d> fitted = FitEllipseDirect(outline);
+    ASSERT_TRUE(fitted);
+    EXPECT_LT((fitted->center - predicted->center).norm(), 2e-3 * predicted->semi_axes.x());
+    EXPECT_NEAR(fitted->semi_axes.x(), predicted->semi_axes.x(), 3e-3 * predicted->semi_axes.x());
+    EXPECT_NEAR(fitted->semi_axes.y(), predicted->semi_axes.y(), 3e-3 * predicted->semi_axes.x());
+    EXPECT_GT(EllipseIoU(*fitted, *predicted), 0.995);
+  }
+}
+
+TEST(EllipsoidTest, IoUOfEllipsoids) {
+  const Ellipsoid a =
+      MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(2, 1, 1), Eigen::Quaterniond::Identity());
+  EXPECT_NEAR(EllipsoidIoU(a, a), 1.0, 1e-9);
+  // Concentric spheres: volume ratio.
+  const Ellipsoid small =
+      MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(0.5, 0.5, 0.5), Eigen::Quaterniond::Identity());
+  const Ellipsoid big =
+      MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 1, 1), Eigen::Quaterniond::Identity());
+  EXPECT_NEAR(EllipsoidIoU(small, big), 0.125, 0.01);
+  Ellipsoid far = a;
+  far.center.x() = 10.0;
+  EXPECT_EQ(EllipsoidIoU(a, far), 0.0);
+}
+
+// The normalized-plane model in a fisheye camera: an ellipsoid 100 degrees
+// off the optical axis, its exact outline projected through the lens to
+// pixels, back-projected and fitted, gives the ellipse the dual quadric
+// predicts on the detection's local plane.
+TEST(EllipsoidTest, FisheyeDetectionBeyondNinetyDegreesOffAxis) {
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  preset.model = "mei";
+  preset.horizontal_fov_deg = 220.0;
+  const Rig rig = MakeRigPreset(preset);
+  const CameraModel& camera = *rig.camera(0).model;
+  ASSERT_GT(camera.MaxIncidenceAngle(), 100.0 * kPi / 180.0);
+  for (const double off_axis_deg : {100.0, 60.0, 0.0}) {
+    const double angle = off_axis_deg * kPi / 180.0;
+    const Eigen::Vector3d direction(std::sin(angle), 0.0, std::cos(angle));  // in the camera
+    const Ellipsoid e = MakeEllipsoid(6.0 * direction, Eigen::Vector3d(0.8, 0.5, 0.4),
+                                      Eigen::Quaterniond(Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized())));
+    const Rigid3d world_from_cam = Rigid3d::Identity();
+    const std::optional<std::vector<Eigen::Vector2d>> pixels =
+        testing::PixelOutline(e, camera, world_from_cam, 64);
+    ASSERT_TRUE(pixels) << off_axis_deg;
+    for (const Eigen::Vector2d& p : *pixels) ASSERT_TRUE(camera.InImage(p, 3.0)) << off_axis_deg;
+    Detection detection;
+    detection.label = "car";
+    detection.score = 0.9;
+    detection.contour = *pixels;
+    const std::optional<ObjectObservation> observation =
+        MakeObservation(detection, camera, Rigid3d::Identity(), world_from_cam);
+    ASSERT_TRUE(observation) << off_axis_deg;
+    EXPECT_FALSE(observation->truncated);
+    const std::optional<Ellipse2d> predicted = ProjectEllipsoid(e, observation->plane);
+    ASSERT_TRUE(predicted);
+    EXPECT_GT(EllipseIoU(*predicted, observation->ellipse), 0.98) << off_axis_deg;
+    EXPECT_LT(std::sqrt(Wasserstein2Squared(EllipseToGaussian(*predicted), observation->gaussian)),
+              0.01 * predicted->semi_axes.x() + 1e-3)
+        << off_axis_deg;
+    // The plane's axis points at the object, far from the optical axis.
+    const Eigen::Vector3d axis_in_cam =
+        observation->plane.plane_from_world.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+    EXPECT_LT(std::acos(axis_in_cam.dot(direction)), 3.0 * kPi / 180.0);
+  }
+}
+
+TEST(EllipsoidTest, ObservationDropsImageBorderPoints) {
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  preset.model = "pinhole";
+  const Rig rig = MakeRigPreset(preset);
+  const CameraModel& camera = *rig.camera(0).model;
+  Detection detection;
+  detection.label = "car";
+  detection.score = 0.9;
+  // A box cut by the left image border.
+  detection.contour = {Eigen::Vector2d(-0.5, 100), Eigen::Vector2d(60, 100), Eigen::Vector2d(60, 200),
+                       Eigen::Vector2d(-0.5, 200)};
+  const std::optional<ObjectObservation> observation =
+      MakeObservation(detection, camera, Rigid3d::Identity(), Rigid3d::Identity());
+  if (observation) {
+    EXPECT_TRUE(observation->truncated);
+  }
+}
+
+}  // namespace
+}  // namespace mcoo::objects

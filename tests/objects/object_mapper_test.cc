@@ -1,0 +1,268 @@
+#include "slam/objects/object_mapper.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <set>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "graph/scene/scene_graph.h"
+#include "graph/util/error.h"
+#include "objects/object_eval.h"
+#include "objects/object_stream.h"
+#include "slam/objects/object_graph.h"
+
+namespace mcoo::objects {
+namespace {
+
+using testing::Evaluate;
+using testing::Evaluation;
+using testing::MakeStream;
+using testing::Median;
+using testing::Print;
+using testing::RunMapper;
+using testing::Stream;
+using testing::StreamOptions;
+
+class ObjectMapperStreamTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    StreamOptions options;
+    stream_ = new Stream(MakeStream(options));
+    std::printf("stream: %zu keyframes, %d detections, %d track switches, %d identity swaps, %d "
+                "label confusions\n",
+                stream_->keyframes.size(), stream_->detections, stream_->track_switches,
+                stream_->identity_swaps, stream_->label_confusions);
+  }
+  static void TearDownTestSuite() {
+    delete stream_;
+    stream_ = nullptr;
+  }
+  static Stream* stream_;
+};
+Stream* ObjectMapperStreamTest::stream_ = nullptr;
+
+TEST_F(ObjectMapperStreamTest, RecoversObjectsAndIdentities) {
+  ASSERT_GT(stream_->track_switches + stream_->identity_swaps, 5);
+  ASSERT_GT(stream_->label_confusions, 5);
+  const ObjectMapper mapper = RunMapper(*stream_, ObjectMapperOptions{});
+  const Evaluation ev = Evaluate(*stream_, mapper);
+  Print("weighted", ev);
+  EXPECT_GE(ev.pair_f1, 0.95);
+  EXPECT_GE(ev.object_recall, 0.9);
+  EXPECT_GE(ev.object_precision, 0.9);
+  EXPECT_LT(ev.median_centre_error_rel, 0.05);
+  EXPECT_LT(ev.median_axis_error_rel, 0.15);
+  // Thin objects (signs, poles) keep some excess thickness from the shape prior.
+  EXPECT_GE(ev.within_tolerance, 0.6 * ev.matched);
+  // Labels: the majority vote undoes the confusions.
+  int right = 0, total = 0;
+  for (const auto& [id, object] : mapper.objects()) {
+    std::map<int64_t, int> counts;
+    for (const ObjectObservation& o : object.observations) {
+      const Detection& d = stream_->keyframes[static_cast<size_t>(o.keyframe_id / 2)]
+                               .cameras[static_cast<size_t>(o.camera)]
+                               .detections[static_cast<size_t>(o.detection)];
+      if (d.gt && d.gt->instance_id) ++counts[*d.gt->instance_id];
+    }
+    if (counts.empty()) continue;
+    const auto best = std::max_element(counts.begin(), counts.end(),
+                                       [](auto& a, auto& b) { return a.second < b.second; });
+    ++total;
+    right += object.label == stream_->objects[static_cast<size_t>(best->first - 1)].class_name;
+    EXPECT_GE(object.label_score, 0.5);
+    EXPECT_LE(object.first_seen_ns, object.last_seen_ns);
+  }
+  EXPECT_GE(right, 0.97 * total);
+}
+
+TEST_F(ObjectMapperStreamTest, WeightedScoreAgainstPlainScores) {
+  std::map<AssociationScore, Evaluation> results;
+  for (const AssociationScore score :
+       {AssociationScore::kWeighted, AssociationScore::kIoU, AssociationScore::kWasserstein}) {
+    ObjectMapperOptions options;
+    options.association.score = score;
+    results[score] = Evaluate(*stream_, RunMapper(*stream_, options));
+    Print(AssociationScoreName(score).c_str(), results[score]);
+  }
+  // The weighted score must not lose to either plain score.
+  EXPECT_GE(results[AssociationScore::kWeighted].pair_f1 + 1e-3,
+            results[AssociationScore::kIoU].pair_f1);
+  EXPECT_GE(results[AssociationScore::kWeighted].pair_f1 + 1e-3,
+            results[AssociationScore::kWasserstein].pair_f1);
+}
+
+TEST_F(ObjectMapperStreamTest, TrackerLinksAloneAreWorse) {
+  // Without the geometric stage (every link accepted, nothing re-assigned),
+  // identity swaps merge objects: precision drops.
+  ObjectMapperOptions options;
+  options.association.accept_score = 0.0;
+  options.association.assign_score = 1.0;
+  const Evaluation naive = Evaluate(*stream_, RunMapper(*stream_, options));
+  Print("links only", naive);
+  const Evaluation full = Evaluate(*stream_, RunMapper(*stream_, ObjectMapperOptions{}));
+  EXPECT_GT(full.pair_f1, naive.pair_f1);
+}
+
+TEST_F(ObjectMapperStreamTest, PoseUpdatesMoveObjectsAndGraphExport) {
+  ObjectMapper mapper = RunMapper(*stream_, ObjectMapperOptions{});
+  ASSERT_FALSE(mapper.objects().empty());
+  // Shift every keyframe by 2 m east: after re-optimization the objects move too.
+  std::map<ObjectId, Eigen::Vector3d> before;
+  for (const auto& [id, object] : mapper.objects()) before[id] = object.ellipsoid.center;
+  std::map<int64_t, Rigid3d> shifted;
+  for (const auto& kf : stream_->keyframes) {
+    Rigid3d pose = kf.world_from_body;
+    pose.translation.x() += 2.0;
+    shifted[kf.id] = pose;
+  }
+  mapper.UpdateKeyframePoses(shifted);
+  mapper.Optimize();
+  std::vector<double> moved;
+  for (const auto& [id, object] : mapper.objects()) {
+    if (before.count(id) != 0) moved.push_back(object.ellipsoid.center.x() - before[id].x());
+  }
+  ASSERT_FALSE(moved.empty());
+  EXPECT_NEAR(Median(moved), 2.0, 0.05);
+
+  // Scene graph: one object node per landmark, observation edges from keyframes.
+  SceneGraph graph;
+  IdGenerator ids(42);
+  std::map<int64_t, NodeId> keyframe_nodes;
+  for (const auto& kf : stream_->keyframes) {
+    KeyframeAttributes attributes;
+    attributes.map_from_body = kf.world_from_body;
+    attributes.timestamp_ns = kf.timestamp_ns;
+    const NodeId node = graph.NewNodeId(ids);
+    graph.AddNode(Node(node, attributes));
+    keyframe_nodes[kf.id] = node;
+  }
+  ObjectNodeIds object_nodes;
+  const size_t written =
+      WriteObjectsToSceneGraph(mapper, keyframe_nodes, kInvalidNodeId, ids, &object_nodes, &graph);
+  EXPECT_EQ(written, graph.CountOfType(NodeType::kObject));
+  EXPECT_GT(written, 10u);
+  size_t edges = 0;
+  for (const auto& [object_id, node_id] : object_nodes) {
+    const Node& node = graph.GetNode(node_id);
+    const ObjectAttributes& attributes = node.As<ObjectAttributes>();
+    const ObjectLandmark* landmark = mapper.FindObject(object_id);
+    ASSERT_NE(landmark, nullptr);
+    EXPECT_EQ(attributes.label, landmark->label);
+    EXPECT_EQ(attributes.observation_count, landmark->observation_count());
+    EXPECT_EQ(node.metadata["observations"].size(), landmark->observations.size());
+    int64_t weight = 0;
+    for (const Edge* edge : graph.EdgesOf(node_id, EdgeType::kObservation)) {
+      EXPECT_EQ(edge->target, node_id);
+      weight += static_cast<int64_t>(edge->weight);
+      ++edges;
+    }
+    EXPECT_EQ(weight, landmark->observation_count());
+  }
+  EXPECT_GT(edges, written);
+  // Writing again keeps node ids; pruned objects leave.
+  const std::map<ObjectId, NodeId> first = object_nodes;
+  WriteObjectsToSceneGraph(mapper, keyframe_nodes, kInvalidNodeId, ids, &object_nodes, &graph);
+  EXPECT_EQ(first, object_nodes);
+  ObjectGraphOptions strict;
+  strict.min_observations = 1000000;
+  EXPECT_EQ(WriteObjectsToSceneGraph(mapper, keyframe_nodes, kInvalidNodeId, ids, &object_nodes,
+                                     &graph, strict),
+            0u);
+  EXPECT_EQ(graph.CountOfType(NodeType::kObject), 0u);
+}
+
+TEST_F(ObjectMapperStreamTest, ReportsStagesAndKeepsPoints) {
+  // Map points inside each true detection: a few points on the object's
+  // surface with ids derived from the instance.
+  ObjectMapper mapper;
+  int memory = 0, geometric = 0, created = 0, rejected = 0;
+  for (const testing::StreamKeyframe& kf : stream_->keyframes) {
+    PointsInDetections points(kf.cameras.size());
+    for (size_t c = 0; c < kf.cameras.size(); ++c) {
+      for (const Detection& d : kf.cameras[c].detections) {
+        DetectionPoints inside;
+        if (d.gt && d.gt->instance_id) {
+          const synthetic::WorldObject& gt = stream_->objects[*d.gt->instance_id - 1];
+          for (int k = 0; k < 4; ++k) {
+            const double t = 1.7 * k + 0.3 * static_cast<double>(kf.id);
+            const Eigen::Vector3d unit(std::cos(t), std::sin(t), 0.3 * std::sin(2 * t));
+            inside.ids.push_back(*d.gt->instance_id * 1000 + (kf.id + k) % 40);
+            inside.positions.push_back(gt.center +
+                                       gt.rotation * unit.normalized().cwiseProduct(gt.semi_axes));
+          }
+        }
+        points[c].push_back(inside);
+      }
+    }
+    const KeyframeObjectsReport report = mapper.AddKeyframe(
+        kf.id, kf.timestamp_ns, kf.world_from_body, stream_->rig, kf.cameras, &points);
+    for (const DetectionAssociation& d : report.detections) {
+      memory += d.stage == AssociationStage::kMemory;
+      geometric += d.stage == AssociationStage::kGeometric;
+      created += d.stage == AssociationStage::kNewObject;
+      rejected += d.rejected_link;
+    }
+  }
+  mapper.Optimize();
+  std::printf("stages: memory %d geometric %d new %d, rejected links %d\n", memory, geometric,
+              created, rejected);
+  EXPECT_GT(memory, 10 * geometric);  // the memory answers most detections
+  EXPECT_GT(geometric, 20);           // switches and re-entries are re-identified
+  EXPECT_GT(rejected, 5);             // identity swaps are caught
+  // Points: every object of a true instance holds that instance's point ids
+  // only, and its centroid sits near the object.
+  int with_points = 0;
+  int consistent = 0;
+  for (const auto& [id, object] : mapper.objects()) {
+    if (object.points.empty()) continue;
+    ++with_points;
+    std::map<int64_t, int> owners;
+    for (const auto& [point, position] : object.points) ++owners[point / 1000];
+    const auto majority = std::max_element(owners.begin(), owners.end(),
+                                           [](auto& a, auto& b) { return a.second < b.second; });
+    const synthetic::WorldObject& gt = stream_->objects[majority->first - 1];
+    // A wrongly associated detection brings its points along: most objects
+    // stay clean and their centroid sits on the object.
+    if (majority->second >= 0.9 * static_cast<double>(object.points.size()) &&
+        (*object.PointCentroid() - gt.center).norm() < gt.semi_axes.maxCoeff()) {
+      ++consistent;
+    }
+  }
+  EXPECT_GE(consistent, 0.9 * with_points);
+  EXPECT_GT(with_points, 30);
+  // Moved points move the centroid.
+  const ObjectLandmark& some = mapper.objects().begin()->second;
+  if (!some.points.empty()) {
+    std::map<int64_t, Eigen::Vector3d> moved;
+    for (const auto& [point, position] : some.points) moved[point] = position + Eigen::Vector3d(0, 0, 1);
+    const Eigen::Vector3d before = *some.PointCentroid();
+    mapper.UpdatePointPositions(moved);
+    EXPECT_NEAR((*mapper.objects().begin()->second.PointCentroid() - before).z(), 1.0, 1e-9);
+  }
+}
+
+TEST(ObjectMapperTest, OptionsAndBadInput) {
+  ObjectMapperOptions options;
+  options.association.wasserstein_scale = 0.0;
+  EXPECT_THROW(ObjectMapper{options}, InputError);
+  options = ObjectMapperOptions{};
+  options.min_init_observations = 1;
+  EXPECT_THROW(options.Check(), InputError);
+  ObjectMapper mapper;
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  const Rig rig = MakeRigPreset(preset);
+  std::vector<CameraPerception> cameras(1);
+  cameras[0].camera_index = 3;  // not in a one-camera rig
+  cameras[0].detections.emplace_back();
+  EXPECT_THROW(mapper.AddKeyframe(0, 0, Rigid3d::Identity(), rig, cameras), InputError);
+  EXPECT_EQ(ParseAssociationScore("iou"), AssociationScore::kIoU);
+  EXPECT_FALSE(ParseAssociationScore("nope"));
+}
+
+}  // namespace
+}  // namespace mcoo::objects
