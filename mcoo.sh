@@ -11,6 +11,12 @@ JOBS=${MCOO_JOBS:-$(nproc)}
 
 build() {
   ./scripts/install_deps.sh
+  # The web viewer's npm packages (needs the npm registry once); without
+  # them `mcoo serve` still serves the API and the browser test skips.
+  if ! ./scripts/build_web.sh; then
+    if [ "${CI:-}" = true ]; then exit 1; fi
+    echo "[web] warning: web viewer not prepared (scripts/build_web.sh failed)" >&2
+  fi
   cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release -DMCOO_BUILD_TESTS="${1:-ON}"
   cmake --build "$BUILD_DIR" -j"$JOBS"
 }

@@ -16,7 +16,14 @@ PACKAGES=(
   librocksdb-dev libflann-dev liboctomap-dev libtinygltf-dev
   libhnswlib-dev libfaiss-dev
   libcpp-httplib-dev
+  chromium
 )
+# Node.js and npm for web/ (three.js, the browser test). A Node.js that is
+# already there is kept (Debian's npm package conflicts with a vendor's
+# nodejs that bundles npm); Debian 12's nodejs is 18.x, which web/ supports.
+if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
+  PACKAGES+=(nodejs npm)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -21,3 +21,18 @@ foreach(test_source ${MCOO_TEST_SOURCES})
     DISCOVERY_TIMEOUT 60
     PROPERTIES TIMEOUT 300)
 endforeach()
+
+# The web viewer's browser test (web/tests/viewer.test.mjs): playwright-core
+# drives Debian's chromium against a live `mcoo serve`. It exits 77 (skipped)
+# when web/'s npm packages (scripts/build_web.sh) or chromium are missing;
+# the screenshots land in <build>/tests/web_viewer/.
+find_program(MCOO_NODE node)
+if(MCOO_NODE)
+  add_test(NAME web_viewer
+    COMMAND ${MCOO_NODE} ${PROJECT_SOURCE_DIR}/web/tests/viewer.test.mjs
+            --mcoo $<TARGET_FILE:mcoo> --out ${CMAKE_CURRENT_BINARY_DIR}
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+else()
+  add_test(NAME web_viewer COMMAND sh -c "echo 'SKIPPED: node is not installed'; exit 77")
+endif()
+set_tests_properties(web_viewer PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 LABELS browser)
