@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The demo: runs what mcoo can do end to end on the embedded default, the
-# synthetic surround-view sequence (surround4 MEI fisheye rig, 300 frames).
+# synthetic surround-view sequence (surround4 MEI fisheye rig, 300 frames):
+# render, check the rig, run SLAM, score it against the ground truth.
 # Set MCOO_DEMO_FRAMES to render fewer frames.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -20,9 +21,15 @@ echo "== Through the front fisheye: a point 98 degrees off its axis still projec
 "$MCOO" rig project --rig "$SEQUENCE" --camera front --point=2,0.3,-0.3
 "$MCOO" rig unproject --rig "$SEQUENCE" --camera front --pixel 620.73,284.68
 echo
-echo "== Ground truth against itself shifted by 10 cm (an ATE example)"
-awk '!/^#/ && NF == 8 {printf "%s %.6f %s %s %s %s %s %s\n", $1, $2 + 0.1, $3, $4, $5, $6, $7, $8}' \
-  "$SEQUENCE/groundtruth.tum" > "$OUT/shifted.tum"
-"$MCOO" eval traj --gt "$SEQUENCE/groundtruth.tum" --est "$OUT/shifted.tum" --align none
+echo "== SLAM over the sequence: trajectory, keyframes and map points, committed to $OUT/map"
+rm -rf "$OUT/map"
+"$MCOO" run --sequence "$SEQUENCE" --map "$OUT/map" --session demo \
+  --trajectory "$OUT/trajectory.tum" --keyframes "$OUT/keyframes.tum" --profile
 echo
-echo "SLAM on this sequence (mcoo run) lands with the SLAM core; see README.md."
+echo "== The estimate against the ground truth (SE(3) alignment, ATE and RPE)"
+"$MCOO" eval traj --gt "$SEQUENCE/groundtruth.tum" --est "$OUT/trajectory.tum" --align se3
+echo
+echo "== The map it wrote"
+"$MCOO" info --map "$OUT/map"
+echo
+echo "Browse it: $MCOO serve --map $OUT/map   (then open http://127.0.0.1:8080/)"

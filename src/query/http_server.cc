@@ -30,7 +30,12 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
-constexpr const char* kJsonType = "application/json";
+// Debian's cpp-httplib 0.11 brotli-compresses, at its slowest setting, every
+// response whose type is exactly "application/json" or "application/javascript"
+// or starts with "text/" when the client accepts br (browsers do): seconds
+// for a large script or listing. Types with a charset parameter are not in
+// its list, so JSON and scripts go out uncompressed (and fast).
+constexpr const char* kJsonType = "application/json; charset=utf-8";
 
 // Start of the request this worker thread handles: set by the pre-routing
 // handler, read by handlers (took_ms) and the access log.
@@ -122,11 +127,11 @@ std::string ContentTypeOf(const fs::path& path) {
   static const std::vector<std::pair<std::string, std::string>> kTypes = {
       {".html", "text/html; charset=utf-8"},
       {".htm", "text/html; charset=utf-8"},
-      {".js", "text/javascript; charset=utf-8"},
-      {".mjs", "text/javascript; charset=utf-8"},
+      {".js", "application/javascript; charset=utf-8"},
+      {".mjs", "application/javascript; charset=utf-8"},
       {".css", "text/css; charset=utf-8"},
-      {".json", "application/json"},
-      {".map", "application/json"},
+      {".json", kJsonType},
+      {".map", kJsonType},
       {".svg", "image/svg+xml"},
       {".png", "image/png"},
       {".jpg", "image/jpeg"},
@@ -147,7 +152,7 @@ std::string ContentTypeOf(const fs::path& path) {
 std::string ExportContentType(ExportFormat format) {
   switch (format) {
     case ExportFormat::kJson:
-      return "application/json";
+      return kJsonType;
     case ExportFormat::kGlb:
       return "model/gltf-binary";
     case ExportFormat::kTum:

@@ -76,7 +76,7 @@ class HttpServerTest : public ::testing::Test {
     EXPECT_TRUE(result) << path;
     if (!result) return json();
     EXPECT_EQ(result->status, expected_status) << path << ": " << result->body;
-    EXPECT_EQ(result->get_header_value("Content-Type"), "application/json") << path;
+    EXPECT_EQ(result->get_header_value("Content-Type"), "application/json; charset=utf-8") << path;
     return json::parse(result->body);
   }
 
@@ -144,6 +144,18 @@ TEST_F(HttpServerTest, HealthMapAndOpenApi) {
   EXPECT_TRUE(openapi["paths"]["/search"].contains("get"));
   EXPECT_TRUE(openapi["paths"]["/search"].contains("post"));
   EXPECT_TRUE(openapi["components"]["schemas"].contains("Error"));
+}
+
+// Browsers send Accept-Encoding: br; Debian's httplib would then compress
+// JSON at its slowest brotli setting (seconds per large listing). Answers go
+// out uncompressed.
+TEST_F(HttpServerTest, JsonIsNotCompressedForBrowsers) {
+  const httplib::Headers headers = {{"Accept-Encoding", "gzip, deflate, br"}};
+  const httplib::Result result = client_->Get("/api/v1/nodes?limit=50", headers);
+  ASSERT_TRUE(result);
+  EXPECT_EQ(result->status, 200);
+  EXPECT_EQ(result->get_header_value("Content-Encoding"), "");
+  EXPECT_NO_THROW(json::parse(result->body));
 }
 
 TEST_F(HttpServerTest, NodesPageAndLookup) {
@@ -285,7 +297,7 @@ TEST_F(HttpServerTest, ExportStreamsFiles) {
   const httplib::Result json_export = client_->Get("/api/v1/export?format=json");
   ASSERT_TRUE(json_export);
   EXPECT_EQ(json_export->status, 200);
-  EXPECT_EQ(json_export->get_header_value("Content-Type"), "application/json");
+  EXPECT_EQ(json_export->get_header_value("Content-Type"), "application/json; charset=utf-8");
   const json document = json::parse(json_export->body);
   EXPECT_FALSE(document["nodes"].empty());
 
@@ -317,7 +329,7 @@ TEST_F(HttpServerTest, StaticFilesStayInsideTheWebRoot) {
   const httplib::Result script = client_->Get("/js/app.js");
   ASSERT_TRUE(script);
   EXPECT_EQ(script->status, 200);
-  EXPECT_EQ(script->get_header_value("Content-Type").substr(0, 15), "text/javascript");
+  EXPECT_EQ(script->get_header_value("Content-Type"), "application/javascript; charset=utf-8");
 
   for (const char* path : {"/../secret.txt", "/%2e%2e/secret.txt", "/js/../../secret.txt",
                            "/js/%2E%2E/%2e%2e/secret.txt", "/link.txt", "/nope.html"}) {

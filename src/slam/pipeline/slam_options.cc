@@ -32,23 +32,13 @@ struct Field {
 // The table behind ReadSlamConfig and SlamConfigToYaml: one line per option,
 // so reading and writing cannot drift apart.
 std::vector<Field> Fields(SlamOptions* o) {
-  FeatureExtractorOptions& f = o->features;
   TrackingOptions& t = o->tracking;
   KeyframeOptions& k = o->keyframes;
   MappingOptions& m = o->mapping;
   InitializationOptions& i = o->initialization;
-  return {
+  std::vector<Field> fields = {
       {"threads", &o->threads},
       {"threshold_pixel_deg", &o->threshold_pixel_deg},
-      {"features.max_features", &f.max_features},
-      {"features.grid_cols", &f.grid_cols},
-      {"features.grid_rows", &f.grid_rows},
-      {"features.candidates_factor", &f.candidates_factor},
-      {"features.pyramid_levels", &f.pyramid_levels},
-      {"features.scale_factor", &f.scale_factor},
-      {"features.fast_threshold", &f.fast_threshold},
-      {"features.min_fast_threshold", &f.min_fast_threshold},
-      {"features.edge_threshold_px", &f.edge_threshold_px},
       {"tracking.search_radius_px", &t.match.search_radius_px},
       {"tracking.wide_search_radius_px", &t.wide_search_radius_px},
       {"tracking.fine_search_radius_px", &t.fine_search_radius_px},
@@ -94,6 +84,25 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"initialization.min_points", &i.min_points},
       {"initialization.max_frames", &i.max_frames},
   };
+  for (const auto& [prefix, f] :
+       {std::pair<std::string, FeatureExtractorOptions*>{"features.", &o->features},
+        std::pair<std::string, FeatureExtractorOptions*>{"features_narrow_rig.",
+                                                         &o->features_narrow_rig}}) {
+    const std::vector<Field> feature_fields = {
+        {prefix + "max_features", &f->max_features},
+        {prefix + "grid_cols", &f->grid_cols},
+        {prefix + "grid_rows", &f->grid_rows},
+        {prefix + "candidates_factor", &f->candidates_factor},
+        {prefix + "pyramid_levels", &f->pyramid_levels},
+        {prefix + "scale_factor", &f->scale_factor},
+        {prefix + "fast_threshold", &f->fast_threshold},
+        {prefix + "min_fast_threshold", &f->min_fast_threshold},
+        {prefix + "edge_threshold_px", &f->edge_threshold_px},
+    };
+    fields.insert(fields.begin() + (prefix == "features." ? 2 : 11), feature_fields.begin(),
+                  feature_fields.end());
+  }
+  return fields;
 }
 
 void SetField(const Field& field, const YAML::Node& value, const std::string& source) {
@@ -145,9 +154,17 @@ void Walk(const YAML::Node& node, const std::string& prefix, const std::vector<F
 
 }  // namespace
 
+FeatureExtractorOptions SlamFeatureDefaults() {
+  FeatureExtractorOptions options;
+  options.max_features = 800;
+  options.pyramid_levels = 5;
+  options.candidates_factor = 4;
+  return options;
+}
+
 BundleAdjustmentOptions LocalBundleAdjustmentDefaults() {
   BundleAdjustmentOptions options;
-  options.max_iterations = 10;
+  options.max_iterations = 5;
   options.function_tolerance = 1e-6;
   options.bearing_sigma_deg = 0.15;
   return options;
@@ -195,6 +212,7 @@ void InitializationOptions::Check() const {
 
 void SlamOptions::Check() const {
   features.Check();
+  features_narrow_rig.Check();
   tracking.Check();
   keyframes.Check();
   mapping.Check();

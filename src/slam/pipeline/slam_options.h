@@ -27,7 +27,7 @@ struct TrackingOptions {
   double fine_search_radius_px = 6.0;
   // Keyframes whose points make the local map: the reference keyframe, its
   // most covisible neighbours and the most recent ones, up to this many.
-  int local_keyframes = 12;
+  int local_keyframes = 10;
   // Pose from the motion prior (refinement only) and, when it fails, RANSAC.
   AbsolutePoseOptions ransac;
   PoseRefinementOptions refinement;
@@ -43,7 +43,7 @@ struct TrackingOptions {
 
 struct KeyframeOptions {
   // A new keyframe once any of these is reached since the last one...
-  double max_distance_m = 1.0;
+  double max_distance_m = 1.5;
   double max_rotation_deg = 10.0;
   int max_frames = 8;
   // ...or when the frame tracks fewer than this fraction of the map points
@@ -74,7 +74,7 @@ struct MappingOptions {
   // Local bundle adjustment: keyframes optimized (the newest and its most
   // covisible neighbours); keyframes that observe their points but are not
   // in the window are held fixed.
-  int local_ba_keyframes = 10;
+  int local_ba_keyframes = 7;
   BundleAdjustmentOptions bundle_adjustment = LocalBundleAdjustmentDefaults();
   MapPointCullingOptions culling;
   // Run mapping in its own thread (false: synchronously after each keyframe,
@@ -100,8 +100,18 @@ struct InitializationOptions {
   void Check() const;
 };
 
+// The ORB front end as the pipeline uses it: fewer pyramid levels and
+// candidates than FeatureExtractorOptions' defaults, which keeps four
+// 640x480 cameras within a 10 Hz budget on two cores.
+FeatureExtractorOptions SlamFeatureDefaults();
+
 struct SlamOptions {
-  FeatureExtractorOptions features;
+  // ORB per camera for rigs of three or more cameras, where many cameras
+  // share the work of constraining the pose...
+  FeatureExtractorOptions features = SlamFeatureDefaults();
+  // ...and for one- and two-camera rigs (mono, stereo), which need every
+  // keypoint and the full scale pyramid.
+  FeatureExtractorOptions features_narrow_rig;
   TrackingOptions tracking;
   KeyframeOptions keyframes;
   MappingOptions mapping;

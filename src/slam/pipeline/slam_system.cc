@@ -129,7 +129,9 @@ std::vector<CameraFeatures> SlamSystem::ExtractAll(const MultiFrame& frame) {
       cv::Mat mask = masks_[c];
       if (!mask.empty() && mask.size() != gray.size()) mask = cv::Mat();
       try {
-        features[c] = ExtractFeatures(gray, mask, *rig_.camera(c).model, options_.features);
+        features[c] = ExtractFeatures(gray, mask, *rig_.camera(c).model,
+                                      cameras >= 3 ? options_.features
+                                                   : options_.features_narrow_rig);
       } catch (const InputError& error) {
         spdlog::warn("frame {}: camera {}: {}", frame.frame, rig_.camera(c).name, error.what());
       }
