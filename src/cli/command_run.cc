@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <memory>
 #include <optional>
 
@@ -122,7 +123,13 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
   SlamSystem slam(reader->rig(), options);
   ProgressBar bar("run", reader->size(), context.Err(), context.stderr_is_terminal);
   size_t processed = 0;
-  while (std::optional<MultiFrame> frame = reader->Next()) {
+  // Decoding the next multi-frame's images overlaps tracking the current one
+  // (the reader is used by one thread at a time: each read starts after the
+  // previous one was collected).
+  const auto read_next = [&reader] { return reader->Next(); };
+  std::future<std::optional<MultiFrame>> next = std::async(std::launch::async, read_next);
+  while (std::optional<MultiFrame> frame = next.get()) {
+    next = std::async(std::launch::async, read_next);
     slam.Track(*frame);
     bar.Update(++processed);
   }

@@ -153,8 +153,7 @@ TEST(EllipseIoUTest, KnownCases) {
   EXPECT_NEAR(EllipseIoU(e, e), 1.0, 1e-9);
   EXPECT_EQ(EllipseIoU(e, MakeEllipse(5.0, 0.0, 0.6, 0.25, 0.7)), 0.0);
   // Tangent-free but overlapping bounding boxes, disjoint ellipses.
-  EXPECT_NEAR(EllipseIoU(MakeEllipse(0, 0, 1, 0.1, 0), MakeEllipse(0, 0.3, 1, 0.1, 0)), 0.0,
-              1e-12);
+  EXPECT_NEAR(EllipseIoU(MakeEllipse(0, 0, 1, 0.1, 0), MakeEllipse(0, 0.3, 1, 0.1, 0)), 0.0, 1e-12);
   for (const double r1 : {0.1, 0.35, 0.8}) {
     const double r2 = 1.0;
     EXPECT_NEAR(EllipseIoU(MakeEllipse(0.3, 0.3, r1, r1, 0), MakeEllipse(0.3, 0.3, r2, r2, 1.0)),
@@ -174,8 +173,10 @@ TEST(EllipseIoUTest, MatchesMonteCarlo) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::uniform_real_distribution<double> axis(0.2, 1.0);
   for (int trial = 0; trial < 20; ++trial) {
-    const Ellipse2d e1 = MakeEllipse(0.3 * u(rng), 0.3 * u(rng), axis(rng), axis(rng), kPi * u(rng));
-    const Ellipse2d e2 = MakeEllipse(0.3 * u(rng), 0.3 * u(rng), axis(rng), axis(rng), kPi * u(rng));
+    const Ellipse2d e1 =
+        MakeEllipse(0.3 * u(rng), 0.3 * u(rng), axis(rng), axis(rng), kPi * u(rng));
+    const Ellipse2d e2 =
+        MakeEllipse(0.3 * u(rng), 0.3 * u(rng), axis(rng), axis(rng), kPi * u(rng));
     int both = 0, any = 0;
     std::uniform_real_distribution<double> box(-1.4, 1.4);
     for (int i = 0; i < 200000; ++i) {

@@ -118,8 +118,8 @@ TEST(WassersteinResidualTest, JacobianMatchesNumericDifferentiation) {
     for (int k = 6; k < 9; ++k) params[k] = std::log(truth.semi_axes[k - 6]) + 0.2 * n(rng);
     double residual[5];
     double jacobian[45];
-    ASSERT_TRUE(EvaluateWassersteinResidual(o, 0.01, params, params + 3, params + 6, residual,
-                                            jacobian));
+    ASSERT_TRUE(
+        EvaluateWassersteinResidual(o, 0.01, params, params + 3, params + 6, residual, jacobian));
     for (int c = 0; c < 9; ++c) {
       const double h = 1e-6;
       double plus[9], minus[9];
@@ -203,7 +203,8 @@ TEST(EllipsoidRefineTest, RecoversPerturbedEllipsoid) {
   Ellipsoid estimate = truth;
   estimate.center += Eigen::Vector3d(0.8, -0.6, 0.3);
   estimate.semi_axes = Eigen::Vector3d(1.5, 1.3, 1.1);
-  estimate.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.1, Eigen::Vector3d(0.2, 0.1, 1.0).normalized()));
+  estimate.rotation =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.1, Eigen::Vector3d(0.2, 0.1, 1.0).normalized()));
   EllipsoidRefineOptions options;
   options.max_iterations = 100;
   const EllipsoidRefineSummary summary =
@@ -221,7 +222,8 @@ TEST(EllipsoidRefineTest, GravityAlignedStaysUprightAndCentreTermPulls) {
   const std::vector<ObjectObservation> views = Drive(truth, 6, 0.002, 7);
   Ellipsoid estimate = truth;
   estimate.center += Eigen::Vector3d(0.5, 0.5, 0.2);
-  estimate.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d(0.3, 0.2, 1.0).normalized()));
+  estimate.rotation =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d(0.3, 0.2, 1.0).normalized()));
   EllipsoidRefineOptions options;
   options.gravity_aligned = true;
   options.max_iterations = 100;

@@ -60,8 +60,8 @@ TEST(EllipsoidTest, SphereProjectsToClosedFormCircle) {
   LocalPlane plane;  // identity: the camera looks along world z
   for (const double d : {2.0, 5.0, 30.0}) {
     const double r = 1.0;
-    const Ellipsoid sphere =
-        MakeEllipsoid(Eigen::Vector3d(0, 0, d), Eigen::Vector3d(r, r, r), Eigen::Quaterniond::Identity());
+    const Ellipsoid sphere = MakeEllipsoid(Eigen::Vector3d(0, 0, d), Eigen::Vector3d(r, r, r),
+                                           Eigen::Quaterniond::Identity());
     const std::optional<Ellipse2d> circle = ProjectEllipsoid(sphere, plane);
     ASSERT_TRUE(circle);
     EXPECT_NEAR(circle->center.norm(), 0.0, 1e-12);
@@ -83,9 +83,8 @@ TEST(EllipsoidTest, ProjectionMatchesSampledSurfaceOutline) {
   std::mt19937_64 rng(7);
   std::normal_distribution<double> n(0.0, 1.0);
   for (int trial = 0; trial < 10; ++trial) {
-    const Ellipsoid e =
-        MakeEllipsoid(Eigen::Vector3d(0.8 * n(rng), 0.5 * n(rng), 6.0 + n(rng)),
-                      Eigen::Vector3d(1.2, 0.7, 0.4), RandomRotation(rng));
+    const Ellipsoid e = MakeEllipsoid(Eigen::Vector3d(0.8 * n(rng), 0.5 * n(rng), 6.0 + n(rng)),
+                                      Eigen::Vector3d(1.2, 0.7, 0.4), RandomRotation(rng));
     const Rigid3d world_from_cam(RandomRotation(rng).slerp(0.9, Eigen::Quaterniond::Identity()),
                                  Eigen::Vector3d(0.2 * n(rng), 0.2 * n(rng), 0.0));
     const LocalPlane plane = MakeLocalPlane(world_from_cam, Eigen::Vector3d::UnitZ());
@@ -97,8 +96,8 @@ TEST(EllipsoidTest, ProjectionMatchesSampledSurfaceOutline) {
       for (int j = 0; j < 400; ++j) {
         const double theta = kPi * (i + 0.5) / 200;
         const double phi = 2.0 * kPi * j / 400;
-        const Eigen::Vector3d unit(std::sin(theta) * std::cos(phi),
-                                   std::sin(theta) * std::sin(phi), std::cos(theta));
+        const Eigen::Vector3d unit(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi),
+                                   std::cos(theta));
         const Eigen::Vector3d world = e.center + r * unit.cwiseProduct(e.semi_axes);
         const std::optional<Eigen::Vector2d> p = plane.Project(world);
         ASSERT_TRUE(p);
@@ -113,8 +112,7 @@ TEST(EllipsoidTest, ProjectionMatchesSampledSurfaceOutline) {
     const Eigen::Matrix3d conic = EllipseToDualConic(*predicted).inverse();
     const double size = predicted->semi_axes.x();
     for (const Eigen::Vector2d& p : outline) {
-      const Eigen::Vector2d local =
-          Eigen::Rotation2Dd(-predicted->angle) * (p - predicted->center);
+      const Eigen::Vector2d local = Eigen::Rotation2Dd(-predicted->angle) * (p - predicted->center);
       const double radius = local.cwiseQuotient(predicted->semi_axes).norm();
       EXPECT_NEAR(radius, 1.0, 2e-3) << "trial " << trial;
     }
@@ -131,14 +129,14 @@ TEST(EllipsoidTest, ProjectionMatchesSampledSurfaceOutline) {
 }
 
 TEST(EllipsoidTest, IoUOfEllipsoids) {
-  const Ellipsoid a =
-      MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(2, 1, 1), Eigen::Quaterniond::Identity());
+  const Ellipsoid a = MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(2, 1, 1),
+                                    Eigen::Quaterniond::Identity());
   EXPECT_NEAR(EllipsoidIoU(a, a), 1.0, 1e-9);
   // Concentric spheres: volume ratio.
-  const Ellipsoid small =
-      MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(0.5, 0.5, 0.5), Eigen::Quaterniond::Identity());
-  const Ellipsoid big =
-      MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 1, 1), Eigen::Quaterniond::Identity());
+  const Ellipsoid small = MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(0.5, 0.5, 0.5),
+                                        Eigen::Quaterniond::Identity());
+  const Ellipsoid big = MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 1, 1),
+                                      Eigen::Quaterniond::Identity());
   EXPECT_NEAR(EllipsoidIoU(small, big), 0.125, 0.01);
   Ellipsoid far = a;
   far.center.x() = 10.0;
@@ -160,8 +158,9 @@ TEST(EllipsoidTest, FisheyeDetectionBeyondNinetyDegreesOffAxis) {
   for (const double off_axis_deg : {100.0, 60.0, 0.0}) {
     const double angle = off_axis_deg * kPi / 180.0;
     const Eigen::Vector3d direction(std::sin(angle), 0.0, std::cos(angle));  // in the camera
-    const Ellipsoid e = MakeEllipsoid(6.0 * direction, Eigen::Vector3d(0.8, 0.5, 0.4),
-                                      Eigen::Quaterniond(Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized())));
+    const Ellipsoid e = MakeEllipsoid(
+        6.0 * direction, Eigen::Vector3d(0.8, 0.5, 0.4),
+        Eigen::Quaterniond(Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized())));
     const Rigid3d world_from_cam = Rigid3d::Identity();
     const std::optional<std::vector<Eigen::Vector2d>> pixels =
         testing::PixelOutline(e, camera, world_from_cam, 64);
@@ -198,8 +197,8 @@ TEST(EllipsoidTest, ObservationDropsImageBorderPoints) {
   detection.label = "car";
   detection.score = 0.9;
   // A box cut by the left image border.
-  detection.contour = {Eigen::Vector2d(-0.5, 100), Eigen::Vector2d(60, 100), Eigen::Vector2d(60, 200),
-                       Eigen::Vector2d(-0.5, 200)};
+  detection.contour = {Eigen::Vector2d(-0.5, 100), Eigen::Vector2d(60, 100),
+                       Eigen::Vector2d(60, 200), Eigen::Vector2d(-0.5, 200)};
   const std::optional<ObjectObservation> observation =
       MakeObservation(detection, camera, Rigid3d::Identity(), Rigid3d::Identity());
   if (observation) {

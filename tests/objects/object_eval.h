@@ -20,15 +20,15 @@ struct Evaluation {
   double pair_precision = 0.0;
   double pair_recall = 0.0;
   double pair_f1 = 0.0;
-  int objects = 0;           // final objects
-  int false_objects = 0;     // majority is a false positive, or a duplicate
-  int gt_seen = 0;           // instances detected in >= 3 keyframes
+  int objects = 0;        // final objects
+  int false_objects = 0;  // majority is a false positive, or a duplicate
+  int gt_seen = 0;        // instances detected in >= 3 keyframes
   int gt_found = 0;
   double object_precision = 0.0;
   double object_recall = 0.0;
   double median_centre_error_rel = 0.0;  // relative to the largest semi-axis
   double median_centre_error_m = 0.0;
-  double median_axis_error_rel = 0.0;    // worst sorted axis, relative
+  double median_axis_error_rel = 0.0;  // worst sorted axis, relative
   double median_iou = 0.0;
   int within_tolerance = 0;  // matched objects with centre < 5% size, axes within 15%
   int matched = 0;
@@ -108,11 +108,10 @@ inline Evaluation Evaluate(const Stream& stream, const ObjectMapper& mapper) {
     const synthetic::WorldObject& gt_object = stream.objects[static_cast<size_t>(majority - 1)];
     const double size = gt_object.semi_axes.maxCoeff();
     const double centre_error = (object.ellipsoid.center - gt_object.center).norm();
-    const double axis_error =
-        (Sorted(object.ellipsoid.semi_axes) - Sorted(gt_object.semi_axes))
-            .cwiseQuotient(Sorted(gt_object.semi_axes))
-            .cwiseAbs()
-            .maxCoeff();
+    const double axis_error = (Sorted(object.ellipsoid.semi_axes) - Sorted(gt_object.semi_axes))
+                                  .cwiseQuotient(Sorted(gt_object.semi_axes))
+                                  .cwiseAbs()
+                                  .maxCoeff();
     centre_m.push_back(centre_error);
     centre_rel.push_back(centre_error / size);
     axis_rel.push_back(axis_error);
@@ -130,7 +129,8 @@ inline Evaluation Evaluate(const Stream& stream, const ObjectMapper& mapper) {
   ev.pair_f1 = ev.pair_precision + ev.pair_recall > 0
                    ? 2 * ev.pair_precision * ev.pair_recall / (ev.pair_precision + ev.pair_recall)
                    : 0.0;
-  ev.object_precision = ev.objects > 0 ? 1.0 - static_cast<double>(ev.false_objects) / ev.objects : 0.0;
+  ev.object_precision =
+      ev.objects > 0 ? 1.0 - static_cast<double>(ev.false_objects) / ev.objects : 0.0;
   ev.object_recall = ev.gt_seen > 0 ? static_cast<double>(ev.gt_found) / ev.gt_seen : 0.0;
   ev.median_centre_error_rel = Median(centre_rel);
   ev.median_centre_error_m = Median(centre_m);

@@ -32,10 +32,11 @@ class ObjectMapperStreamTest : public ::testing::Test {
   static void SetUpTestSuite() {
     StreamOptions options;
     stream_ = new Stream(MakeStream(options));
-    std::printf("stream: %zu keyframes, %d detections, %d track switches, %d identity swaps, %d "
-                "label confusions\n",
-                stream_->keyframes.size(), stream_->detections, stream_->track_switches,
-                stream_->identity_swaps, stream_->label_confusions);
+    std::printf(
+        "stream: %zu keyframes, %d detections, %d track switches, %d identity swaps, %d "
+        "label confusions\n",
+        stream_->keyframes.size(), stream_->detections, stream_->track_switches,
+        stream_->identity_swaps, stream_->label_confusions);
   }
   static void TearDownTestSuite() {
     delete stream_;
@@ -238,7 +239,8 @@ TEST_F(ObjectMapperStreamTest, ReportsStagesAndKeepsPoints) {
   const ObjectLandmark& some = mapper.objects().begin()->second;
   if (!some.points.empty()) {
     std::map<int64_t, Eigen::Vector3d> moved;
-    for (const auto& [point, position] : some.points) moved[point] = position + Eigen::Vector3d(0, 0, 1);
+    for (const auto& [point, position] : some.points)
+      moved[point] = position + Eigen::Vector3d(0, 0, 1);
     const Eigen::Vector3d before = *some.PointCentroid();
     mapper.UpdatePointPositions(moved);
     EXPECT_NEAR((*mapper.objects().begin()->second.PointCentroid() - before).z(), 1.0, 1e-9);

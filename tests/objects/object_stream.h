@@ -27,10 +27,10 @@ struct StreamOptions {
   double max_range_m = 30.0;
   double min_box_px = 12.0;
   double contour_noise_px = 0.5;
-  double track_switch_rate = 0.02;     // a continued track gets a fresh id
-  double identity_swap_rate = 0.01;    // two tracks of one camera exchange objects
+  double track_switch_rate = 0.02;   // a continued track gets a fresh id
+  double identity_swap_rate = 0.01;  // two tracks of one camera exchange objects
   double label_confusion_rate = 0.05;
-  double false_positive_rate = 0.2;    // per image
+  double false_positive_rate = 0.2;  // per image
   uint64_t seed = 1;
 };
 
@@ -111,8 +111,8 @@ inline Stream MakeStream(const StreamOptions& options) {
         if (inside < 0.7 * outline->size()) continue;
         Polygon2d contour;
         for (Eigen::Vector2d p : *outline) {
-          p.x() = std::clamp(p.x() + options.contour_noise_px * normal(rng), -0.5,
-                             model.width() - 0.5);
+          p.x() =
+              std::clamp(p.x() + options.contour_noise_px * normal(rng), -0.5, model.width() - 0.5);
           p.y() = std::clamp(p.y() + options.contour_noise_px * normal(rng), -0.5,
                              model.height() - 0.5);
           x0 = std::min(x0, p.x());

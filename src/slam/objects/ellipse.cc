@@ -181,8 +181,8 @@ std::optional<Ellipse2d> GaussianToEllipse(const Gaussian2d& gaussian) {
   Ellipse2d ellipse;
   ellipse.center = gaussian.mean;
   // Eigen sorts ascending: put the larger axis first.
-  ellipse.semi_axes = Eigen::Vector2d(std::sqrt(eig.eigenvalues()[1]),
-                                      std::sqrt(eig.eigenvalues()[0]));
+  ellipse.semi_axes =
+      Eigen::Vector2d(std::sqrt(eig.eigenvalues()[1]), std::sqrt(eig.eigenvalues()[0]));
   const Eigen::Vector2d major = eig.eigenvectors().col(1);
   double angle = std::atan2(major.y(), major.x());
   // An axis has no direction: keep the angle in (-pi/2, pi/2].

@@ -25,8 +25,7 @@ double FractionInside(const Ellipsoid& from, const Ellipsoid& to, int samples, u
     if (norm <= 0.0) continue;
     const double radius = std::cbrt(uniform(rng));
     const Eigen::Vector3d local = (radius / norm) * direction;
-    const Eigen::Vector3d world =
-        from.center + rotation * local.cwiseProduct(from.semi_axes);
+    const Eigen::Vector3d world = from.center + rotation * local.cwiseProduct(from.semi_axes);
     if (to.Contains(world)) ++inside;
   }
   return static_cast<double>(inside) / std::max(1, samples);
@@ -68,9 +67,9 @@ std::optional<Ellipsoid> DualQuadricToEllipsoid(const Eigen::Matrix4d& dual_quad
   axes.col(0) = eig.eigenvectors().col(2);
   axes.col(1) = eig.eigenvectors().col(1);
   axes.col(2) = axes.col(0).cross(axes.col(1));
-  ellipsoid.semi_axes = Eigen::Vector3d(std::sqrt(eig.eigenvalues()[2]),
-                                        std::sqrt(eig.eigenvalues()[1]),
-                                        std::sqrt(eig.eigenvalues()[0]));
+  ellipsoid.semi_axes =
+      Eigen::Vector3d(std::sqrt(eig.eigenvalues()[2]), std::sqrt(eig.eigenvalues()[1]),
+                      std::sqrt(eig.eigenvalues()[0]));
   ellipsoid.rotation = Eigen::Quaterniond(axes).normalized();
   return ellipsoid;
 }

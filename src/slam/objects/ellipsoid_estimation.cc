@@ -45,8 +45,7 @@ struct WassersteinCost {
     for (int k = 0; k < 3; ++k) squared_axes[k] = exp(T(2.0) * log_axes[k]);
     const Matrix3 shape =
         plane_from_object * squared_axes.asDiagonal() * plane_from_object.transpose();
-    const Vector3 c = plane_from_world_rotation.cast<T>() *
-                          Eigen::Map<const Vector3>(center) +
+    const Vector3 c = plane_from_world_rotation.cast<T>() * Eigen::Map<const Vector3>(center) +
                       plane_from_world_translation.cast<T>();
     Matrix3 dual = shape - c * c.transpose();
     const T denominator = -dual(2, 2);
@@ -64,8 +63,8 @@ struct WassersteinCost {
     residual[1] = (mean[1] - T(observed_mean[1])) * inv_sigma;
     residual[2] = (root(0, 0) - T(observed_sqrt(0, 0))) * inv_sigma;
     residual[3] = (root(1, 1) - T(observed_sqrt(1, 1))) * inv_sigma;
-    residual[4] = T(kSqrt2) * (T(0.5) * (root(0, 1) + root(1, 0)) - T(observed_sqrt(0, 1))) *
-                  inv_sigma;
+    residual[4] =
+        T(kSqrt2) * (T(0.5) * (root(0, 1) + root(1, 0)) - T(observed_sqrt(0, 1))) * inv_sigma;
     return true;
   }
 };

@@ -19,7 +19,7 @@ struct EllipsoidInitOptions {
   double min_parallax_deg = 2.0;  // rays closer in angle than this do not fix the centre
   double min_semi_axis_m = 0.05;  // initial semi-axes are clamped to [min, max]
   double max_semi_axis_m = 20.0;
-  int min_points = 5;             // fewest map points for the point fallback
+  int min_points = 5;  // fewest map points for the point fallback
 
   // Throws InputError naming the field that is out of range.
   void Check() const;
@@ -50,8 +50,8 @@ std::optional<Ellipsoid> InitializeEllipsoidFromPoints(const std::vector<Eigen::
                                                        const EllipsoidInitOptions& options = {});
 
 struct EllipsoidRefineOptions {
-  double sigma = 0.01;           // plane-unit noise of the Wasserstein residual (~2 px at f=200)
-  double huber_scale = 3.0;      // robust loss threshold, in units of sigma
+  double sigma = 0.01;       // plane-unit noise of the Wasserstein residual (~2 px at f=200)
+  double huber_scale = 3.0;  // robust loss threshold, in units of sigma
   // The centre term w_c |c - c_points|^2 (1/m^2) with
   // w_c = min(centre_weight_per_observation * n_observations, max_centre_weight).
   double centre_weight_per_observation = 0.2;
@@ -71,8 +71,8 @@ struct EllipsoidRefineOptions {
 };
 
 struct EllipsoidRefineSummary {
-  int residuals = 0;           // observations used
-  double initial_cost = 0.0;   // Ceres cost
+  int residuals = 0;          // observations used
+  double initial_cost = 0.0;  // Ceres cost
   double final_cost = 0.0;
   double rms_wasserstein = 0.0;  // sqrt(mean W2) over observations after, plane units
   int iterations = 0;
@@ -93,8 +93,7 @@ bool EvaluateWassersteinResidual(const ObjectObservation& observation, double si
 // plus the centre term towards `point_centroid` when given.
 EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation*>& observations,
                                        const std::optional<Eigen::Vector3d>& point_centroid,
-                                       const EllipsoidRefineOptions& options,
-                                       Ellipsoid* ellipsoid);
+                                       const EllipsoidRefineOptions& options, Ellipsoid* ellipsoid);
 
 // Sum of W2_frobenius over the observations at `ellipsoid` (observations
 // whose prediction fails count `failure_cost` each).

@@ -18,9 +18,9 @@ ObjectAttributes ToObjectAttributes(const ObjectLandmark& object) {
 }
 
 size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
-                                const std::map<int64_t, NodeId>& keyframe_nodes,
-                                NodeId session, IdGenerator& ids, ObjectNodeIds* object_nodes,
-                                SceneGraph* graph, const ObjectGraphOptions& options) {
+                                const std::map<int64_t, NodeId>& keyframe_nodes, NodeId session,
+                                IdGenerator& ids, ObjectNodeIds* object_nodes, SceneGraph* graph,
+                                const ObjectGraphOptions& options) {
   std::set<ObjectId> written;
   for (const auto& [id, object] : mapper.objects()) {
     if (!object.initialized || object.observation_count() < options.min_observations) continue;
@@ -44,9 +44,9 @@ size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
     if (options.write_observations) {
       nlohmann::json list = nlohmann::json::array();
       for (const ObjectObservation& o : object.observations) {
-        nlohmann::json entry = {{"keyframe", o.keyframe_id}, {"camera", o.camera},
-                                {"timestamp_ns", o.timestamp_ns}, {"label", o.label},
-                                {"score", o.score}, {"truncated", o.truncated}};
+        nlohmann::json entry = {
+            {"keyframe", o.keyframe_id}, {"camera", o.camera}, {"timestamp_ns", o.timestamp_ns},
+            {"label", o.label},          {"score", o.score},   {"truncated", o.truncated}};
         if (o.track_id) entry["track_id"] = *o.track_id;
         list.push_back(std::move(entry));
       }

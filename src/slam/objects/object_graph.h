@@ -34,8 +34,8 @@ ObjectAttributes ToObjectAttributes(const ObjectLandmark& object);
 // objects that were pruned or merged since the last call. New node ids come
 // from `ids`. Returns the number of object nodes written.
 size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
-                                const std::map<int64_t, NodeId>& keyframe_nodes,
-                                NodeId session, IdGenerator& ids, ObjectNodeIds* object_nodes,
-                                SceneGraph* graph, const ObjectGraphOptions& options = {});
+                                const std::map<int64_t, NodeId>& keyframe_nodes, NodeId session,
+                                IdGenerator& ids, ObjectNodeIds* object_nodes, SceneGraph* graph,
+                                const ObjectGraphOptions& options = {});
 
 }  // namespace mcoo::objects

@@ -98,8 +98,7 @@ double ObjectMapper::Score(const ObjectLandmark& object,
     case AssociationScore::kIoU:
       return EllipseIoU(*predicted, observation.ellipse);
     case AssociationScore::kWasserstein: {
-      const double w2 =
-          Wasserstein2Squared(EllipseToGaussian(*predicted), observation.gaussian);
+      const double w2 = Wasserstein2Squared(EllipseToGaussian(*predicted), observation.gaussian);
       return std::exp(-std::sqrt(w2) / scale);
     }
   }
@@ -249,8 +248,8 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
     ObjectId candidate = kNoObject;
     int best_votes = 0;
     for (const auto& [id, count] : votes) {
-      if (count > best_votes ||
-          (count == best_votes && objects_.at(id).last_seen_ns > objects_.at(candidate).last_seen_ns)) {
+      if (count > best_votes || (count == best_votes && objects_.at(id).last_seen_ns >
+                                                            objects_.at(candidate).last_seen_ns)) {
         best_votes = count;
         candidate = id;
       }
@@ -467,8 +466,8 @@ std::vector<ObjectId> ObjectMapper::Prune(bool final) {
     }
     if (!remove && object.observation_count() < options_.min_observations) {
       // Keyframe ids are ordered; count keyframes since the last sighting.
-      const int64_t unseen = static_cast<int64_t>(std::distance(
-          keyframe_poses_.upper_bound(object.last_keyframe), keyframe_poses_.end()));
+      const int64_t unseen = static_cast<int64_t>(
+          std::distance(keyframe_poses_.upper_bound(object.last_keyframe), keyframe_poses_.end()));
       remove = final || unseen >= options_.prune_after_keyframes;
     }
     if (!remove && final && !object.initialized) remove = true;

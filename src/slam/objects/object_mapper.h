@@ -72,7 +72,7 @@ struct ObjectMapperOptions {
   // removed by the final prune.
   int min_observations = 4;
   int prune_after_keyframes = 8;
-  double max_axis_ratio = 40.0;       // longest / shortest semi-axis (signs, poles are thin)
+  double max_axis_ratio = 40.0;  // longest / shortest semi-axis (signs, poles are thin)
   double max_semi_axis_m = 15.0;
   double max_rms_wasserstein = 0.08;  // plane units, after refinement
   // Merge same-label objects whose ellipsoids overlap this much (3D IoU).
@@ -87,8 +87,8 @@ struct ObjectLandmark {
   ObjectId id = kNoObject;
   Ellipsoid ellipsoid;
   bool initialized = false;
-  std::string label;           // score-weighted majority vote
-  double label_score = 0.0;    // winning share of the votes, in [0, 1]
+  std::string label;         // score-weighted majority vote
+  double label_score = 0.0;  // winning share of the votes, in [0, 1]
   std::map<std::string, double> label_votes;
   std::vector<ObjectObservation> observations;  // every associated detection
   int64_t first_seen_ns = 0;
@@ -96,7 +96,7 @@ struct ObjectLandmark {
   int64_t first_keyframe = -1;
   int64_t last_keyframe = -1;
   std::map<int64_t, Eigen::Vector3d> points;  // associated map points by id (latest position)
-  double rms_wasserstein = 0.0;  // after the last refinement, plane units
+  double rms_wasserstein = 0.0;               // after the last refinement, plane units
   int observations_at_refine = 0;
 
   int64_t observation_count() const { return static_cast<int64_t>(observations.size()); }
@@ -113,10 +113,10 @@ using PointsInDetections = std::vector<std::vector<DetectionPoints>>;
 
 // What happened to one detection of a keyframe.
 enum class AssociationStage {
-  kIgnored,     // low score or no ellipse could be fitted
-  kMemory,      // followed its tracker link / view group (temporal memory)
-  kGeometric,   // re-assigned by the Hungarian stage on the score
-  kNewObject,   // started an object
+  kIgnored,    // low score or no ellipse could be fitted
+  kMemory,     // followed its tracker link / view group (temporal memory)
+  kGeometric,  // re-assigned by the Hungarian stage on the score
+  kNewObject,  // started an object
 };
 
 struct DetectionAssociation {
@@ -124,8 +124,8 @@ struct DetectionAssociation {
   int detection = -1;
   ObjectId object = kNoObject;
   AssociationStage stage = AssociationStage::kIgnored;
-  double score = 0.0;            // against the object's predicted ellipse (0 when none)
-  bool rejected_link = false;    // the tracker link failed the geometric check
+  double score = 0.0;          // against the object's predicted ellipse (0 when none)
+  bool rejected_link = false;  // the tracker link failed the geometric check
 };
 
 struct KeyframeObjectsReport {
@@ -191,8 +191,8 @@ class ObjectMapper {
     bool rejected_link = false;
   };
 
-  double GroupScore(const ObjectLandmark& object, const std::vector<ObjectObservation>& observations,
-                    const Group& group) const;
+  double GroupScore(const ObjectLandmark& object,
+                    const std::vector<ObjectObservation>& observations, const Group& group) const;
   ObjectId NewObject();
   void AddObservation(ObjectLandmark* object, ObjectObservation observation);
   void UpdateLabel(ObjectLandmark* object) const;

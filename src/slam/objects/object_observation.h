@@ -23,31 +23,31 @@ constexpr ObjectId kNoObject = -1;
 struct ObjectObservation {
   int64_t keyframe_id = -1;
   int64_t timestamp_ns = 0;
-  int camera = -1;        // rig camera index
-  int detection = -1;     // index in that camera's detection list
+  int camera = -1;     // rig camera index
+  int detection = -1;  // index in that camera's detection list
   std::string label;
   double score = 0.0;
   std::optional<int64_t> track_id;
   std::optional<int64_t> view_group;
-  LocalPlane plane;       // where `ellipse` lives; moves with the keyframe pose
+  LocalPlane plane;         // where `ellipse` lives; moves with the keyframe pose
   Rigid3d plane_from_body;  // fixed part of the plane: re-derive `plane` after pose updates
-  Ellipse2d ellipse;      // fitted to the back-projected outline
-  Gaussian2d gaussian;    // its Gaussian form
+  Ellipse2d ellipse;        // fitted to the back-projected outline
+  Gaussian2d gaussian;      // its Gaussian form
   // The outline touched the image border (or left the lens's valid region):
   // the fit extrapolates, so estimation ignores it; association still uses it.
   bool truncated = false;
   double fit_inlier_ratio = 0.0;
-  std::vector<int64_t> point_ids;  // map points inside the detection
+  std::vector<int64_t> point_ids;                // map points inside the detection
   std::vector<Eigen::Vector3d> point_positions;  // their world positions (same order)
 };
 
 struct ObservationOptions {
-  int contour_samples = 72;         // outline points after uniform resampling along the polygon
-  double border_margin_px = 2.0;    // outline points this close to the image edge are dropped
+  int contour_samples = 72;            // outline points after uniform resampling along the polygon
+  double border_margin_px = 2.0;       // outline points this close to the image edge are dropped
   double max_dropped_fraction = 0.15;  // more dropped outline points than this = truncated
-  double min_plane_z = 0.1;         // bearings at or beyond ~84 deg off the plane axis are dropped
-  double max_semi_axis = 2.5;       // larger fitted ellipses (plane units) are refused
-  double min_semi_axis = 1e-3;      // smaller ones too
+  double min_plane_z = 0.1;     // bearings at or beyond ~84 deg off the plane axis are dropped
+  double max_semi_axis = 2.5;   // larger fitted ellipses (plane units) are refused
+  double min_semi_axis = 1e-3;  // smaller ones too
   // Outline points within this many pixels of the fitted ellipse are inliers
   // however small the detection (converted to plane units per detection).
   double inlier_distance_px = 1.5;
