@@ -39,6 +39,7 @@ struct RunFlags {
   bool sync = false;
   bool profile = false;
   bool no_eval = false;
+  bool no_objects = false;
 };
 
 std::string Fixed(double value, int decimals) {
@@ -98,7 +99,7 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
   SequenceOptions sequence_options;
   sequence_options.max_frames = flags.max_frames;
   sequence_options.start_frame = flags.start_frame;
-  sequence_options.read_perception = false;
+  sequence_options.read_perception = !flags.no_objects;
   const auto policy = ParseMissingImagePolicy(flags.missing_image);
   if (!policy) {
     ThrowInputError("--missing-image", "must be skip_frame, allow_partial or fail, got '" +
@@ -141,6 +142,16 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
     spdlog::warn("{}", issue.ToString());
   }
 
+  // Object landmarks from the keyframes' detections (perception/<frame>.json).
+  std::optional<objects::ObjectMapper> object_map;
+  double object_seconds = 0.0;
+  if (!flags.no_objects && slam.keyframes_with_perception() > 0) {
+    const auto object_start = std::chrono::steady_clock::now();
+    object_map = slam.MapObjects();
+    object_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - object_start).count();
+  }
+
   const Trajectory trajectory = slam.FrameTrajectory();
   const Trajectory keyframes = slam.KeyframeTrajectory();
   if (!flags.trajectory.empty()) WriteTrajectoryFile(flags.trajectory, trajectory, "trajectory");
@@ -174,6 +185,11 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
                   {"frames_per_second", seconds > 0.0 ? processed / seconds : 0.0},
                   {"mapping", options.mapping.async ? "async" : "sync"}};
   if (!config_path.empty()) summary["config"] = config_path;
+  if (object_map) {
+    summary["objects"] = {{"landmarks", object_map->objects().size()},
+                          {"keyframes_with_detections", slam.keyframes_with_perception()},
+                          {"seconds", object_seconds}};
+  }
 
   // Accuracy against the sequence's ground truth, when it has one.
   std::optional<RunAccuracy> accuracy;
@@ -200,10 +216,12 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
                       {"lost_intervals", lost_json}};
     if (accuracy) write.metadata["accuracy"] = accuracy->ToJson();
     const SessionWriteResult written =
-        WriteSlamSession(flags.map, slam.map(), slam.keyframe_frames(), write);
+        WriteSlamSession(flags.map, slam.map(), slam.keyframe_frames(), write,
+                         object_map ? &*object_map : nullptr);
     summary["map"] = {{"path", flags.map},
                       {"version", written.version},
                       {"session", written.session_name},
+                      {"objects", written.objects},
                       {"nodes", written.nodes},
                       {"edges", written.edges}};
   }
@@ -219,6 +237,11 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
       << slam.map().points().size() << " map points\n";
   out << "  time: " << Fixed(seconds, 1) << " s (" << Fixed(seconds > 0 ? processed / seconds : 0, 1)
       << " frames/s, mapping " << (options.mapping.async ? "async" : "sync") << ")\n";
+  if (object_map) {
+    out << "  objects: " << object_map->objects().size() << " landmarks from the detections of "
+        << slam.keyframes_with_perception() << " keyframes (" << Fixed(object_seconds, 1)
+        << " s)\n";
+  }
   if (lost.empty()) {
     out << "  tracking: never lost\n";
   } else {
@@ -283,6 +306,8 @@ void RegisterRunCommand(CLI::App& app, CommandContext& context) {
   command->add_flag("--sync", flags->sync,
                     "Map in the tracking thread (deterministic; slower than real time)");
   command->add_flag("--profile", flags->profile, "Print per-stage timings");
+  command->add_flag("--no-objects", flags->no_objects,
+                    "Ignore perception/: no object landmarks");
   command->add_flag("--no-eval", flags->no_eval,
                     "Do not compare with the sequence's ground truth");
   command->callback([&context, flags]() { RunSlam(context, *flags); });

@@ -54,4 +54,14 @@ inline std::filesystem::path PresetSequence(const std::string& preset, int frame
   return CachedSyntheticSequence(preset + "_" + std::to_string(frames), options);
 }
 
+// The default rig with perfect simulated perception (detections, contours,
+// tracks and view groups from the rendered instance ids).
+inline std::filesystem::path Surround4PerceptionSequence(int frames) {
+  synthetic::SynthOptions options;
+  options.drive.frames = frames;
+  options.write_perception = true;
+  options.perception.errors = synthetic::PerceptionErrorOptions::None();
+  return CachedSyntheticSequence("surround4_perception_" + std::to_string(frames), options);
+}
+
 }  // namespace mcoo::testing

@@ -5,6 +5,9 @@
 #include <gtest/gtest.h>
 
 #include <functional>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
 
 #include "graph/util/error.h"
 #include "pipeline/pipeline_test_util.h"
@@ -129,6 +132,57 @@ TEST(SlamSystem, ReportsLossWithoutCrashingAndRelocalizes) {
   EXPECT_EQ(intervals[0].first_frame, 15);
   EXPECT_EQ(intervals[0].last_frame, 17);
   EXPECT_TRUE(intervals[0].recovered);
+}
+
+// Object landmarks from the keyframes' detections land near the ground-truth
+// objects of their class (the world's objects_gt.json, moved into the SLAM
+// frame, which is the body frame of the first multi-frame).
+TEST(SlamSystem, MapsObjectsFromDetections) {
+  const std::filesystem::path sequence = testing::Surround4PerceptionSequence(kFrames);
+  std::unique_ptr<SequenceReader> reader = OpenSequence(sequence);
+  SlamOptions options;
+  options.mapping.async = false;
+  SlamSystem slam(reader->rig(), options);
+  Rigid3d gt_world_from_slam;
+  bool first = true;
+  while (std::optional<MultiFrame> frame = reader->Next()) {
+    slam.Track(*frame);
+    if (first) {
+      gt_world_from_slam = ReadSequenceGroundTruth(*reader)->poses.front().world_from_body;
+      first = false;
+    }
+  }
+  slam.Finish();
+  EXPECT_GE(slam.keyframes_with_perception(), slam.map().keyframes().size() - 1);
+  const objects::ObjectMapper mapper = slam.MapObjects();
+  ASSERT_GE(mapper.objects().size(), 10u);
+
+  std::ifstream in(sequence / "objects_gt.json");
+  const nlohmann::json gt = nlohmann::json::parse(in)["objects"];
+  size_t near = 0;
+  std::vector<double> errors;
+  for (const auto& [id, object] : mapper.objects()) {
+    const Eigen::Vector3d centre = gt_world_from_slam * object.ellipsoid.center;
+    double best = 1e9;
+    for (const nlohmann::json& truth : gt) {
+      if (truth["class"].get<std::string>() != object.label) continue;
+      const Eigen::Vector3d c(truth["center"][0].get<double>(), truth["center"][1].get<double>(),
+                              truth["center"][2].get<double>());
+      best = std::min(best, (c - centre).norm());
+    }
+    errors.push_back(best);
+    near += best < 1.5 ? 1 : 0;
+  }
+  std::sort(errors.begin(), errors.end());
+  const double median = errors[errors.size() / 2];
+  std::cout << mapper.objects().size() << " objects, " << near
+            << " within 1.5 m of a ground-truth object of their class, median " << median
+            << " m\n";
+  // A regression guard at the current level (about half the objects within
+  // 1.5 m, median ~1.4 m; see docs/objects.md for what limits it), far below
+  // what a wrong frame or a broken association would give (tens of metres).
+  EXPECT_GE(static_cast<double>(near), 0.4 * static_cast<double>(mapper.objects().size()));
+  EXPECT_LT(median, 2.0);
 }
 
 TEST(SlamSystem, RefusesAFrameOfTheWrongCameraCount) {

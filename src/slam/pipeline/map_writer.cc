@@ -5,12 +5,14 @@
 #include <set>
 
 #include "graph/util/error.h"
+#include "slam/objects/object_graph.h"
 
 namespace mcoo {
 
 NodeId AddSlamSession(const SlamMap& map, const std::map<KeyframeId, int64_t>& keyframe_frames,
                       const SessionWriteOptions& options, SceneGraph* graph,
-                      std::string* session_name) {
+                      std::string* session_name, const objects::ObjectMapper* objects,
+                      size_t* objects_written) {
   std::unique_ptr<IdGenerator> ids = options.id_seed != 0
                                          ? std::make_unique<IdGenerator>(options.id_seed)
                                          : std::make_unique<IdGenerator>();
@@ -110,16 +112,34 @@ NodeId AddSlamSession(const SlamMap& map, const std::map<KeyframeId, int64_t>& k
     const NodeId chunk_id = graph->AddNode(Node(graph->NewNodeId(*ids), chunk)).id;
     graph->AddEdge(Edge(chunk.keyframe, chunk_id, EdgeType::kHierarchy));
   }
+
+  if (objects != nullptr) {
+    std::map<int64_t, NodeId> keyframe_nodes;
+    for (const auto& [keyframe, node] : node_of) {
+      keyframe_nodes[static_cast<int64_t>(keyframe)] = node;
+    }
+    objects::ObjectNodeIds object_nodes;
+    const size_t written = objects::WriteObjectsToSceneGraph(*objects, keyframe_nodes, session_id,
+                                                             *ids, &object_nodes, graph);
+    for (const auto& [object, node] : object_nodes) {
+      if (graph->HasNode(node) && !graph->Parent(node)) {
+        graph->AddEdge(Edge(environment, node, EdgeType::kHierarchy));
+      }
+    }
+    if (objects_written != nullptr) *objects_written = written;
+  }
   return session_id;
 }
 
 SessionWriteResult WriteSlamSession(const std::string& map_dir, const SlamMap& map,
                                     const std::map<KeyframeId, int64_t>& keyframe_frames,
-                                    const SessionWriteOptions& options) {
+                                    const SessionWriteOptions& options,
+                                    const objects::ObjectMapper* objects) {
   std::unique_ptr<MapStore> store = MapStore::OpenOrCreate(map_dir);
   SceneGraph graph = store->LoadLatest();
   SessionWriteResult result;
-  result.session = AddSlamSession(map, keyframe_frames, options, &graph, &result.session_name);
+  result.session = AddSlamSession(map, keyframe_frames, options, &graph, &result.session_name,
+                                  objects, &result.objects);
   result.version = store->Commit(graph, CommitInfo("run", result.session_name));
   result.keyframes = map.keyframes().size();
   result.points = map.points().size();

@@ -12,6 +12,7 @@
 #include "graph/scene/scene_graph.h"
 #include "graph/store/map_store.h"
 #include "slam/map/slam_map.h"
+#include "slam/objects/object_mapper.h"
 
 namespace mcoo {
 
@@ -34,6 +35,7 @@ struct SessionWriteResult {
   std::string session_name;
   size_t keyframes = 0;
   size_t points = 0;
+  size_t objects = 0;  // object nodes written
   size_t nodes = 0;  // in the map after the commit
   size_t edges = 0;
 };
@@ -43,14 +45,20 @@ struct SessionWriteResult {
 // session, odometry edges in time order, covisibility edges) and one point
 // chunk per keyframe holding the points it created. `keyframe_frames` maps
 // keyframes to their frame numbers. Returns the session node's id.
+// `objects`, when given, are written into the object layer (children of
+// the environment, observation edges from their keyframes); the number
+// written goes to `objects_written`.
 NodeId AddSlamSession(const SlamMap& map, const std::map<KeyframeId, int64_t>& keyframe_frames,
                       const SessionWriteOptions& options, SceneGraph* graph,
-                      std::string* session_name = nullptr);
+                      std::string* session_name = nullptr,
+                      const objects::ObjectMapper* objects = nullptr,
+                      size_t* objects_written = nullptr);
 
 // Opens (or creates) the map at `map_dir`, adds the session to its latest
 // version and commits it as one version (command "run").
 SessionWriteResult WriteSlamSession(const std::string& map_dir, const SlamMap& map,
                                     const std::map<KeyframeId, int64_t>& keyframe_frames,
-                                    const SessionWriteOptions& options);
+                                    const SessionWriteOptions& options,
+                                    const objects::ObjectMapper* objects = nullptr);
 
 }  // namespace mcoo

@@ -299,6 +299,7 @@ bool SlamSystem::InitializeFromOverlap(const MultiFrame& frame, MultiFrameFeatur
   last_keyframe_index_ = static_cast<int64_t>(frame.index);
   reference_tracked_points_ = created;
   keyframe_frames_[id] = frame.frame;
+  if (frame.perception) keyframe_perception_[id] = *frame.perception;
   last_pose_ = Rigid3d();
   last_timestamp_ns_ = frame.timestamp_ns;
   frame_records_.push_back({frame.timestamp_ns, id, Rigid3d()});
@@ -409,6 +410,8 @@ bool SlamSystem::InitializeTwoView(const MultiFrame& frame, MultiFrameFeatures* 
 
   keyframe_frames_[first_id] = init_frame_->frame;
   keyframe_frames_[second_id] = frame.frame;
+  if (init_frame_->perception) keyframe_perception_[first_id] = *init_frame_->perception;
+  if (frame.perception) keyframe_perception_[second_id] = *frame.perception;
   // The first view's frame was reported not initialized; record it now.
   frame_records_.push_back({init_frame_->timestamp_ns, first_id, Rigid3d()});
   reference_keyframe_ = second_id;
@@ -604,6 +607,7 @@ KeyframeId SlamSystem::InsertKeyframe(const MultiFrame& frame, const Rigid3d& po
     }
   }
   keyframe_frames_[id] = frame.frame;
+  if (frame.perception) keyframe_perception_[id] = *frame.perception;
   reference_keyframe_ = id;
   last_keyframe_ = id;
   last_keyframe_index_ = static_cast<int64_t>(frame.index);
@@ -730,6 +734,50 @@ std::vector<LostInterval> SlamSystem::LostIntervals() const {
     ++interval.frames;
   }
   return intervals;
+}
+
+objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions& options) const {
+  objects::ObjectMapper mapper(options);
+  std::lock_guard<std::mutex> lock(map_mutex_);
+  std::vector<const Keyframe*> ordered;
+  for (const auto& [id, perception] : keyframe_perception_) {
+    if (map_.HasKeyframe(id)) ordered.push_back(&map_.keyframe(id));
+  }
+  std::stable_sort(ordered.begin(), ordered.end(), [](const Keyframe* a, const Keyframe* b) {
+    return a->timestamp_ns < b->timestamp_ns;
+  });
+  for (const Keyframe* keyframe : ordered) {
+    const FramePerception& perception = keyframe_perception_.at(keyframe->id);
+    std::vector<CameraPerception> cameras(rig_.size());
+    objects::PointsInDetections points(rig_.size());
+    for (size_t c = 0; c < rig_.size(); ++c) {
+      cameras[c].camera_index = static_cast<int>(c);
+      if (const CameraPerception* found = perception.FindCamera(static_cast<int>(c))) {
+        cameras[c] = *found;
+        cameras[c].camera_index = static_cast<int>(c);
+      }
+      const CameraFeatures& features = keyframe->features.cameras[c];
+      for (const Detection& detection : cameras[c].detections) {
+        objects::DetectionPoints inside;
+        for (size_t k = 0; k < features.size(); ++k) {
+          const MapPointId point = keyframe->point_ids[c][k];
+          if (point == kNoMapPoint || !map_.HasPoint(point)) continue;
+          const cv::Point2f& pixel = features.keypoints[k].pt;
+          if (pixel.x >= detection.bbox[0] && pixel.x <= detection.bbox[2] &&
+              pixel.y >= detection.bbox[1] && pixel.y <= detection.bbox[3]) {
+            inside.ids.push_back(static_cast<int64_t>(point));
+            inside.positions.push_back(map_.point(point).position_world);
+          }
+        }
+        points[c].push_back(std::move(inside));
+      }
+    }
+    mapper.AddKeyframe(static_cast<int64_t>(keyframe->id), keyframe->timestamp_ns,
+                       keyframe->world_from_body, rig_, cameras, &points);
+  }
+  mapper.Optimize();
+  mapper.Prune(/*final=*/true);
+  return mapper;
 }
 
 Trajectory SlamSystem::FrameTrajectory() const {

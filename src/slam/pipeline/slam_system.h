@@ -31,6 +31,7 @@
 
 #include "graph/trajectory/trajectory_io.h"
 #include "slam/map/slam_map.h"
+#include "slam/objects/object_mapper.h"
 #include "slam/pipeline/slam_options.h"
 #include "slam/pipeline/stage_timer.h"
 #include "slam/rig/rig.h"
@@ -106,6 +107,15 @@ class SlamSystem {
   Trajectory KeyframeTrajectory() const;
   // Source frame number of each keyframe.
   const std::map<KeyframeId, int64_t>& keyframe_frames() const { return keyframe_frames_; }
+  // Keyframes whose multi-frame came with perception (detections).
+  size_t keyframes_with_perception() const { return keyframe_perception_.size(); }
+
+  // Object landmarks from the keyframes' detections: every keyframe with
+  // perception, in time order, at its final (optimized) pose, with the map
+  // points whose keypoints fall inside each detection's box, through the
+  // three-stage association of ObjectMapper; then a final optimization and
+  // pruning. Call after Finish().
+  objects::ObjectMapper MapObjects(const objects::ObjectMapperOptions& options = {}) const;
 
  private:
   struct TrackedFrame;
@@ -162,6 +172,7 @@ class SlamSystem {
   std::vector<FrameRecord> frame_records_;
   std::vector<FrameResult> results_;
   std::map<KeyframeId, int64_t> keyframe_frames_;
+  std::map<KeyframeId, FramePerception> keyframe_perception_;
 
   StageTimer timer_;
 
