@@ -1,3 +1,4 @@
+#include <cstdio>
 #include "cli/app.h"
 
 #include <exception>
@@ -114,6 +115,12 @@ int RunMcoo(const std::vector<std::string>& args, std::ostream& out, std::ostrea
     return 70;
   }
   return context.exit_code;
+}
+
+std::string Fixed(double value, int decimals) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
+  return buffer;
 }
 
 }  // namespace mcoo::cli

@@ -30,6 +30,10 @@ struct CommandContext {
   void PrintJson(const nlohmann::json& document) const;
 };
 
+// `value` with exactly `decimals` digits after the point ("3.14"), for
+// human-readable command output.
+std::string Fixed(double value, int decimals);
+
 // Adds --json and -v/--verbose to a (sub)command, bound to the context.
 void AddCommonFlags(CLI::App* command, CommandContext* context);
 

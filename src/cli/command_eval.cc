@@ -85,12 +85,6 @@ Trajectory ReadSide(const std::string& path, const std::string& side_format,
   return ReadTrajectory(path, read_options);
 }
 
-std::string Fixed(double value, int decimals) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
-  return buffer;
-}
-
 void PrintStatsRow(std::ostream& out, const std::string& label, const ErrorStats& stats) {
   char buffer[256];
   std::snprintf(buffer, sizeof(buffer), "%-20s %10.6f %10.6f %10.6f %10.6f %10.6f %10.6f %7zu\n",

@@ -24,12 +24,6 @@ constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 
 json Vector(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 
-std::string Fixed(double value, int precision) {
-  std::ostringstream text;
-  text << std::fixed << std::setprecision(precision) << value;
-  return text.str();
-}
-
 std::string FormatVector(const Eigen::Vector3d& v, int precision) {
   std::ostringstream text;
   text << std::showpos << std::fixed << std::setprecision(precision) << "[" << v.x() << " " << v.y()

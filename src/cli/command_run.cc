@@ -42,12 +42,6 @@ struct RunFlags {
   bool no_objects = false;
 };
 
-std::string Fixed(double value, int decimals) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
-  return buffer;
-}
-
 void WriteTextFile(const std::string& path, const std::string& content, const char* what) {
   const std::filesystem::path target(path);
   if (target.has_parent_path()) {

@@ -30,12 +30,6 @@ namespace {
 
 using nlohmann::json;
 
-std::string Fixed(double value, int precision) {
-  std::ostringstream text;
-  text << std::fixed << std::setprecision(precision) << value;
-  return text.str();
-}
-
 std::string Percent(int64_t count, int64_t total) {
   return total > 0 ? Fixed(100.0 * static_cast<double>(count) / static_cast<double>(total), 1) + "%"
                    : "n/a";

@@ -29,6 +29,25 @@ Rigid3d Repeat(const Rigid3d& motion, int steps) {
   return result;
 }
 
+// The per-step motion of `motion` spread over `steps` equal steps: the
+// translation divided, and the rotation angle divided about the same axis
+// (exact for the rotation; the translation is a fine approximation for the
+// small per-frame rotations of a vehicle).
+Rigid3d PerStep(const Rigid3d& motion, int steps) {
+  if (steps <= 1) return motion;
+  const Eigen::AngleAxisd angle_axis(motion.rotation);
+  return Rigid3d(
+      Eigen::Quaterniond(Eigen::AngleAxisd(angle_axis.angle() / steps, angle_axis.axis())),
+      motion.translation / steps);
+}
+
+void SortByTime(Trajectory* trajectory) {
+  std::stable_sort(trajectory->poses.begin(), trajectory->poses.end(),
+                   [](const StampedPose& a, const StampedPose& b) {
+                     return a.timestamp_ns < b.timestamp_ns;
+                   });
+}
+
 cv::Mat ToGray(const cv::Mat& image) {
   if (image.empty() || image.type() == CV_8UC1) return image;
   cv::Mat gray;
@@ -223,17 +242,7 @@ FrameResult SlamSystem::Track(const MultiFrame& frame) {
   result.state = TrackingState::kTracking;
   result.world_from_body = pose;
   if (last_pose_ && !result.relocalized) {
-    const Rigid3d motion = last_pose_->Inverse() * pose;
-    // Per-frame velocity (the step count divides the translation; rotations
-    // are small enough that halving the angle axis is a fine approximation).
-    if (steps == 1) {
-      velocity_ = motion;
-    } else {
-      const Eigen::AngleAxisd angle_axis(motion.rotation);
-      velocity_ = Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(angle_axis.angle() / steps,
-                                                               angle_axis.axis())),
-                          motion.translation / steps);
-    }
+    velocity_ = PerStep(last_pose_->Inverse() * pose, steps);
   }
   if (last_timestamp_ns_ > 0 && frame.timestamp_ns > last_timestamp_ns_) {
     const double period = static_cast<double>(frame.timestamp_ns - last_timestamp_ns_) / steps;
@@ -295,7 +304,6 @@ bool SlamSystem::InitializeFromOverlap(const MultiFrame& frame, MultiFrameFeatur
                created);
   for (const auto& [point_id, point] : map_.points()) map_.UpdatePointDescriptor(point_id);
   reference_keyframe_ = id;
-  last_keyframe_ = id;
   last_keyframe_index_ = static_cast<int64_t>(frame.index);
   reference_tracked_points_ = created;
   keyframe_frames_[id] = frame.frame;
@@ -415,7 +423,6 @@ bool SlamSystem::InitializeTwoView(const MultiFrame& frame, MultiFrameFeatures* 
   // The first view's frame was reported not initialized; record it now.
   frame_records_.push_back({init_frame_->timestamp_ns, first_id, Rigid3d()});
   reference_keyframe_ = second_id;
-  last_keyframe_ = second_id;
   last_keyframe_index_ = static_cast<int64_t>(frame.index);
   reference_tracked_points_ = created;
   const Rigid3d second_pose = map_.keyframe(second_id).world_from_body;
@@ -424,10 +431,7 @@ bool SlamSystem::InitializeTwoView(const MultiFrame& frame, MultiFrameFeatures* 
   last_timestamp_ns_ = frame.timestamp_ns;
   // Constant velocity over the initialization baseline.
   const int steps = std::max<int>(1, static_cast<int>(frame.index - init_frame_->index));
-  const Eigen::AngleAxisd angle_axis(second_pose.rotation);
-  velocity_ = Rigid3d(
-      Eigen::Quaterniond(Eigen::AngleAxisd(angle_axis.angle() / steps, angle_axis.axis())),
-      second_pose.translation / steps);
+  velocity_ = PerStep(second_pose, steps);
   init_frame_.reset();
   init_features_.reset();
   return true;
@@ -582,7 +586,7 @@ bool SlamSystem::NeedKeyframe(const Rigid3d& pose, int tracked_points,
   Rigid3d last;
   {
     std::lock_guard<std::mutex> lock(map_mutex_);
-    last = map_.keyframe(last_keyframe_).world_from_body;
+    last = map_.keyframe(reference_keyframe_).world_from_body;
   }
   const Rigid3d motion = last.Inverse() * pose;
   if (motion.translation.norm() >= options.max_distance_m) return true;
@@ -609,7 +613,6 @@ KeyframeId SlamSystem::InsertKeyframe(const MultiFrame& frame, const Rigid3d& po
   keyframe_frames_[id] = frame.frame;
   if (frame.perception) keyframe_perception_[id] = *frame.perception;
   reference_keyframe_ = id;
-  last_keyframe_ = id;
   last_keyframe_index_ = static_cast<int64_t>(frame.index);
   reference_tracked_points_ = 0;
   if (options_.mapping.async) {
@@ -790,10 +793,7 @@ Trajectory SlamSystem::FrameTrajectory() const {
         {record.timestamp_ns,
          map_.keyframe(record.reference).world_from_body * record.reference_from_body});
   }
-  std::stable_sort(trajectory.poses.begin(), trajectory.poses.end(),
-                   [](const StampedPose& a, const StampedPose& b) {
-                     return a.timestamp_ns < b.timestamp_ns;
-                   });
+  SortByTime(&trajectory);
   return trajectory;
 }
 
@@ -804,10 +804,7 @@ Trajectory SlamSystem::KeyframeTrajectory() const {
   for (const auto& [id, keyframe] : map_.keyframes()) {
     trajectory.poses.push_back({keyframe.timestamp_ns, keyframe.world_from_body});
   }
-  std::stable_sort(trajectory.poses.begin(), trajectory.poses.end(),
-                   [](const StampedPose& a, const StampedPose& b) {
-                     return a.timestamp_ns < b.timestamp_ns;
-                   });
+  SortByTime(&trajectory);
   return trajectory;
 }
 

@@ -118,11 +118,6 @@ class SlamSystem {
   objects::ObjectMapper MapObjects(const objects::ObjectMapperOptions& options = {}) const;
 
  private:
-  struct TrackedFrame;
-  struct PendingKeyframe {
-    KeyframeId id = 0;
-  };
-
   std::vector<CameraFeatures> ExtractAll(const MultiFrame& frame);
   bool TryInitialize(const MultiFrame& frame, MultiFrameFeatures* features, FrameResult* result);
   bool InitializeFromOverlap(const MultiFrame& frame, MultiFrameFeatures* features);
@@ -155,8 +150,8 @@ class SlamSystem {
   std::optional<Rigid3d> velocity_;  // last_from_previous body motion per frame
   int64_t last_timestamp_ns_ = 0;
   double frame_period_ns_ = 0.0;  // median spacing of tracked frames, for dropped frames
+  // The latest keyframe: frames are stored relative to it.
   KeyframeId reference_keyframe_ = 0;
-  KeyframeId last_keyframe_ = 0;
   int64_t last_keyframe_index_ = 0;
   int reference_tracked_points_ = 0;
   // Two-view initialization reference.
