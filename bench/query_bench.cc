@@ -3,12 +3,13 @@
 // D-dimensional embeddings.
 //
 //   query_bench [--objects 10000,100000] [--dim 512] [--requests 2000]
-//               [--connections 4] [--dir DIR] [--keep]
+//               [--connections 4] [--dir DIR] [--keep] [--write-only]
 //
 // Endpoints timed: GET /search (text), POST /search (embedding), GET /nodes
 // (a page of 100 objects), POST /query (nearest 10); and the same searches
 // through QueryEngine directly. `--keep` leaves the map in DIR/map-N so that
-// external tools (wrk against `mcoo serve`) can use it.
+// external tools (wrk against `mcoo serve`, bench/http_bench.sh) can use
+// it; `--write-only` only writes those maps.
 
 #include <atomic>
 #include <cstdio>
@@ -140,7 +141,8 @@ int main(int argc, char** argv) {
   const int dim = std::stoi(Flag(argc, argv, "--dim", "512"));
   const size_t requests = std::stoul(Flag(argc, argv, "--requests", "2000"));
   const int connections = std::stoi(Flag(argc, argv, "--connections", "4"));
-  const bool keep = HasFlag(argc, argv, "--keep");
+  const bool write_only = HasFlag(argc, argv, "--write-only");
+  const bool keep = write_only || HasFlag(argc, argv, "--keep");
   const fs::path dir =
       Flag(argc, argv, "--dir", (fs::temp_directory_path() / "mcoo_query_bench").string());
   std::printf(
@@ -158,6 +160,10 @@ int main(int argc, char** argv) {
       MapStore::Create(map_dir.string(), options)->Commit(BuildMap(objects, dim), {"bench"});
     }
     std::printf("%zu objects: map built and committed in %.1f s\n", objects, build.Seconds());
+    if (write_only) {
+      std::printf("  map kept in %s\n", map_dir.string().c_str());
+      continue;
+    }
 
     const long rss_before = ResidentKib();
     query::MapServiceOptions service_options;

@@ -37,6 +37,7 @@ struct ServeFlags {
   std::string threads = "8";
   std::string max_body = "1048576";
   std::string refresh = "1";
+  std::string deadline_ms = "2000";
   bool no_access_log = false;
 };
 
@@ -101,6 +102,10 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
       ->add_option("--refresh", flags->refresh,
                    "Seconds between checks for newly committed versions")
       ->capture_default_str();
+  command
+      ->add_option("--deadline-ms", flags->deadline_ms,
+                   "Compute time one query may take before it is answered 503")
+      ->capture_default_str();
   command->add_flag("--no-access-log", flags->no_access_log, "No log line per request");
 
   command->callback([flags, &context]() {
@@ -111,6 +116,8 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
     options.threads = static_cast<int>(IntegerFlag(flags->threads, "--threads", 1, 256));
     options.max_body_bytes =
         static_cast<size_t>(IntegerFlag(flags->max_body, "--max-body", 1, 1LL << 32));
+    options.request_deadline_ms =
+        static_cast<int>(IntegerFlag(flags->deadline_ms, "--deadline-ms", 1, 3600 * 1000));
     options.access_log = !flags->no_access_log;
     if (flags->no_web && flags->web) ThrowInputError("--web", "conflicts with --no-web");
     if (!flags->no_web) options.web_root = flags->web ? *flags->web : DefaultWebRoot();

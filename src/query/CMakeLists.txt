@@ -6,6 +6,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 add_library(mcoo_query
+  deadline.cc
   text_match.cc
   query_engine.cc
   query_api.cc

@@ -91,10 +91,13 @@ std::string DefaultMessage(int status) {
   }
 }
 
-void SetError(httplib::Response& res, int status, const std::string& message) {
+void SetError(httplib::Response& res, int status, const std::string& message,
+              const std::string& code = "") {
   res.status = status;
-  const json body = {
-      {"error", {{"code", ErrorCode(status)}, {"message", message}, {"status", status}}}};
+  const json body = {{"error",
+                      {{"code", code.empty() ? ErrorCode(status) : code},
+                       {"message", message},
+                       {"status", status}}}};
   res.set_content(body.dump(), kJsonType);
 }
 
@@ -193,6 +196,7 @@ void HttpServerOptions::Check() const {
   require(read_timeout_s >= 1, "read_timeout_s", "must be >= 1");
   require(write_timeout_s >= 1, "write_timeout_s", "must be >= 1");
   require(keep_alive_timeout_s >= 1, "keep_alive_timeout_s", "must be >= 1");
+  require(request_deadline_ms >= 1, "request_deadline_ms", "must be >= 1");
   require(token.find_first_of("\r\n") == std::string::npos, "token",
           "must not contain line breaks");
 }
@@ -237,6 +241,10 @@ struct HttpServer::Impl {
   void ServeStatic(const httplib::Request& req, httplib::Response& res) const;
   void ServeExport(const httplib::Request& req, httplib::Response& res) const;
   std::shared_ptr<const QueryEngine> EngineFor(const httplib::Request& req, const json* body) const;
+  // This request's compute deadline (set by the pre-routing handler).
+  Deadline RequestDeadline() const {
+    return Deadline::After(std::chrono::milliseconds(options.request_deadline_ms), request_start);
+  }
 };
 
 std::shared_ptr<const QueryEngine> HttpServer::Impl::EngineFor(const httplib::Request& req,
@@ -297,6 +305,9 @@ void HttpServer::Impl::Install() {
           std::rethrow_exception(error);
         } catch (const NotFoundError& e) {
           SetError(res, 404, e.what());
+        } catch (const DeadlineExceededError& e) {
+          SetError(res, 503, e.what(), "deadline_exceeded");
+          res.set_header("Retry-After", "1");
         } catch (const InputError& e) {
           SetError(res, 400, e.what());
         } catch (const json::exception& e) {
@@ -335,7 +346,7 @@ void HttpServer::Impl::Install() {
 
   server.Get("/api/v1/nodes", [this](const httplib::Request& req, httplib::Response& res) {
     const auto engine = EngineFor(req, nullptr);
-    json answer = RunList(*engine, req.params);
+    json answer = RunList(*engine, req.params, RequestDeadline());
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
   });
@@ -358,7 +369,7 @@ void HttpServer::Impl::Install() {
   const auto search = [this](const httplib::Request& req, httplib::Response& res,
                              const json& body) {
     const auto engine = EngineFor(req, &body);
-    json answer = RunSearch(*engine, body);
+    json answer = RunSearch(*engine, body, RequestDeadline());
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
   };
@@ -372,7 +383,7 @@ void HttpServer::Impl::Install() {
   server.Post("/api/v1/query", [this](const httplib::Request& req, httplib::Response& res) {
     const json body = ParseBody(req);
     const auto engine = EngineFor(req, &body);
-    json answer = RunRelation(*engine, body);
+    json answer = RunRelation(*engine, body, RequestDeadline());
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
   });

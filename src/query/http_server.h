@@ -44,6 +44,11 @@ struct HttpServerOptions {
   int write_timeout_s = 5;
   // Keep-alive: idle seconds before a connection closes (>= 1).
   int keep_alive_timeout_s = 5;
+  // Compute time one query may take, in milliseconds (>= 1), counted from
+  // the request's arrival: a search, relation or listing still scanning
+  // after it is answered 503 "deadline_exceeded", so that no request holds
+  // a worker thread for long.
+  int request_deadline_ms = 2000;
   // One access-log line (spdlog, info) per request.
   bool access_log = true;
 

@@ -51,9 +51,7 @@ MapVersion MapService::Latest() {
 }
 
 std::shared_ptr<const QueryEngine> MapService::Engine(MapVersion version) {
-  // One lock for lookups and loads: loads are rare (a new or evicted
-  // version) and two requests for the same new version must not load twice.
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::unique_lock<std::mutex> lock(mutex_);
   if (version == 0) {
     RefreshIfDue();
     version = store_->latest_version();
@@ -74,9 +72,36 @@ std::shared_ptr<const QueryEngine> MapService::Engine(MapVersion version) {
       return cache_.front().second;
     }
   }
-  auto graph = std::make_shared<const SceneGraph>(store_->Load(version));
-  auto engine = std::make_shared<const QueryEngine>(std::move(graph), version, options_.limits,
-                                                    options_.index);
+  const auto pending = loading_.find(version);
+  if (pending != loading_.end()) {
+    // Another request is loading it: wait for that load, unlocked.
+    const auto future = pending->second;
+    lock.unlock();
+    return future.get();
+  }
+  std::promise<std::shared_ptr<const QueryEngine>> promise;
+  loading_.emplace(version, promise.get_future().share());
+  lock.unlock();
+  // Load unlocked (MapStore is thread-safe): a large version takes seconds.
+  std::shared_ptr<const QueryEngine> engine;
+  try {
+    auto graph = std::make_shared<const SceneGraph>(store_->Load(version));
+    engine = std::make_shared<const QueryEngine>(std::move(graph), version, options_.limits,
+                                                 options_.index);
+  } catch (...) {
+    promise.set_exception(std::current_exception());
+    lock.lock();
+    loading_.erase(version);
+    throw;
+  }
+  promise.set_value(engine);
+  lock.lock();
+  loading_.erase(version);
+  Insert(version, engine);
+  return engine;
+}
+
+void MapService::Insert(MapVersion version, const std::shared_ptr<const QueryEngine>& engine) {
   cache_.emplace_front(version, engine);
   if (options_.warm_up && version == store_->latest_version()) {
     // The thread shares the engine; an index build in progress only makes
@@ -102,7 +127,6 @@ std::shared_ptr<const QueryEngine> MapService::Engine(MapVersion version) {
                           done);
   }
   while (cache_.size() > options_.cached_versions) cache_.pop_back();
-  return engine;
 }
 
 }  // namespace mcoo::query

@@ -8,6 +8,8 @@
 
 #include <atomic>
 #include <chrono>
+#include <future>
+#include <map>
 #include <cstddef>
 #include <list>
 #include <memory>
@@ -54,7 +56,9 @@ class MapService {
 
   // The engine of `version` (0: the latest, refreshed when due). Throws
   // InputError for an empty map and NotFoundError for a version the map
-  // does not have.
+  // does not have. A version not in the cache is loaded without holding
+  // the service's lock, so requests for cached versions are answered
+  // meanwhile; concurrent requests for the same version share one load.
   std::shared_ptr<const QueryEngine> Engine(MapVersion version = 0);
   // The latest version, refreshed when due.
   MapVersion Latest();
@@ -63,6 +67,8 @@ class MapService {
 
  private:
   void RefreshIfDue();
+  // Caches a loaded engine (lock held) and starts its warm-up.
+  void Insert(MapVersion version, const std::shared_ptr<const QueryEngine>& engine);
 
   std::unique_ptr<MapStore> store_;
   MapServiceOptions options_;
@@ -70,6 +76,8 @@ class MapService {
   std::chrono::steady_clock::time_point last_refresh_;
   // Most recently used first.
   std::list<std::pair<MapVersion, std::shared_ptr<const QueryEngine>>> cache_;
+  // Loads in progress, by version.
+  std::map<MapVersion, std::shared_future<std::shared_ptr<const QueryEngine>>> loading_;
   // Warm-up threads and whether each has finished (finished ones are
   // joined when the next starts, so threads do not pile up per version).
   std::vector<std::pair<std::thread, std::shared_ptr<std::atomic<bool>>>> warmers_;

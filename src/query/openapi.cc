@@ -31,7 +31,7 @@ json JsonResponse(const std::string& description, const json& schema) {
 
 // The error responses every endpoint can give.
 json WithErrors(json responses) {
-  for (const char* status : {"400", "401", "404", "413", "500"}) {
+  for (const char* status : {"400", "401", "404", "413", "500", "503"}) {
     responses[status] = {{"$ref", std::string("#/components/responses/Error")}};
   }
   return responses;
@@ -304,7 +304,9 @@ nlohmann::json OpenApiDocument() {
             {"version", "1"},
             {"description",
              "Search and relational queries over an mcoo scene-graph map. Errors are "
-             "{\"error\":{\"code\",\"message\",\"status\"}}. When the server has a token, "
+             "{\"error\":{\"code\",\"message\",\"status\"}}; a query still running at the "
+             "server's compute deadline (--deadline-ms) is answered 503 deadline_exceeded. "
+             "When the server has a token, "
              "every request needs 'Authorization: Bearer <token>'."}}},
           {"servers", {{{"url", "/api/v1"}}}},
           {"components",

@@ -393,9 +393,9 @@ ListRequest ParseListParams(const QueryParams& params) {
   return request;
 }
 
-json RunSearch(const QueryEngine& engine, const json& body) {
+json RunSearch(const QueryEngine& engine, const json& body, const Deadline& deadline) {
   const SearchRequest request = ParseSearchRequest(body);
-  const SearchResponse response = engine.Search(request);
+  const SearchResponse response = engine.Search(request, deadline);
   return {{"results", HitsToJson(response.hits)},
           {"count", response.hits.size()},
           {"method", SearchMethodName(response.method)},
@@ -409,7 +409,7 @@ bool IsRelationName(const std::string& name) {
   return kNames.count(RelationKey(name)) != 0;
 }
 
-json RunRelation(const QueryEngine& engine, const json& body) {
+json RunRelation(const QueryEngine& engine, const json& body, const Deadline& deadline) {
   if (!body.is_object()) ThrowInputError("body", "must be a JSON object");
   const json* relation_field = Find(body, "relation");
   if (relation_field == nullptr) {
@@ -431,27 +431,31 @@ json RunRelation(const QueryEngine& engine, const json& body) {
   if (relation == "near" || relation == "within") {
     allow({"anchor", "radius"});
     hits = engine.Within(ParseAnchor(required("anchor"), "anchor"),
-                         NumberValue(required("radius"), "radius"), FilterField(body), layer);
+                         NumberValue(required("radius"), "radius"), FilterField(body), layer,
+                         deadline);
   } else if (relation == "nearest") {
     allow({"anchor", "k"});
     const json* k = Find(body, "k");
     hits = engine.Nearest(ParseAnchor(required("anchor"), "anchor"),
-                          k == nullptr ? 10 : CountValue(*k, "k"), FilterField(body), layer);
+                          k == nullptr ? 10 : CountValue(*k, "k"), FilterField(body), layer,
+                          deadline);
   } else if (relation == "on_road") {
     allow({"road", "margin"});
     const json* margin = Find(body, "margin");
     hits = engine.OnRoad(IdValue(required("road"), "road"),
                          margin == nullptr ? 0.0 : NumberValue(*margin, "margin"),
-                         FilterField(body), layer);
+                         FilterField(body), layer, deadline);
   } else if (relation == "class_near") {
     allow({"label", "near_label", "distance"});
     hits = engine.ClassNear(
         StringValue(required("label"), "label"), StringValue(required("near_label"), "near_label"),
-        NumberValue(required("distance"), "distance"), FilterField(body), layer);
+        NumberValue(required("distance"), "distance"), FilterField(body), layer,
+        deadline);
   } else if (relation == "between") {
     allow({"from", "to", "width"});
     hits = engine.Between(ParseAnchor(required("from"), "from"), ParseAnchor(required("to"), "to"),
-                          NumberValue(required("width"), "width"), FilterField(body), layer);
+                          NumberValue(required("width"), "width"), FilterField(body), layer,
+                          deadline);
   } else {
     ThrowInputError("relation", "unknown relation '" + relation +
                                     "' (near, within, nearest, on_road, class_near or between)");
@@ -463,13 +467,13 @@ json RunRelation(const QueryEngine& engine, const json& body) {
           {"version", engine.version()}};
 }
 
-json RunList(const QueryEngine& engine, const QueryParams& params) {
+json RunList(const QueryEngine& engine, const QueryParams& params, const Deadline& deadline) {
   const ListRequest request = ParseListParams(params);
   bool attributes = false;
   if (const std::string* value = Param(params, "attributes")) {
     attributes = BoolParam(*value, "attributes");
   }
-  const ListResponse response = engine.List(request);
+  const ListResponse response = engine.List(request, deadline);
   json nodes = json::array();
   for (const QueryHit& hit : response.hits) {
     json node = HitToJson(hit);

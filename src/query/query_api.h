@@ -51,14 +51,17 @@ NodeId ParseNodeId(const std::string& text, const std::string& what);
 
 // --- Answers (without "took_ms", which the caller adds) ----------------------
 // {"results": [hit...], "method", "layer", "version", "count"}.
-nlohmann::json RunSearch(const QueryEngine& engine, const nlohmann::json& body);
+nlohmann::json RunSearch(const QueryEngine& engine, const nlohmann::json& body,
+                         const Deadline& deadline = {});
 // The POST /query body: {"relation": "near" | "within" | "nearest" |
 // "on_road" | "class_near" | "between", "layer", "filters", ...}; answers
 // {"relation", "results", "count", "version"}.
-nlohmann::json RunRelation(const QueryEngine& engine, const nlohmann::json& body);
+nlohmann::json RunRelation(const QueryEngine& engine, const nlohmann::json& body,
+                           const Deadline& deadline = {});
 // {"nodes": [...], "total", "offset", "limit", "next_cursor", "next_offset",
 // "version"}; `attributes` adds each node's full attributes.
-nlohmann::json RunList(const QueryEngine& engine, const QueryParams& params);
+nlohmann::json RunList(const QueryEngine& engine, const QueryParams& params,
+                       const Deadline& deadline = {});
 // {"node": {...NodeToJson, "label"}, "parent", "children", "children_total",
 // "edges", "edges_total", "version"}.
 nlohmann::json RunLookup(const QueryEngine& engine, NodeId id, bool embedding);

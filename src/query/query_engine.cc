@@ -311,7 +311,7 @@ bool QueryEngine::Matches(const Node& node, const Eigen::Vector3d* position,
   return true;
 }
 
-SearchResponse QueryEngine::Search(const SearchRequest& request) const {
+SearchResponse QueryEngine::Search(const SearchRequest& request, const Deadline& deadline) const {
   const bool has_text = !Trim(request.text).empty();
   const bool has_embedding = !request.embedding.empty();
   if (has_text == has_embedding) {
@@ -324,11 +324,14 @@ SearchResponse QueryEngine::Search(const SearchRequest& request) const {
   }
   if (!std::isfinite(request.min_score)) ThrowInputError("min_score", "must be finite");
   const ResolvedFilter filter = ResolveFilter(request.filter);
-  return has_embedding ? SearchEmbedding(request, filter) : SearchLabel(request, filter);
+  return has_embedding ? SearchEmbedding(request, filter, deadline)
+                       : SearchLabel(request, filter, deadline);
 }
 
 SearchResponse QueryEngine::SearchEmbedding(const SearchRequest& request,
-                                            const ResolvedFilter& filter) const {
+                                            const ResolvedFilter& filter,
+                                            const Deadline& deadline) const {
+  DeadlineTicker tick(deadline, "search");
   const std::optional<EmbeddingModel>& model = graph_->embedding_model();
   if (!model) ThrowInputError("embedding", "this map has no embeddings (no embedding model)");
   if (request.model && *request.model != model->name) {
@@ -359,6 +362,7 @@ SearchResponse QueryEngine::SearchEmbedding(const SearchRequest& request,
   bool exact = false;
   if (!filter.empty) {
     for (size_t row = 0; row < table.nodes.size(); ++row) {
+      tick();
       if (!table.nodes[row]->embedding.empty() &&
           Matches(*table.nodes[row], &table.positions[row], filter)) {
         candidates.push_back(row);
@@ -390,6 +394,7 @@ SearchResponse QueryEngine::SearchEmbedding(const SearchRequest& request,
     response.hits.clear();
     const std::vector<EmbeddingHit> hits = index.Search(query, std::min(ask, index.size()));
     for (const EmbeddingHit& hit : hits) {
+      tick();
       const Node* node = graph_->FindNode(hit.id);
       if (node == nullptr || !Matches(*node, nullptr, filter)) continue;
       accept(*node, hit.score);
@@ -403,7 +408,9 @@ SearchResponse QueryEngine::SearchEmbedding(const SearchRequest& request,
 }
 
 SearchResponse QueryEngine::SearchLabel(const SearchRequest& request,
-                                        const ResolvedFilter& filter) const {
+                                        const ResolvedFilter& filter,
+                                        const Deadline& deadline) const {
+  DeadlineTicker tick(deadline, "search");
   SearchResponse response;
   response.method = SearchMethod::kLabel;
   const LayerTable& table = Table(request.layer);
@@ -411,6 +418,7 @@ SearchResponse QueryEngine::SearchLabel(const SearchRequest& request,
     const double score = LabelMatchScore(request.text, label);
     if (score <= 0.0 || score < request.min_score) continue;
     for (const size_t row : rows) {
+      tick();
       if (!Matches(*table.nodes[row], &table.positions[row], filter)) continue;
       QueryHit hit;
       hit.node = table.nodes[row];
@@ -437,13 +445,16 @@ SearchResponse QueryEngine::SearchLabel(const SearchRequest& request,
 }
 
 std::vector<QueryHit> QueryEngine::Within(const Anchor& anchor, double radius_m,
-                                          const QueryFilter& filter, SearchLayer layer) const {
+                                          const QueryFilter& filter, SearchLayer layer,
+                                          const Deadline& deadline) const {
+  DeadlineTicker tick(deadline, "within");
   CheckDistance(radius_m, "radius", true);
   const Eigen::Vector3d centre = Resolve(anchor, "anchor");
   const ResolvedFilter resolved = ResolveFilter(filter);
   const LayerTable& table = Table(layer);
   std::vector<QueryHit> hits;
   for (size_t row = 0; row < table.nodes.size(); ++row) {
+    tick();
     if (table.nodes[row]->id == anchor.node) continue;
     const double distance = (table.positions[row] - centre).norm();
     if (distance > radius_m || !Matches(*table.nodes[row], &table.positions[row], resolved)) {
@@ -460,7 +471,9 @@ std::vector<QueryHit> QueryEngine::Within(const Anchor& anchor, double radius_m,
 }
 
 std::vector<QueryHit> QueryEngine::Nearest(const Anchor& anchor, size_t k,
-                                           const QueryFilter& filter, SearchLayer layer) const {
+                                           const QueryFilter& filter, SearchLayer layer,
+                                           const Deadline& deadline) const {
+  DeadlineTicker tick(deadline, "nearest");
   if (k < 1 || k > limits_.max_k) {
     ThrowInputError(
         "k", "must be in [1, " + std::to_string(limits_.max_k) + "], got " + std::to_string(k));
@@ -481,6 +494,7 @@ std::vector<QueryHit> QueryEngine::Nearest(const Anchor& anchor, size_t k,
   std::vector<Candidate> candidates;
   candidates.reserve(table.nodes.size());
   for (size_t row = 0; row < table.nodes.size(); ++row) {
+    tick();
     const NodeId id = table.nodes[row]->id;
     if (id == anchor.node || !Matches(*table.nodes[row], &table.positions[row], resolved)) {
       continue;
@@ -501,7 +515,9 @@ std::vector<QueryHit> QueryEngine::Nearest(const Anchor& anchor, size_t k,
 }
 
 std::vector<QueryHit> QueryEngine::OnRoad(NodeId road_id, double margin_m,
-                                          const QueryFilter& filter, SearchLayer layer) const {
+                                          const QueryFilter& filter, SearchLayer layer,
+                                          const Deadline& deadline) const {
+  DeadlineTicker tick(deadline, "on_road");
   QueryFilter with_road = filter;
   with_road.road = road_id;
   with_road.road_margin_m = margin_m;
@@ -509,6 +525,7 @@ std::vector<QueryHit> QueryEngine::OnRoad(NodeId road_id, double margin_m,
   const LayerTable& table = Table(layer);
   std::vector<QueryHit> hits;
   for (size_t row = 0; row < table.nodes.size(); ++row) {
+    tick();
     if (!Matches(*table.nodes[row], &table.positions[row], resolved)) continue;
     QueryHit hit;
     hit.node = table.nodes[row];
@@ -522,7 +539,9 @@ std::vector<QueryHit> QueryEngine::OnRoad(NodeId road_id, double margin_m,
 
 std::vector<QueryHit> QueryEngine::ClassNear(const std::string& label,
                                              const std::string& near_label, double distance_m,
-                                             const QueryFilter& filter, SearchLayer layer) const {
+                                             const QueryFilter& filter, SearchLayer layer,
+                                             const Deadline& deadline) const {
+  DeadlineTicker tick(deadline, "class_near");
   if (Trim(label).empty()) ThrowInputError("label", "must name a class");
   if (Trim(near_label).empty()) ThrowInputError("near_label", "must name a class");
   CheckDistance(distance_m, "distance", false);
@@ -562,6 +581,7 @@ std::vector<QueryHit> QueryEngine::ClassNear(const std::string& label,
           const auto found = grid.find(cell + Eigen::Vector3i(dx, dy, dz));
           if (found == grid.end()) continue;
           for (const size_t other_row : found->second) {
+            tick();
             if (other_row == row) continue;
             const double d = (table.positions[other_row] - table.positions[row]).norm();
             const NodeId id = table.nodes[other_row]->id;
@@ -586,7 +606,9 @@ std::vector<QueryHit> QueryEngine::ClassNear(const std::string& label,
 }
 
 std::vector<QueryHit> QueryEngine::Between(const Anchor& from, const Anchor& to, double width_m,
-                                           const QueryFilter& filter, SearchLayer layer) const {
+                                           const QueryFilter& filter, SearchLayer layer,
+                                           const Deadline& deadline) const {
+  DeadlineTicker tick(deadline, "between");
   CheckDistance(width_m, "width", false);
   const Eigen::Vector2d a = Resolve(from, "from").head<2>();
   const Eigen::Vector2d b = Resolve(to, "to").head<2>();
@@ -597,6 +619,7 @@ std::vector<QueryHit> QueryEngine::Between(const Anchor& from, const Anchor& to,
   const LayerTable& table = Table(layer);
   std::vector<QueryHit> hits;
   for (size_t row = 0; row < table.nodes.size(); ++row) {
+    tick();
     const NodeId id = table.nodes[row]->id;
     if (id == from.node || id == to.node) continue;
     const Eigen::Vector2d p = table.positions[row].head<2>();
@@ -642,7 +665,8 @@ NodeDetails QueryEngine::Lookup(NodeId id) const {
   return details;
 }
 
-ListResponse QueryEngine::List(const ListRequest& request) const {
+ListResponse QueryEngine::List(const ListRequest& request, const Deadline& deadline) const {
+  DeadlineTicker tick(deadline, "nodes");
   const size_t limit = request.limit == 0 ? limits_.default_page_size : request.limit;
   if (limit > limits_.max_page_size) {
     ThrowInputError("limit", "must be in [1, " + std::to_string(limits_.max_page_size) + "], got " +
@@ -684,6 +708,7 @@ ListResponse QueryEngine::List(const ListRequest& request) const {
     // cached positions; the total needs every row checked.
     const LayerTable& table = Table(*searchable);
     for (size_t row = 0; row < table.nodes.size(); ++row) {
+      tick();
       if (!Matches(*table.nodes[row], &table.positions[row], filter)) continue;
       ++response.total;
       if (!more) take(*table.nodes[row]);
@@ -707,6 +732,7 @@ ListResponse QueryEngine::List(const ListRequest& request) const {
     }
   } else {
     for (const auto& [id, node] : graph_->nodes()) {
+      tick();
       if (request.type && node.type() != *request.type) continue;
       if (request.layer && node.layer() != *request.layer) continue;
       if (!Matches(node, nullptr, filter)) continue;

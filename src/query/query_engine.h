@@ -20,7 +20,9 @@
 //
 // A QueryEngine is immutable after construction except for its lazily built
 // indexes, which are built under std::call_once: any number of threads may
-// query one engine at once.
+// query one engine at once. Every query takes an optional Deadline (the HTTP
+// server's per-request time limit); scans check it and throw
+// DeadlineExceededError once it has passed.
 
 #include <array>
 #include <cstddef>
@@ -35,6 +37,7 @@
 #include "graph/index/embedding_index.h"
 #include "graph/scene/scene_graph.h"
 #include "graph/util/error.h"
+#include "query/deadline.h"
 
 namespace mcoo::query {
 
@@ -213,16 +216,18 @@ class QueryEngine {
   // (or with both) text and embedding, a k out of range, an embedding of the
   // wrong dimension or model, or a map without embeddings; NotFoundError
   // for unknown nodes in filters.
-  SearchResponse Search(const SearchRequest& request) const;
+  SearchResponse Search(const SearchRequest& request, const Deadline& deadline = {}) const;
 
   // --- Relational queries (objects and segments; `filter` narrows) ----------
   // Nodes within `radius_m` of the anchor, nearest first (at most
   // limits.max_page_size). The anchor node itself is not a result.
   std::vector<QueryHit> Within(const Anchor& anchor, double radius_m, const QueryFilter& filter,
-                               SearchLayer layer = SearchLayer::kObject) const;
+                               SearchLayer layer = SearchLayer::kObject,
+                               const Deadline& deadline = {}) const;
   // The k nodes nearest to the anchor, nearest first.
   std::vector<QueryHit> Nearest(const Anchor& anchor, size_t k, const QueryFilter& filter,
-                                SearchLayer layer = SearchLayer::kObject) const;
+                                SearchLayer layer = SearchLayer::kObject,
+                                const Deadline& deadline = {}) const;
   // Nodes on a road segment or at an intersection: joined to it by an
   // object_on_road edge (segments: their parent object is), or within
   // width/2 + margin of a road segment's centre line, or within radius +
@@ -230,25 +235,28 @@ class QueryEngine {
   // distance. Throws NotFoundError / InputError when `road` is not a road
   // segment or intersection.
   std::vector<QueryHit> OnRoad(NodeId road, double margin_m, const QueryFilter& filter,
-                               SearchLayer layer = SearchLayer::kObject) const;
+                               SearchLayer layer = SearchLayer::kObject,
+                               const Deadline& deadline = {}) const;
   // Nodes labelled `label` (plus `filter`) within `distance_m` of some node
   // labelled `near_label`; each hit names the nearest such node (`related`)
   // and its distance. Nearest first.
   std::vector<QueryHit> ClassNear(const std::string& label, const std::string& near_label,
                                   double distance_m, const QueryFilter& filter,
-                                  SearchLayer layer = SearchLayer::kObject) const;
+                                  SearchLayer layer = SearchLayer::kObject,
+                                  const Deadline& deadline = {}) const;
   // Nodes inside the corridor between two anchors: projecting onto the
   // segment from -> to (ground plane) between its ends, at most width/2
   // from it. Ordered from `from` to `to` (`along` in [0, 1]; `distance_m`
   // from the axis).
   std::vector<QueryHit> Between(const Anchor& from, const Anchor& to, double width_m,
                                 const QueryFilter& filter,
-                                SearchLayer layer = SearchLayer::kObject) const;
+                                SearchLayer layer = SearchLayer::kObject,
+                                const Deadline& deadline = {}) const;
 
   // --- Lookup and listing --------------------------------------------------
   // Throws NotFoundError for an unknown id.
   NodeDetails Lookup(NodeId id) const;
-  ListResponse List(const ListRequest& request) const;
+  ListResponse List(const ListRequest& request, const Deadline& deadline = {}) const;
 
   // The position of an anchor; throws NotFoundError for an unknown node and
   // InputError for a node without a position.
@@ -267,8 +275,10 @@ class QueryEngine {
   ResolvedFilter ResolveFilter(const QueryFilter& filter) const;
   bool Matches(const Node& node, const Eigen::Vector3d* position,
                const ResolvedFilter& filter) const;
-  SearchResponse SearchEmbedding(const SearchRequest& request, const ResolvedFilter& filter) const;
-  SearchResponse SearchLabel(const SearchRequest& request, const ResolvedFilter& filter) const;
+  SearchResponse SearchEmbedding(const SearchRequest& request, const ResolvedFilter& filter,
+                                 const Deadline& deadline) const;
+  SearchResponse SearchLabel(const SearchRequest& request, const ResolvedFilter& filter,
+                             const Deadline& deadline) const;
   double GroundDistanceToRoad(const Node& road, const Eigen::Vector3d& position) const;
   void CheckDistance(double value, const std::string& what, bool allow_zero) const;
 

@@ -9,6 +9,8 @@
 #include <memory>
 #include <set>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <httplib.h>
@@ -421,6 +423,83 @@ TEST_F(HttpServerTest, ServiceWarmsUpAndCachesVersions) {
   EXPECT_EQ(engine->Search(request).method, SearchMethod::kEmbedding);
   EXPECT_THROW(service->Engine(5), NotFoundError);
   options.cached_versions = 0;
+  EXPECT_THROW(options.Check(), InputError);
+}
+
+TEST_F(HttpServerTest, ConcurrentLoadsOfOneVersionShareOneEngine) {
+  writer_->Commit(MakeExampleScene(SceneOptions()), {"synth", "second"});
+  MapServiceOptions options;
+  options.refresh_interval_s = 0.0;
+  auto service = MapService::Open(map_dir_, options);
+  std::vector<std::shared_ptr<const QueryEngine>> engines(6);
+  std::vector<std::thread> threads;
+  for (size_t i = 0; i < engines.size(); ++i) {
+    threads.emplace_back([&, i] { engines[i] = service->Engine(i % 2 == 0 ? 1 : 2); });
+  }
+  for (std::thread& thread : threads) thread.join();
+  for (size_t i = 0; i < engines.size(); ++i) {
+    ASSERT_NE(engines[i], nullptr);
+    EXPECT_EQ(engines[i]->version(), i % 2 == 0 ? 1u : 2u);
+    EXPECT_EQ(engines[i].get(), engines[i % 2].get()) << "version loaded twice";
+  }
+  // A failed load (no such version) leaves nothing pending behind it.
+  EXPECT_THROW(service->Engine(7), NotFoundError);
+  EXPECT_EQ(service->Engine(2).get(), engines[1].get());
+}
+
+// A query that would scan for long is cut off at the server's compute
+// deadline with a 503 JSON error; light queries on the same server pass.
+TEST(HttpServerDeadlineTest, LongQueryAnswered503AndServerServesOn) {
+  testing::TempDir temp;
+  const std::string map_dir = (temp / "map").string();
+  {
+    MapStoreOptions store_options = MapStore::WriteOptions();
+    store_options.sync = false;
+    ExampleSceneOptions scene;
+    scene.objects = 30000;
+    scene.segments = 0;
+    scene.keyframes_per_session = 2;
+    scene.points_per_keyframe = 0;
+    scene.embedding_dimension = 0;
+    MapStore::Create(map_dir, store_options)->Commit(MakeExampleScene(scene), {"synth", "big"});
+  }
+  HttpServerOptions options;
+  options.port = 0;
+  options.threads = 2;
+  options.access_log = false;
+  options.request_deadline_ms = 1;
+  HttpServer server(MapService::Open(map_dir), options);
+  const int port = server.Start();
+  httplib::Client client("127.0.0.1", port);
+  client.set_read_timeout(30, 0);
+  // ~5000 cars, all in one 1 km grid cell: 2.5e7 distance evaluations.
+  const json heavy = {{"relation", "class_near"},
+                      {"label", "car"},
+                      {"near_label", "car"},
+                      {"distance", 1000.0}};
+  const httplib::Result cut = client.Post("/api/v1/query", heavy.dump(), "application/json");
+  ASSERT_TRUE(cut);
+  EXPECT_EQ(cut->status, 503) << cut->body;
+  const json error = json::parse(cut->body);
+  EXPECT_EQ(error["error"]["code"], "deadline_exceeded");
+  EXPECT_NE(error["error"]["message"].get<std::string>().find("1 ms"), std::string::npos);
+  EXPECT_EQ(cut->get_header_value("Retry-After"), "1");
+  const httplib::Result health = client.Get("/api/v1/health");
+  ASSERT_TRUE(health);
+  EXPECT_EQ(health->status, 200);
+
+  // The same query with a generous deadline answers.
+  server.Stop();
+  options.request_deadline_ms = 600000;
+  HttpServer patient(MapService::Open(map_dir), options);
+  httplib::Client second("127.0.0.1", patient.Start());
+  second.set_read_timeout(120, 0);
+  const httplib::Result full = second.Post("/api/v1/query", heavy.dump(), "application/json");
+  ASSERT_TRUE(full);
+  EXPECT_EQ(full->status, 200) << full->body;
+  EXPECT_GT(json::parse(full->body)["count"].get<int>(), 0);
+
+  options.request_deadline_ms = 0;
   EXPECT_THROW(options.Check(), InputError);
 }
 

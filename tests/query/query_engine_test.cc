@@ -4,6 +4,7 @@
 #include "query/query_engine.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -490,6 +491,50 @@ TEST(QueryLimitsTest, CheckNamesTheField) {
   } catch (const InputError& error) {
     EXPECT_NE(std::string(error.what()).find("default_page_size"), std::string::npos);
   }
+}
+
+// Every scan stops at an expired deadline (checked at the first of every
+// 1024 steps), with
+// an error naming the query; without one the same queries answer.
+TEST(QueryEngineDeadlineTest, ExpiredDeadlineStopsScans) {
+  ExampleSceneOptions options;
+  options.objects = 6000;
+  options.segments = 0;
+  options.keyframes_per_session = 2;
+  options.points_per_keyframe = 0;
+  const QueryEngine engine(std::make_shared<const SceneGraph>(MakeExampleScene(options)), 1);
+  const Deadline expired = Deadline::After(std::chrono::milliseconds(5),
+                                           Deadline::Clock::now() - std::chrono::seconds(1));
+  ASSERT_TRUE(expired.Expired());
+  EXPECT_FALSE(Deadline().Expired());
+  const Anchor origin = Anchor::Point(Eigen::Vector3d::Zero());
+  const QueryFilter none;
+  EXPECT_THROW(engine.ClassNear("car", "car", 1e4, none, SearchLayer::kObject, expired),
+               DeadlineExceededError);
+  EXPECT_THROW(engine.Within(origin, 1e5, none, SearchLayer::kObject, expired),
+               DeadlineExceededError);
+  EXPECT_THROW(engine.Nearest(origin, 5, none, SearchLayer::kObject, expired),
+               DeadlineExceededError);
+  ListRequest list;
+  list.type = NodeType::kObject;
+  EXPECT_THROW(engine.List(list, expired), DeadlineExceededError);
+  try {
+    engine.Between(origin, Anchor::Point(Eigen::Vector3d(1e4, 0, 0)), 1e4, none,
+                   SearchLayer::kObject, expired);
+    FAIL() << "no deadline error";
+  } catch (const DeadlineExceededError& error) {
+    EXPECT_NE(std::string(error.what()).find("between"), std::string::npos) << error.what();
+    EXPECT_NE(std::string(error.what()).find("5 ms"), std::string::npos) << error.what();
+  }
+  SearchRequest search;
+  search.text = "car";
+  search.filter.near = origin;
+  search.filter.radius_m = 1e5;
+  EXPECT_THROW(engine.Search(search, expired), DeadlineExceededError);
+  // No deadline: the same queries answer.
+  EXPECT_FALSE(engine.Search(search).hits.empty());
+  EXPECT_EQ(engine.Nearest(origin, 5, none).size(), 5u);
+  EXPECT_FALSE(engine.ClassNear("car", "car", 50.0, none).empty());
 }
 
 }  // namespace
