@@ -225,8 +225,13 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
   command->add_option("--height", options->rig.height, "Image height in pixels")
       ->check(CLI::Range(16, 8192))
       ->capture_default_str();
-  command->add_option("--frames", options->drive.frames, "Number of frames (at 10 Hz)")
+  command->add_option("--frames", options->drive.frames, "Number of frames (at --rate)")
       ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  command
+      ->add_option("--rate", options->drive.rate_hz,
+                   "Frame rate in Hz (lower: more motion and rotation between frames)")
+      ->check(CLI::Range(0.5, 200.0))
       ->capture_default_str();
   command->add_option("--speed", options->drive.speed_mps, "Cruise speed in m/s")
       ->check(CLI::Range(0.5, 30.0))

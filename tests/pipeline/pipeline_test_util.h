@@ -54,6 +54,17 @@ inline std::filesystem::path PresetSequence(const std::string& preset, int frame
   return CachedSyntheticSequence(preset + "_" + std::to_string(frames), options);
 }
 
+// The default drive recorded at 2.5 Hz instead of 10: four times the motion
+// between frames, up to 22 degrees of yaw and 3.2 m per frame through the
+// first turn (frames 8-13).
+inline std::filesystem::path FastMotionSequence(int frames) {
+  synthetic::SynthOptions options;
+  options.drive.frames = frames;
+  options.drive.rate_hz = 2.5;
+  options.write_perception = false;
+  return CachedSyntheticSequence("surround4_fast_" + std::to_string(frames), options);
+}
+
 // The default rig with perfect simulated perception (detections, contours,
 // tracks and view groups from the rendered instance ids).
 inline std::filesystem::path Surround4PerceptionSequence(int frames) {

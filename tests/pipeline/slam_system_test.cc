@@ -101,6 +101,14 @@ TEST(SlamSystem, BridgesDroppedFrames) {
   ExpectAccurate(outcome, 0.5, 0.01);
 }
 
+// Fast rotation and motion: keyframes come every frame, faster than the
+// mapping thread triangulates, so tracking must wait for it (bounded
+// backlog) instead of losing the newest points.
+TEST(SlamSystem, TracksThroughFastTurnsWithAsyncMapping) {
+  const RunOutcome outcome = RunSlam(testing::FastMotionSequence(24), true);
+  ExpectAccurate(outcome, 0.5, 0.01);
+}
+
 TEST(SlamSystem, ReportsLossWithoutCrashingAndRelocalizes) {
   std::unique_ptr<SequenceReader> reader = OpenSequence(testing::Surround4Sequence(kFrames));
   SlamOptions options;

@@ -62,6 +62,7 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"keyframes.min_tracked_ratio", &k.min_tracked_ratio},
       {"keyframes.min_frames", &k.min_frames},
       {"mapping.async", &m.async},
+      {"mapping.max_queued_keyframes", &m.max_queued_keyframes},
       {"mapping.triangulation.min_parallax_deg", &m.triangulation.min_parallax_deg},
       {"mapping.triangulation.max_error_deg", &m.triangulation.max_error_deg},
       {"mapping.max_descriptor_distance", &m.match.max_distance},
@@ -197,6 +198,7 @@ void MappingOptions::Check() const {
   RequireRange(triangulation_keyframes, 1, 100, "mapping.triangulation_keyframes");
   RequireRange(fusion_radius_px, 0.0, 100.0, "mapping.fusion_radius_px");
   RequireRange(local_ba_keyframes, 1, 200, "mapping.local_ba_keyframes");
+  RequireRange(max_queued_keyframes, 1, 1000, "mapping.max_queued_keyframes");
   bundle_adjustment.Check();
   culling.Check();
 }

@@ -80,6 +80,11 @@ struct MappingOptions {
   // Run mapping in its own thread (false: synchronously after each keyframe,
   // deterministic; `mcoo run --sync`).
   bool async = true;
+  // Async mapping: keyframes waiting for the mapping thread before tracking
+  // waits for it to catch up (>= 1). Under fast motion keyframes come every
+  // frame; an unbounded backlog would leave tracking with stale points and
+  // local BA (skipped while keyframes wait) would never run.
+  int max_queued_keyframes = 1;
 
   void Check() const;
 };

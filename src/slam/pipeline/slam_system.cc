@@ -214,6 +214,13 @@ FrameResult SlamSystem::Track(const MultiFrame& frame) {
       // A sudden motion change: search around the last pose with a wide window.
       tracked = TrackLocalMap(features, *last_pose_, true, &pose, &associations, &result);
     }
+    if (!tracked && MappingPending()) {
+      // Fast motion: the newest keyframes' points are still being
+      // triangulated. Wait for them and retry before relocalizing.
+      ScopedStage wait(&timer_, "wait_for_mapping");
+      WaitForMapping(0, true);
+      tracked = TrackLocalMap(features, prior, true, &pose, &associations, &result);
+    }
   }
   if (!tracked) {
     ScopedStage stage(&timer_, "relocalize");
@@ -617,6 +624,10 @@ KeyframeId SlamSystem::InsertKeyframe(const MultiFrame& frame, const Rigid3d& po
   reference_tracked_points_ = 0;
   if (options_.mapping.async) {
     {
+      ScopedStage wait(&timer_, "wait_for_mapping");
+      WaitForMapping(static_cast<size_t>(options_.mapping.max_queued_keyframes) - 1, false);
+    }
+    {
       std::lock_guard<std::mutex> lock(queue_mutex_);
       queue_.push_back(id);
     }
@@ -658,7 +669,11 @@ void SlamSystem::ProcessKeyframe(KeyframeId id, bool more_pending) {
     std::lock_guard<std::mutex> lock(map_mutex_);
     created = AddTriangulatedPoints(candidates, &map_);
   }
-  if (!more_pending) {
+  // Local BA waits while more keyframes are queued (they extend its
+  // window), but not for ever: under fast motion one always is.
+  ++keyframes_since_ba_;
+  if (!more_pending || keyframes_since_ba_ >= 2) {
+    keyframes_since_ba_ = 0;
     ScopedStage stage(&timer_, "local_ba");
     std::optional<LocalBundle> bundle;
     {
@@ -698,6 +713,7 @@ void SlamSystem::MappingLoop() {
       more = !queue_.empty();
       mapping_busy_ = true;
     }
+    idle_cv_.notify_all();  // a tracker waiting for room in the queue
     try {
       ProcessKeyframe(id, more);
     } catch (const std::exception& error) {
@@ -711,11 +727,19 @@ void SlamSystem::MappingLoop() {
   }
 }
 
-void SlamSystem::Finish() {
+void SlamSystem::WaitForMapping(size_t max_queued, bool idle) {
   if (!options_.mapping.async) return;
   std::unique_lock<std::mutex> lock(queue_mutex_);
-  idle_cv_.wait(lock, [this] { return queue_.empty() && !mapping_busy_; });
+  idle_cv_.wait(lock, [&] { return queue_.size() <= max_queued && (!idle || !mapping_busy_); });
 }
+
+bool SlamSystem::MappingPending() {
+  if (!options_.mapping.async) return false;
+  std::lock_guard<std::mutex> lock(queue_mutex_);
+  return !queue_.empty() || mapping_busy_;
+}
+
+void SlamSystem::Finish() { WaitForMapping(0, true); }
 
 std::vector<LostInterval> SlamSystem::LostIntervals() const {
   std::vector<LostInterval> intervals;

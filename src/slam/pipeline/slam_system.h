@@ -132,6 +132,11 @@ class SlamSystem {
                             const std::vector<std::vector<MapPointId>>& associations);
   void ProcessKeyframe(KeyframeId id, bool more_pending);
   void MappingLoop();
+  // Async mapping: blocks until at most `max_queued` keyframes wait and,
+  // with `idle`, none is in progress either. No-op in sync mode.
+  void WaitForMapping(size_t max_queued, bool idle);
+  // Async mapping has keyframes queued or in progress.
+  bool MappingPending();
 
   Rig rig_;
   SlamOptions options_;
@@ -178,6 +183,8 @@ class SlamSystem {
   std::condition_variable idle_cv_;
   std::deque<KeyframeId> queue_;
   bool mapping_busy_ = false;
+  // Keyframes mapped since the last local BA (mapping thread only).
+  int keyframes_since_ba_ = 0;
   bool stop_ = false;
 };
 
