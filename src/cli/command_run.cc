@@ -93,7 +93,8 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
   SequenceOptions sequence_options;
   sequence_options.max_frames = flags.max_frames;
   sequence_options.start_frame = flags.start_frame;
-  sequence_options.read_perception = !flags.no_objects;
+  // Detections are read after tracking, for the keyframes only.
+  sequence_options.read_perception = false;
   const auto policy = ParseMissingImagePolicy(flags.missing_image);
   if (!policy) {
     ThrowInputError("--missing-image", "must be skip_frame, allow_partial or fail, got '" +
@@ -132,18 +133,24 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
   bar.Finish();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  for (const SequenceIssue& issue : reader->issues()) {
-    spdlog::warn("{}", issue.ToString());
-  }
 
-  // Object landmarks from the keyframes' detections (perception/<frame>.json).
+  // Object landmarks from the keyframes' detections (perception/<frame>.json,
+  // parsed here for the keyframes only: tracking never waits for JSON).
   std::optional<objects::ObjectMapper> object_map;
   double object_seconds = 0.0;
-  if (!flags.no_objects && slam.keyframes_with_perception() > 0) {
+  if (!flags.no_objects && !reader->perception_dir().empty()) {
     const auto object_start = std::chrono::steady_clock::now();
-    object_map = slam.MapObjects();
+    for (const auto& [keyframe, index] : slam.keyframe_indices()) {
+      if (std::optional<FramePerception> perception = reader->ReadPerceptionOf(index)) {
+        slam.SetKeyframePerception(keyframe, std::move(*perception));
+      }
+    }
+    if (slam.keyframes_with_perception() > 0) object_map = slam.MapObjects();
     object_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - object_start).count();
+  }
+  for (const SequenceIssue& issue : reader->issues()) {
+    spdlog::warn("{}", issue.ToString());
   }
 
   const Trajectory trajectory = slam.FrameTrajectory();

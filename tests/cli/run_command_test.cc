@@ -90,6 +90,33 @@ TEST(RunCommand, WritesTrajectoriesConfigAndOneMapVersion) {
   EXPECT_EQ(MapStore::Open(map)->latest_version(), 2u);
 }
 
+// Detections are read for the keyframes only, after tracking, and become
+// object nodes of the committed version.
+TEST(RunCommand, MapsObjectsFromTheKeyframesDetections) {
+  const std::filesystem::path sequence = ::mcoo::testing::Surround4PerceptionSequence(40);
+  TempDir dir;
+  const std::string map = (dir / "map").string();
+  const CliResult result = RunCli(
+      {"run", "--sequence", sequence.string(), "--map", map, "--sync", "--no-eval", "--json"});
+  ASSERT_EQ(result.code, 0) << result.err;
+  const nlohmann::json summary = nlohmann::json::parse(result.out);
+  ASSERT_TRUE(summary.contains("objects")) << result.out;
+  // Every frame of this sequence has a perception file, so every keyframe.
+  EXPECT_EQ(summary["objects"]["keyframes_with_detections"], summary["keyframes"]);
+  const size_t landmarks = summary["objects"]["landmarks"].get<size_t>();
+  EXPECT_GE(landmarks, 10u);
+  MapStoreOptions options;
+  options.mode = MapOpenMode::kReadOnly;
+  const SceneGraph graph = MapStore::Open(map, options)->LoadLatest();
+  EXPECT_GE(graph.NodesOfType(NodeType::kObject).size(), 5u);
+  EXPECT_LE(graph.NodesOfType(NodeType::kObject).size(), landmarks);
+
+  const CliResult none = RunCli({"run", "--sequence", sequence.string(), "--max-frames", "10",
+                                 "--sync", "--no-eval", "--no-objects", "--json"});
+  ASSERT_EQ(none.code, 0) << none.err;
+  EXPECT_FALSE(nlohmann::json::parse(none.out).contains("objects"));
+}
+
 TEST(RunCommand, HumanSummaryAndProfile) {
   const std::filesystem::path sequence = ::mcoo::testing::Surround4Sequence(40);
   const CliResult result = RunCli(

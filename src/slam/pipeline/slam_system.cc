@@ -313,8 +313,7 @@ bool SlamSystem::InitializeFromOverlap(const MultiFrame& frame, MultiFrameFeatur
   reference_keyframe_ = id;
   last_keyframe_index_ = static_cast<int64_t>(frame.index);
   reference_tracked_points_ = created;
-  keyframe_frames_[id] = frame.frame;
-  if (frame.perception) keyframe_perception_[id] = *frame.perception;
+  RecordKeyframeSource(id, frame);
   last_pose_ = Rigid3d();
   last_timestamp_ns_ = frame.timestamp_ns;
   frame_records_.push_back({frame.timestamp_ns, id, Rigid3d()});
@@ -423,10 +422,8 @@ bool SlamSystem::InitializeTwoView(const MultiFrame& frame, MultiFrameFeatures* 
   spdlog::info("frame {}: map initialized from two views (frames {} and {}) with {} points",
                frame.frame, init_frame_->frame, frame.frame, created);
 
-  keyframe_frames_[first_id] = init_frame_->frame;
-  keyframe_frames_[second_id] = frame.frame;
-  if (init_frame_->perception) keyframe_perception_[first_id] = *init_frame_->perception;
-  if (frame.perception) keyframe_perception_[second_id] = *frame.perception;
+  RecordKeyframeSource(first_id, *init_frame_);
+  RecordKeyframeSource(second_id, frame);
   // The first view's frame was reported not initialized; record it now.
   frame_records_.push_back({init_frame_->timestamp_ns, first_id, Rigid3d()});
   reference_keyframe_ = second_id;
@@ -617,8 +614,7 @@ KeyframeId SlamSystem::InsertKeyframe(const MultiFrame& frame, const Rigid3d& po
       }
     }
   }
-  keyframe_frames_[id] = frame.frame;
-  if (frame.perception) keyframe_perception_[id] = *frame.perception;
+  RecordKeyframeSource(id, frame);
   reference_keyframe_ = id;
   last_keyframe_index_ = static_cast<int64_t>(frame.index);
   reference_tracked_points_ = 0;
@@ -761,6 +757,17 @@ std::vector<LostInterval> SlamSystem::LostIntervals() const {
     ++interval.frames;
   }
   return intervals;
+}
+
+void SlamSystem::RecordKeyframeSource(KeyframeId id, const MultiFrame& frame) {
+  keyframe_frames_[id] = frame.frame;
+  keyframe_indices_[id] = frame.index;
+  if (frame.perception) keyframe_perception_[id] = *frame.perception;
+}
+
+void SlamSystem::SetKeyframePerception(KeyframeId id, FramePerception perception) {
+  if (keyframe_frames_.count(id) == 0) return;
+  keyframe_perception_[id] = std::move(perception);
 }
 
 objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions& options) const {

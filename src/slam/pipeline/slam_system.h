@@ -107,8 +107,14 @@ class SlamSystem {
   Trajectory KeyframeTrajectory() const;
   // Source frame number of each keyframe.
   const std::map<KeyframeId, int64_t>& keyframe_frames() const { return keyframe_frames_; }
+  // Listing index (MultiFrame::index) of each keyframe.
+  const std::map<KeyframeId, size_t>& keyframe_indices() const { return keyframe_indices_; }
   // Keyframes whose multi-frame came with perception (detections).
   size_t keyframes_with_perception() const { return keyframe_perception_.size(); }
+  // Gives a keyframe its perception after the fact (frames read without
+  // perception, detections read for the keyframes only). Ignores unknown
+  // keyframes.
+  void SetKeyframePerception(KeyframeId id, FramePerception perception);
 
   // Object landmarks from the keyframes' detections: every keyframe with
   // perception, in time order, at its final (optimized) pose, with the map
@@ -132,6 +138,8 @@ class SlamSystem {
                             const std::vector<std::vector<MapPointId>>& associations);
   void ProcessKeyframe(KeyframeId id, bool more_pending);
   void MappingLoop();
+  // Remembers which multi-frame a new keyframe came from (and its perception).
+  void RecordKeyframeSource(KeyframeId id, const MultiFrame& frame);
   // Async mapping: blocks until at most `max_queued` keyframes wait and,
   // with `idle`, none is in progress either. No-op in sync mode.
   void WaitForMapping(size_t max_queued, bool idle);
@@ -172,6 +180,7 @@ class SlamSystem {
   std::vector<FrameRecord> frame_records_;
   std::vector<FrameResult> results_;
   std::map<KeyframeId, int64_t> keyframe_frames_;
+  std::map<KeyframeId, size_t> keyframe_indices_;
   std::map<KeyframeId, FramePerception> keyframe_perception_;
 
   StageTimer timer_;

@@ -305,6 +305,12 @@ std::optional<MultiFrame> SequenceReader::Next() {
   return std::nullopt;
 }
 
+std::optional<FramePerception> SequenceReader::ReadPerceptionOf(size_t index) {
+  const FrameEntry& entry = entries_.at(index);
+  if (perception_dir_.empty()) return std::nullopt;
+  return ReadPerception(entry);
+}
+
 std::optional<FramePerception> SequenceReader::ReadPerception(const FrameEntry& entry) {
   const std::optional<std::filesystem::path> path =
       FindPerceptionFile(perception_dir_, entry.frame);

@@ -138,6 +138,12 @@ class SequenceReader {
   void Reset() { Seek(0); }
   // Listing entry Next() will try next.
   size_t position() const { return position_; }
+  // The perception (detections) of listing entry `index`, or nullopt when it
+  // has none or it is malformed (reported like Next() does; InputError under
+  // MissingImagePolicy::kFail). For readers opened with read_perception =
+  // false whose consumer needs only some frames' detections (`mcoo run`
+  // reads them for keyframes only). Throws std::out_of_range beyond size().
+  std::optional<FramePerception> ReadPerceptionOf(size_t index);
 
   // Problems reported so far (opening and reading), without repeats.
   const std::vector<SequenceIssue>& issues() const { return issues_; }
