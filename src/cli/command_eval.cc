@@ -4,20 +4,26 @@
 // and one call in RegisterEvalCommand.
 
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <optional>
 #include <ostream>
+#include <set>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
 #include "cli/app.h"
+#include "graph/store/map_store.h"
 #include "graph/trajectory/trajectory_io.h"
 #include "graph/util/error.h"
 #include "graph/util/string_util.h"
+#include "slam/eval/object_eval.h"
 #include "slam/eval/trajectory_eval.h"
+#include "slam/sequence/sequence.h"
 
 namespace mcoo::cli {
 namespace {
@@ -191,6 +197,280 @@ void RegisterEvalTrajCommand(CLI::App* eval, CommandContext& context) {
   });
 }
 
+// Raw flag values of `mcoo eval objects`.
+struct EvalObjectsFlags {
+  std::string map;
+  std::string gt_path;
+  std::string sequence;
+  std::string version;
+  std::string session;
+  std::string max_distance = "2.0";
+  std::string iou_samples = "4096";
+  std::string align = "auto";
+  std::string gt_trajectory;
+  bool any_class = false;
+};
+
+// What the command resolved besides the evaluation, for both outputs.
+struct EvalObjectsContext {
+  MapVersion version = 0;
+  std::string session_name;
+  std::vector<GroundTruthObject> gt;
+  std::vector<EstimatedObject> estimates;
+  std::string sequence;       // "" when there is no perception
+  std::string gt_trajectory;  // "" when not aligned
+  ObjectMapAlignment alignment;
+  std::optional<DetectionTruthSummary> perception;
+  size_t detections = 0;
+};
+
+// The sequence for the association metrics: --sequence, else the folder of
+// objects_gt.json when it is a sequence with a perception/ folder.
+std::string FindObjectsSequence(const EvalObjectsFlags& flags) {
+  if (!flags.sequence.empty()) return flags.sequence;
+  const std::filesystem::path folder = std::filesystem::path(flags.gt_path).parent_path();
+  const std::filesystem::path root = folder.empty() ? "." : folder;
+  std::error_code error;
+  if (std::filesystem::is_directory(root / "perception", error) &&
+      DetectSequenceFormat(root).has_value()) {
+    return root.string();
+  }
+  return "";
+}
+
+// The ground-truth trajectory for the alignment: --gt-trajectory, else
+// groundtruth.tum of the sequence or beside objects_gt.json.
+std::string FindGroundTruthTrajectory(const EvalObjectsFlags& flags, const std::string& sequence) {
+  if (!flags.gt_trajectory.empty()) return flags.gt_trajectory;
+  std::vector<std::filesystem::path> candidates;
+  if (!sequence.empty()) candidates.push_back(std::filesystem::path(sequence) / "groundtruth.tum");
+  const std::filesystem::path folder = std::filesystem::path(flags.gt_path).parent_path();
+  candidates.push_back((folder.empty() ? std::filesystem::path(".") : folder) / "groundtruth.tum");
+  std::error_code error;
+  for (const std::filesystem::path& candidate : candidates) {
+    if (std::filesystem::is_regular_file(candidate, error)) return candidate.string();
+  }
+  return "";
+}
+
+void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
+                       const EvalObjectsContext& run, const ObjectEvaluation& result) {
+  const auto ratio = [](size_t a, size_t b) {
+    return " (" + std::to_string(a) + "/" + std::to_string(b) + ")";
+  };
+  out << "map           " << flags.map << " (version " << run.version << ", "
+      << run.estimates.size() << " objects"
+      << (run.session_name.empty() ? "" : ", session " + run.session_name) << ")\n";
+  out << "ground truth  " << flags.gt_path << " (" << run.gt.size() << " objects)\n";
+  out << "alignment     " << AlignmentModeName(run.alignment.mode);
+  if (run.alignment.mode != AlignmentMode::kNone) {
+    out << " to " << run.gt_trajectory << " on " << run.alignment.pairs
+        << " keyframes: keyframe position rmse " << Fixed(run.alignment.position_rmse_m, 3) << " m";
+    if (run.alignment.mode == AlignmentMode::kSim3) {
+      out << ", scale " << Fixed(run.alignment.gt_from_map.scale, 4);
+    }
+  } else {
+    out << " (map frame taken as the ground-truth frame)";
+  }
+  out << "\n";
+  out << "perception    ";
+  if (run.perception) {
+    out << run.sequence << " (" << run.perception->frames_read << " observed frames, "
+        << run.detections << " detections)\n";
+  } else {
+    out << "none ("
+        << (run.sequence.empty() ? "no sequence with perception/"
+                                 : "the map's objects list no observations")
+        << ")\n";
+  }
+  out << "\n";
+  out << "objects       precision " << Fixed(result.precision, 3)
+      << ratio(result.matches.size(), result.estimated_objects) << "  recall "
+      << Fixed(result.recall, 3) << ratio(result.matches.size(), result.gt_objects);
+  if (result.recall_visible) {
+    out << "  visible recall " << Fixed(*result.recall_visible, 3)
+        << ratio(*result.matched_visible_gt, *result.visible_gt);
+  }
+  out << "\n              duplicates " << result.duplicate_estimates.size() << ", false positives "
+      << result.false_estimates.size() << ", missed " << result.missed_gt.size() << " (gate "
+      << result.options.max_centre_distance_m << " m"
+      << (result.options.match_classes ? ", same class" : ", any class") << ")\n";
+  out << "centre error  median " << Fixed(result.centre_error_m.median, 3) << " m, rmse "
+      << Fixed(result.centre_error_m.rmse, 3) << " m, max " << Fixed(result.centre_error_m.max, 3)
+      << " m over " << result.centre_error_m.count << " matches\n";
+  out << "3-D IoU       median " << Fixed(result.iou.median, 3) << ", mean "
+      << Fixed(result.iou.mean, 3) << ", min " << Fixed(result.iou.min, 3) << "\n";
+  out << "association   ";
+  if (result.association) {
+    const AssociationEvaluation& a = *result.association;
+    out << "precision " << Fixed(a.precision, 4) << "  recall " << Fixed(a.recall, 4) << "  F1 "
+        << Fixed(a.f1, 4) << " over " << a.true_detections << " true detections ("
+        << a.assigned_detections << " in objects)";
+    if (a.unresolved_observations > 0) {
+      out << "; " << a.unresolved_observations << " observations name no detection";
+    }
+    out << "\n";
+  } else {
+    out << "n/a\n";
+  }
+  out << "\n";
+  char line[256];
+  std::snprintf(line, sizeof(line), "%-20s %6s %7s %6s %7s %5s %9s %7s %10s %7s\n", "class", "gt",
+                "visible", "est", "matched", "dup", "precision", "recall", "centre_med", "iou_med");
+  out << line;
+  for (const ClassEvaluation& c : result.classes) {
+    const std::string visible = c.visible_gt ? std::to_string(*c.visible_gt) : "-";
+    std::snprintf(line, sizeof(line), "%-20s %6zu %7s %6zu %7zu %5zu %9.3f %7.3f %10.3f %7.3f\n",
+                  c.name.c_str(), c.gt_objects, visible.c_str(), c.estimated_objects, c.matched_gt,
+                  c.duplicates, c.precision, c.recall, c.centre_error_m.median, c.iou.median);
+    out << line;
+  }
+}
+
+void RegisterEvalObjectsCommand(CLI::App* eval, CommandContext& context) {
+  auto flags = std::make_shared<EvalObjectsFlags>();
+  CLI::App* command =
+      eval->add_subcommand("objects",
+                           "Compare a map's objects with ground-truth objects (precision, recall, "
+                           "centre error, 3-D IoU, association)");
+  AddCommonFlags(command, &context);
+  command->add_option("--map", flags->map, "Map directory")->required();
+  command->add_option("--gt", flags->gt_path, "Ground-truth objects (objects_gt.json)")->required();
+  command->add_option("--sequence", flags->sequence,
+                      "Sequence whose perception/ gives the association metrics (default: the "
+                      "folder of --gt when it has perception/)");
+  command->add_option("--version", flags->version, "Map version (default: the latest)");
+  command->add_option("--session", flags->session,
+                      "Evaluate the objects (and keyframes) of this session (name or id)");
+  command
+      ->add_option("--max-distance", flags->max_distance,
+                   "Largest centre distance (m) for a match and for duplicates")
+      ->capture_default_str();
+  command->add_flag("--any-class", flags->any_class,
+                    "Match regardless of class (default: label must equal the class)");
+  command->add_option("--iou-samples", flags->iou_samples, "Chords per ellipsoid for the 3-D IoU")
+      ->capture_default_str();
+  command
+      ->add_option("--align", flags->align,
+                   "Map to ground-truth frame: auto (se3 when a ground-truth trajectory is "
+                   "found), none, se3 or sim3")
+      ->capture_default_str();
+  command->add_option("--gt-trajectory", flags->gt_trajectory,
+                      "Ground-truth trajectory for --align (default: groundtruth.tum of the "
+                      "sequence or beside --gt)");
+
+  command->callback([flags, &context]() {
+    ObjectEvalOptions options;
+    options.max_centre_distance_m =
+        ParsePositiveDouble(flags->max_distance, "--max-distance", false, "metres");
+    options.iou_samples =
+        ParseCount(flags->iou_samples, "--iou-samples", 16, "an integer in [16, 10000000]");
+    options.match_classes = !flags->any_class;
+    options.Check();
+    const std::string align = ToLower(flags->align);
+    const bool auto_align = align == "auto";
+    const AlignmentMode mode =
+        auto_align ? AlignmentMode::kSe3 : ParseAlignmentMode(flags->align, "--align");
+
+    EvalObjectsContext run;
+    const std::unique_ptr<MapStore> store = MapStore::Open(flags->map);
+    const MapVersion latest = store->latest_version();
+    if (latest == 0) ThrowInputError(flags->map, "the map is empty (nothing committed yet)");
+    run.version =
+        flags->version.empty() ? latest : ParseMapVersion(flags->version, latest, "--version");
+    const SceneGraph graph = store->Load(run.version);
+    const std::optional<NodeId> session = FindSession(graph, flags->session, "--session");
+    if (session) run.session_name = graph.GetNode(*session).As<SessionAttributes>().name;
+    run.estimates = EstimatedObjectsFromGraph(graph, session, flags->map);
+    if (run.estimates.empty()) {
+      ThrowInputError(flags->map, "version " + std::to_string(run.version) + " has no objects" +
+                                      (session ? " of session " + flags->session : "") +
+                                      " (object layer empty): nothing to evaluate");
+    }
+    run.gt = ReadObjectsGroundTruth(flags->gt_path);
+
+    // Into the ground-truth frame.
+    run.sequence = FindObjectsSequence(*flags);
+    const Trajectory keyframes = KeyframeTrajectoryOf(graph, session);
+    const std::string trajectory_path = FindGroundTruthTrajectory(*flags, run.sequence);
+    if (mode != AlignmentMode::kNone &&
+        !(auto_align && (trajectory_path.empty() || keyframes.empty()))) {
+      if (trajectory_path.empty()) {
+        ThrowInputError("--align", "needs a ground-truth trajectory (--gt-trajectory)");
+      }
+      // Keyframes of several sessions (a merged map) may share timestamps
+      // while only one session drove the ground-truth trajectory.
+      if (!session) {
+        std::set<NodeId> keyframe_sessions;
+        for (const NodeId id : graph.NodesOfType(NodeType::kKeyframe)) {
+          keyframe_sessions.insert(graph.GetNode(id).As<KeyframeAttributes>().session);
+        }
+        if (keyframe_sessions.size() > 1) {
+          ThrowInputError("--session", "the map's keyframes belong to " +
+                                           std::to_string(keyframe_sessions.size()) +
+                                           " sessions; choose the one that drove the ground "
+                                           "truth with --session (or --align none)");
+        }
+      }
+      run.gt_trajectory = trajectory_path;
+      run.alignment = AlignMapToGroundTruth(keyframes, ReadTrajectory(trajectory_path), mode);
+      TransformEstimates(run.alignment.gt_from_map, &run.estimates);
+    }
+
+    // Perception of the observed frames.
+    std::vector<DetectionTruth> detections;
+    const std::set<int64_t> observed = ObservedTimestamps(run.estimates);
+    if (!run.sequence.empty() && !observed.empty()) {
+      DetectionTruthSummary summary;
+      detections = ReadDetectionTruth(run.sequence, observed, &summary);
+      if (summary.frames_read == 0) {
+        ThrowInputError(run.sequence, "none of the " + std::to_string(observed.size()) +
+                                          " frames the map's objects observed has a perception "
+                                          "file here (a different sequence?)");
+      }
+      run.perception = summary;
+      run.detections = detections.size();
+    }
+    const ObjectEvaluation result =
+        EvaluateObjects(run.gt, run.estimates, options, run.perception ? &detections : nullptr);
+
+    if (context.json) {
+      nlohmann::json json = result.ToJson(run.gt, run.estimates);
+      json["map"] = flags->map;
+      json["version"] = run.version;
+      json["session"] =
+          run.session_name.empty() ? nlohmann::json(nullptr) : nlohmann::json(run.session_name);
+      json["gt"] = flags->gt_path;
+      json["sequence"] =
+          run.sequence.empty() ? nlohmann::json(nullptr) : nlohmann::json(run.sequence);
+      Eigen::Quaterniond q = run.alignment.gt_from_map.rotation.normalized();
+      if (q.w() < 0.0) q.coeffs() = -q.coeffs();
+      const Eigen::Vector3d& t = run.alignment.gt_from_map.translation;
+      json["alignment"] = {
+          {"mode", AlignmentModeName(run.alignment.mode)},
+          {"gt_trajectory",
+           run.gt_trajectory.empty() ? nlohmann::json(nullptr) : nlohmann::json(run.gt_trajectory)},
+          {"pairs", run.alignment.pairs},
+          {"rotation", {q.x(), q.y(), q.z(), q.w()}},
+          {"translation", {t.x(), t.y(), t.z()}},
+          {"scale", run.alignment.gt_from_map.scale},
+          {"position_rmse_m", run.alignment.position_rmse_m}};
+      if (run.perception) {
+        json["perception"] = {{"frames_observed", run.perception->frames_requested},
+                              {"frames_read", run.perception->frames_read},
+                              {"frames_not_listed", run.perception->frames_not_listed},
+                              {"frames_without_file", run.perception->frames_without_file},
+                              {"detections", run.detections}};
+      } else {
+        json["perception"] = nullptr;
+      }
+      context.PrintJson(json);
+    } else {
+      PrintObjectsHuman(context.Out(), *flags, run, result);
+    }
+  });
+}
+
 }  // namespace
 
 void RegisterEvalCommand(CLI::App& app, CommandContext& context) {
@@ -198,6 +478,7 @@ void RegisterEvalCommand(CLI::App& app, CommandContext& context) {
   AddCommonFlags(eval, &context);
   eval->require_subcommand(1);
   RegisterEvalTrajCommand(eval, context);
+  RegisterEvalObjectsCommand(eval, context);
 }
 
 }  // namespace mcoo::cli

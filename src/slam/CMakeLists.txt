@@ -27,6 +27,7 @@ add_library(mcoo_slam
   sequence/euroc_sequence.cc
   sequence/kitti_sequence.cc
   eval/trajectory_eval.cc
+  eval/object_eval.cc
   geometry/bearing_residual.cc
   geometry/bearing_scene.cc
   geometry/ceres_costs.cc

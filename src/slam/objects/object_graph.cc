@@ -45,8 +45,9 @@ size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
       nlohmann::json list = nlohmann::json::array();
       for (const ObjectObservation& o : object.observations) {
         nlohmann::json entry = {
-            {"keyframe", o.keyframe_id}, {"camera", o.camera}, {"timestamp_ns", o.timestamp_ns},
-            {"label", o.label},          {"score", o.score},   {"truncated", o.truncated}};
+            {"keyframe", o.keyframe_id}, {"camera", o.camera},   {"detection", o.detection},
+            {"timestamp_ns", o.timestamp_ns}, {"label", o.label}, {"score", o.score},
+            {"truncated", o.truncated}};
         if (o.track_id) entry["track_id"] = *o.track_id;
         list.push_back(std::move(entry));
       }

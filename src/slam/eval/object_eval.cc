@@ -1,0 +1,725 @@
+#include "slam/eval/object_eval.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <iterator>
+#include <limits>
+#include <sstream>
+#include <tuple>
+#include <utility>
+
+#include "graph/util/error.h"
+#include "graph/util/string_util.h"
+#include "slam/objects/hungarian.h"
+#include "slam/sequence/perception.h"
+#include "slam/sequence/sequence.h"
+
+namespace mcoo {
+namespace {
+
+using Json = nlohmann::json;
+
+constexpr double kPi = 3.14159265358979323846;
+
+std::string FormatNumber(double value) {
+  std::ostringstream text;
+  text << value;
+  return text.str();
+}
+
+// Labels compare case-insensitively without surrounding blanks.
+std::string NormalizeLabel(const std::string& label) { return ToLower(Trim(label)); }
+
+bool ValidEllipsoid(const EvalEllipsoid& e) {
+  return e.center.allFinite() && e.semi_axes.allFinite() && (e.semi_axes.array() > 0.0).all() &&
+         e.rotation.coeffs().allFinite() && e.rotation.norm() > 0.0;
+}
+
+// |first and second| measured by chords of `first` (see the header): the
+// volume of `first` times the fraction of its chord length inside `second`.
+double IntersectionFromChords(const EvalEllipsoid& first, const EvalEllipsoid& second,
+                              int samples) {
+  const Eigen::Matrix3d first_rotation = first.rotation.normalized().toRotationMatrix();
+  // second's normalized frame: q = M (x - c), inside when |q| <= 1.
+  const Eigen::Matrix3d to_second = second.semi_axes.cwiseInverse().asDiagonal() *
+                                    second.rotation.normalized().toRotationMatrix().transpose();
+  const Eigen::Vector3d chord_direction = first_rotation.col(2) * first.semi_axes.z();
+  const Eigen::Vector3d e = to_second * chord_direction;
+  const double ee = e.squaredNorm();
+  // Sunflower (Vogel) points: area-uniform and low-discrepancy on the disk.
+  const double golden_angle = kPi * (3.0 - std::sqrt(5.0));
+  double inside = 0.0;
+  double total = 0.0;
+  for (int i = 0; i < samples; ++i) {
+    const double radius = std::sqrt((i + 0.5) / samples);
+    const double angle = golden_angle * i;
+    const double u = radius * std::cos(angle);
+    const double v = radius * std::sin(angle);
+    const double half = std::sqrt(std::max(0.0, 1.0 - u * u - v * v));
+    total += 2.0 * half;
+    // The chord {base + t * chord_direction, |t| <= half} of `first`.
+    const Eigen::Vector3d base =
+        first.center +
+        first_rotation * Eigen::Vector3d(first.semi_axes.x() * u, first.semi_axes.y() * v, 0.0);
+    const Eigen::Vector3d q0 = to_second * (base - second.center);
+    const double b = q0.dot(e);
+    const double discriminant = b * b - ee * (q0.squaredNorm() - 1.0);
+    if (discriminant <= 0.0) continue;
+    const double root = std::sqrt(discriminant);
+    const double t_low = std::max(-half, (-b - root) / ee);
+    const double t_high = std::min(half, (-b + root) / ee);
+    if (t_high > t_low) inside += t_high - t_low;
+  }
+  return total > 0.0 ? first.Volume() * inside / total : 0.0;
+}
+
+double Pairs(double n) { return n * (n - 1.0) / 2.0; }
+
+// Minimal JSON readers with "<source>: <path>: <problem>" errors.
+class GtReader {
+ public:
+  explicit GtReader(std::string source) : source_(std::move(source)) {}
+
+  [[noreturn]] void Fail(const std::string& path, const std::string& problem) const {
+    ThrowInputError(source_, path.empty() ? problem : path + ": " + problem);
+  }
+  const Json& Require(const Json& object, const std::string& key, const std::string& path) const {
+    const auto it = object.find(key);
+    if (it == object.end() || it->is_null()) Fail(path + "." + key, "missing required field");
+    return *it;
+  }
+  double Number(const Json& value, const std::string& path) const {
+    if (!value.is_number()) Fail(path, "expected a number");
+    const double number = value.get<double>();
+    if (!std::isfinite(number)) Fail(path, "not a finite number");
+    return number;
+  }
+  Eigen::VectorXd Numbers(const Json& value, size_t count, const std::string& path) const {
+    if (!value.is_array() || value.size() != count) {
+      Fail(path, "expected an array of " + std::to_string(count) + " numbers");
+    }
+    Eigen::VectorXd numbers(static_cast<Eigen::Index>(count));
+    for (size_t i = 0; i < count; ++i) {
+      numbers(static_cast<Eigen::Index>(i)) =
+          Number(value[i], path + "[" + std::to_string(i) + "]");
+    }
+    return numbers;
+  }
+  int64_t Int(const Json& value, const std::string& path) const {
+    if (!value.is_number_integer()) Fail(path, "expected an integer");
+    return value.get<int64_t>();
+  }
+
+ private:
+  std::string source_;
+};
+
+std::string SessionList(const SceneGraph& graph) {
+  std::string list;
+  for (const NodeId id : graph.NodesOfType(NodeType::kSession)) {
+    if (!list.empty()) list += ", ";
+    list += graph.GetNode(id).As<SessionAttributes>().name + " (" + std::to_string(id) + ")";
+  }
+  return list.empty() ? "none" : list;
+}
+
+}  // namespace
+
+double EvalEllipsoid::Volume() const {
+  return 4.0 / 3.0 * kPi * semi_axes.x() * semi_axes.y() * semi_axes.z();
+}
+
+double EllipsoidIntersectionOverUnion(const EvalEllipsoid& first, const EvalEllipsoid& second,
+                                      int samples) {
+  if (!ValidEllipsoid(first) || !ValidEllipsoid(second)) return 0.0;
+  samples = std::max(samples, 1);
+  if ((first.center - second.center).norm() >
+      first.semi_axes.maxCoeff() + second.semi_axes.maxCoeff()) {
+    return 0.0;
+  }
+  const double v1 = first.Volume();
+  const double v2 = second.Volume();
+  // Chords of the smaller ellipsoid: when it lies inside the other every
+  // chord is fully inside and the ratio is exactly 1.
+  double intersection = 0.0;
+  if (v1 < v2) {
+    intersection = IntersectionFromChords(first, second, samples);
+  } else if (v2 < v1) {
+    intersection = IntersectionFromChords(second, first, samples);
+  } else {
+    intersection = 0.5 * (IntersectionFromChords(first, second, samples) +
+                          IntersectionFromChords(second, first, samples));
+  }
+  intersection = std::clamp(intersection, 0.0, std::min(v1, v2));
+  return std::clamp(intersection / (v1 + v2 - intersection), 0.0, 1.0);
+}
+
+void ObjectEvalOptions::Check() const {
+  if (!(std::isfinite(max_centre_distance_m) && max_centre_distance_m > 0.0)) {
+    ThrowInputError("max_centre_distance_m", "must be a finite number of metres > 0, got " +
+                                                 FormatNumber(max_centre_distance_m));
+  }
+  if (iou_samples < 16 || iou_samples > 10'000'000) {
+    ThrowInputError("iou_samples", "must be in [16, 10000000], got " + std::to_string(iou_samples));
+  }
+}
+
+Json RatioStats::ToJson() const {
+  return {{"median", median}, {"mean", mean}, {"min", min}, {"max", max}, {"count", count}};
+}
+
+RatioStats ComputeRatioStats(std::vector<double> values) {
+  RatioStats stats;
+  stats.count = values.size();
+  if (values.empty()) return stats;
+  std::sort(values.begin(), values.end());
+  const size_t n = values.size();
+  stats.median = n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
+  double sum = 0.0;
+  for (const double v : values) sum += v;
+  stats.mean = sum / static_cast<double>(n);
+  stats.min = values.front();
+  stats.max = values.back();
+  return stats;
+}
+
+Json AssociationEvaluation::ToJson() const {
+  return {{"frames", frames},
+          {"detections", detections},
+          {"true_detections", true_detections},
+          {"assigned_detections", assigned_detections},
+          {"observations", observations},
+          {"unresolved_observations", unresolved_observations},
+          {"pairs_same_object", pairs_same_object},
+          {"pairs_same_instance", pairs_same_instance},
+          {"pairs_both", pairs_both},
+          {"precision", precision},
+          {"recall", recall},
+          {"f1", f1}};
+}
+
+ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
+                                 const std::vector<EstimatedObject>& estimates,
+                                 const ObjectEvalOptions& options,
+                                 const std::vector<DetectionTruth>* detections) {
+  options.Check();
+  ObjectEvaluation result;
+  result.options = options;
+  result.gt_objects = gt.size();
+  result.estimated_objects = estimates.size();
+  const double gate = options.max_centre_distance_m;
+
+  std::vector<std::string> gt_class(gt.size());
+  std::vector<std::string> est_class(estimates.size());
+  for (size_t i = 0; i < gt.size(); ++i) gt_class[i] = NormalizeLabel(gt[i].class_name);
+  for (size_t j = 0; j < estimates.size(); ++j) est_class[j] = NormalizeLabel(estimates[j].label);
+  const auto compatible = [&](size_t i, size_t j) {
+    return !options.match_classes || gt_class[i] == est_class[j];
+  };
+  const auto distance = [&](size_t i, size_t j) {
+    return (gt[i].ellipsoid.center - estimates[j].ellipsoid.center).norm();
+  };
+
+  // One Hungarian problem per class (one overall without class matching).
+  // Pairs outside the gate cost more than all gated pairs together, so the
+  // assignment first maximizes the number of gated matches, then minimizes
+  // their total distance; assigned pairs outside the gate are dropped.
+  std::map<std::string, std::pair<std::vector<size_t>, std::vector<size_t>>> groups;
+  for (size_t i = 0; i < gt.size(); ++i) {
+    groups[options.match_classes ? gt_class[i] : std::string()].first.push_back(i);
+  }
+  for (size_t j = 0; j < estimates.size(); ++j) {
+    groups[options.match_classes ? est_class[j] : std::string()].second.push_back(j);
+  }
+  std::vector<int> match_of_gt(gt.size(), -1);
+  std::vector<int> match_of_est(estimates.size(), -1);
+  for (const auto& [name, members] : groups) {
+    const auto& [rows, cols] = members;
+    if (rows.empty() || cols.empty()) continue;
+    const double far = gate * static_cast<double>(rows.size() + cols.size() + 1) * 10.0;
+    Eigen::MatrixXd cost(static_cast<Eigen::Index>(rows.size()),
+                         static_cast<Eigen::Index>(cols.size()));
+    for (size_t r = 0; r < rows.size(); ++r) {
+      for (size_t c = 0; c < cols.size(); ++c) {
+        const double d = distance(rows[r], cols[c]);
+        cost(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = d <= gate ? d : far;
+      }
+    }
+    const std::vector<int> assignment = objects::SolveAssignment(cost);
+    for (size_t r = 0; r < rows.size(); ++r) {
+      if (assignment[r] < 0) continue;
+      const size_t j = cols[static_cast<size_t>(assignment[r])];
+      if (distance(rows[r], j) > gate) continue;
+      match_of_gt[rows[r]] = static_cast<int>(j);
+      match_of_est[j] = static_cast<int>(rows[r]);
+    }
+  }
+
+  std::vector<double> centre_errors;
+  std::vector<double> ious;
+  for (size_t i = 0; i < gt.size(); ++i) {
+    if (match_of_gt[i] < 0) {
+      result.missed_gt.push_back(i);
+      continue;
+    }
+    const size_t j = static_cast<size_t>(match_of_gt[i]);
+    ObjectMatch match;
+    match.gt_index = i;
+    match.est_index = j;
+    match.centre_error_m = distance(i, j);
+    match.iou = EllipsoidIntersectionOverUnion(gt[i].ellipsoid, estimates[j].ellipsoid,
+                                               options.iou_samples);
+    centre_errors.push_back(match.centre_error_m);
+    ious.push_back(match.iou);
+    result.matches.push_back(match);
+  }
+  // Duplicates: an unmatched estimate within the gate of a matched
+  // ground-truth object it could have matched (same class when matching by
+  // class) - a second copy of an object the map already has.
+  std::vector<bool> is_duplicate(estimates.size(), false);
+  for (size_t j = 0; j < estimates.size(); ++j) {
+    if (match_of_est[j] >= 0) continue;
+    for (size_t i = 0; i < gt.size() && !is_duplicate[j]; ++i) {
+      if (match_of_gt[i] >= 0 && compatible(i, j) && distance(i, j) <= gate) {
+        is_duplicate[j] = true;
+      }
+    }
+    (is_duplicate[j] ? result.duplicate_estimates : result.false_estimates).push_back(j);
+  }
+  result.precision = estimates.empty() ? 0.0
+                                       : static_cast<double>(result.matches.size()) /
+                                             static_cast<double>(estimates.size());
+  result.recall = gt.empty()
+                      ? 0.0
+                      : static_cast<double>(result.matches.size()) / static_cast<double>(gt.size());
+  result.centre_error_m = ComputeErrorStats(centre_errors);
+  result.iou = ComputeRatioStats(ious);
+
+  // Visibility and association over the observed frames.
+  std::vector<bool> visible(gt.size(), false);
+  if (detections != nullptr) {
+    const std::set<int64_t> observed = ObservedTimestamps(estimates);
+    std::map<DetectionKey, const DetectionTruth*> by_key;
+    std::set<int64_t> frames;
+    for (const DetectionTruth& detection : *detections) {
+      if (observed.count(detection.key.timestamp_ns) == 0) continue;
+      by_key[detection.key] = &detection;
+      frames.insert(detection.key.timestamp_ns);
+    }
+    std::map<int64_t, size_t> gt_index_of_instance;
+    for (size_t i = 0; i < gt.size(); ++i) gt_index_of_instance[gt[i].instance_id] = i;
+
+    AssociationEvaluation association;
+    association.frames = observed.size();
+    association.detections = by_key.size();
+    // The estimate holding each detection; the first one wins if several
+    // claim it (a map should never do that).
+    std::map<DetectionKey, size_t> owner;
+    for (size_t j = 0; j < estimates.size(); ++j) {
+      for (const DetectionKey& key : estimates[j].observations) {
+        ++association.observations;
+        if (by_key.count(key) == 0) {
+          ++association.unresolved_observations;
+          continue;
+        }
+        owner.emplace(key, j);
+      }
+    }
+    std::map<int64_t, double> per_instance;
+    std::map<size_t, double> per_object;
+    std::map<std::pair<size_t, int64_t>, double> per_both;
+    for (const auto& [key, detection] : by_key) {
+      if (!detection->instance_id) continue;
+      const int64_t instance = *detection->instance_id;
+      ++association.true_detections;
+      ++per_instance[instance];
+      const auto found = gt_index_of_instance.find(instance);
+      if (found != gt_index_of_instance.end()) visible[found->second] = true;
+      const auto held = owner.find(key);
+      if (held == owner.end()) continue;  // a singleton: no pairs
+      ++association.assigned_detections;
+      ++per_object[held->second];
+      ++per_both[{held->second, instance}];
+    }
+    for (const auto& [instance, n] : per_instance) association.pairs_same_instance += Pairs(n);
+    for (const auto& [object, n] : per_object) association.pairs_same_object += Pairs(n);
+    for (const auto& [pair, n] : per_both) association.pairs_both += Pairs(n);
+    association.precision = association.pairs_same_object > 0.0
+                                ? association.pairs_both / association.pairs_same_object
+                                : 0.0;
+    association.recall = association.pairs_same_instance > 0.0
+                             ? association.pairs_both / association.pairs_same_instance
+                             : 0.0;
+    const double sum = association.precision + association.recall;
+    association.f1 = sum > 0.0 ? 2.0 * association.precision * association.recall / sum : 0.0;
+    result.association = association;
+
+    size_t visible_count = 0;
+    size_t matched_visible = 0;
+    for (size_t i = 0; i < gt.size(); ++i) {
+      if (!visible[i]) continue;
+      ++visible_count;
+      if (match_of_gt[i] >= 0) ++matched_visible;
+    }
+    result.visible_gt = visible_count;
+    result.matched_visible_gt = matched_visible;
+    result.recall_visible = visible_count > 0 ? static_cast<double>(matched_visible) /
+                                                    static_cast<double>(visible_count)
+                                              : 0.0;
+  }
+
+  // Per class: ground truth by class, estimates by label.
+  std::map<std::string, ClassEvaluation> classes;
+  std::map<std::string, std::vector<double>> class_errors;
+  std::map<std::string, std::vector<double>> class_ious;
+  for (size_t i = 0; i < gt.size(); ++i) {
+    ClassEvaluation& c = classes[gt_class[i]];
+    ++c.gt_objects;
+    if (detections != nullptr) {
+      c.visible_gt = c.visible_gt.value_or(0) + (visible[i] ? 1 : 0);
+      c.matched_visible_gt =
+          c.matched_visible_gt.value_or(0) + (visible[i] && match_of_gt[i] >= 0 ? 1 : 0);
+    }
+  }
+  for (size_t j = 0; j < estimates.size(); ++j) {
+    ClassEvaluation& c = classes[est_class[j]];
+    ++c.estimated_objects;
+    if (match_of_est[j] >= 0) ++c.matched_estimates;
+    if (is_duplicate[j]) ++c.duplicates;
+  }
+  for (const ObjectMatch& match : result.matches) {
+    const std::string& name = gt_class[match.gt_index];
+    ++classes[name].matched_gt;
+    class_errors[name].push_back(match.centre_error_m);
+    class_ious[name].push_back(match.iou);
+  }
+  for (auto& [name, c] : classes) {
+    c.name = name;
+    if (detections != nullptr && !c.visible_gt) {
+      c.visible_gt = 0;
+      c.matched_visible_gt = 0;
+    }
+    c.precision = c.estimated_objects > 0 ? static_cast<double>(c.matched_estimates) /
+                                                static_cast<double>(c.estimated_objects)
+                                          : 0.0;
+    c.recall = c.gt_objects > 0
+                   ? static_cast<double>(c.matched_gt) / static_cast<double>(c.gt_objects)
+                   : 0.0;
+    c.centre_error_m = ComputeErrorStats(class_errors[name]);
+    c.iou = ComputeRatioStats(class_ious[name]);
+    result.classes.push_back(c);
+  }
+  return result;
+}
+
+Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
+                              const std::vector<EstimatedObject>& estimates) const {
+  Json json;
+  json["options"] = {{"max_distance_m", options.max_centre_distance_m},
+                     {"match_classes", options.match_classes},
+                     {"iou_samples", options.iou_samples}};
+  json["gt_objects"] = gt_objects;
+  json["estimated_objects"] = estimated_objects;
+  json["matched"] = matches.size();
+  json["duplicates"] = duplicate_estimates.size();
+  json["false_positives"] = false_estimates.size();
+  json["missed"] = missed_gt.size();
+  json["precision"] = precision;
+  json["recall"] = recall;
+  if (visible_gt) {
+    json["visible"] = {
+        {"gt_objects", *visible_gt}, {"matched", *matched_visible_gt}, {"recall", *recall_visible}};
+  } else {
+    json["visible"] = nullptr;
+  }
+  json["centre_error_m"] = centre_error_m.ToJson();
+  json["iou"] = iou.ToJson();
+  Json per_class = Json::array();
+  for (const ClassEvaluation& c : classes) {
+    Json entry = {{"class", c.name},
+                  {"gt_objects", c.gt_objects},
+                  {"estimated_objects", c.estimated_objects},
+                  {"matched_gt", c.matched_gt},
+                  {"matched_estimates", c.matched_estimates},
+                  {"duplicates", c.duplicates},
+                  {"precision", c.precision},
+                  {"recall", c.recall},
+                  {"centre_error_m", c.centre_error_m.ToJson()},
+                  {"iou", c.iou.ToJson()}};
+    if (c.visible_gt) {
+      entry["visible_gt"] = *c.visible_gt;
+      entry["matched_visible_gt"] = *c.matched_visible_gt;
+    }
+    per_class.push_back(std::move(entry));
+  }
+  json["classes"] = std::move(per_class);
+  json["association"] = association ? association->ToJson() : Json(nullptr);
+  Json match_list = Json::array();
+  for (const ObjectMatch& m : matches) {
+    match_list.push_back({{"gt_id", gt[m.gt_index].instance_id},
+                          {"class", gt[m.gt_index].class_name},
+                          {"object_id", estimates[m.est_index].id},
+                          {"label", estimates[m.est_index].label},
+                          {"centre_error_m", m.centre_error_m},
+                          {"iou", m.iou}});
+  }
+  json["matches"] = std::move(match_list);
+  const auto ids = [&](const std::vector<size_t>& indices) {
+    Json list = Json::array();
+    for (const size_t j : indices) list.push_back(estimates[j].id);
+    return list;
+  };
+  json["duplicate_objects"] = ids(duplicate_estimates);
+  json["false_positive_objects"] = ids(false_estimates);
+  Json missed = Json::array();
+  for (const size_t i : missed_gt) missed.push_back(gt[i].instance_id);
+  json["missed_gt_ids"] = std::move(missed);
+  return json;
+}
+
+// --- Inputs ----------------------------------------------------------------
+
+std::vector<GroundTruthObject> ParseObjectsGroundTruth(const std::string& json_text,
+                                                       const std::string& source) {
+  Json document;
+  try {
+    document = Json::parse(json_text);
+  } catch (const Json::parse_error& error) {
+    ThrowInputError(source, std::string("malformed JSON: ") + error.what());
+  }
+  const GtReader reader(source);
+  if (!document.is_object()) reader.Fail("", "expected a JSON object with \"objects\"");
+  const Json& list = reader.Require(document, "objects", "");
+  if (!list.is_array()) reader.Fail("objects", "expected an array");
+  std::vector<GroundTruthObject> objects;
+  std::set<int64_t> ids;
+  for (size_t k = 0; k < list.size(); ++k) {
+    const std::string path = "objects[" + std::to_string(k) + "]";
+    const Json& entry = list[k];
+    if (!entry.is_object()) reader.Fail(path, "expected an object");
+    GroundTruthObject object;
+    object.instance_id = reader.Int(reader.Require(entry, "id", path), path + ".id");
+    if (!ids.insert(object.instance_id).second) {
+      reader.Fail(path + ".id", "repeated id " + std::to_string(object.instance_id));
+    }
+    const Json& name = reader.Require(entry, "class", path);
+    if (!name.is_string() || Trim(name.get<std::string>()).empty()) {
+      reader.Fail(path + ".class", "expected a non-empty string");
+    }
+    object.class_name = name.get<std::string>();
+    object.ellipsoid.center =
+        reader.Numbers(reader.Require(entry, "center", path), 3, path + ".center");
+    object.ellipsoid.semi_axes =
+        reader.Numbers(reader.Require(entry, "semi_axes", path), 3, path + ".semi_axes");
+    if ((object.ellipsoid.semi_axes.array() <= 0.0).any()) {
+      reader.Fail(path + ".semi_axes", "every semi-axis must be > 0");
+    }
+    const auto rotation = entry.find("rotation");
+    if (rotation != entry.end() && !rotation->is_null()) {
+      const Eigen::VectorXd q = reader.Numbers(*rotation, 4, path + ".rotation");
+      const Eigen::Quaterniond quaternion(q(3), q(0), q(1), q(2));
+      if (std::abs(quaternion.norm() - 1.0) > 1e-3) {
+        reader.Fail(path + ".rotation", "[qx, qy, qz, qw] must have unit norm, got norm " +
+                                            FormatNumber(quaternion.norm()));
+      }
+      object.ellipsoid.rotation = quaternion.normalized();
+    }
+    objects.push_back(std::move(object));
+  }
+  return objects;
+}
+
+std::vector<GroundTruthObject> ReadObjectsGroundTruth(const std::filesystem::path& path) {
+  std::error_code error;
+  if (!std::filesystem::is_regular_file(path, error)) {
+    ThrowInputError(path.string(), "no such file");
+  }
+  std::ifstream file(path, std::ios::binary);
+  if (!file) ThrowInputError(path.string(), "cannot be read");
+  const std::string text((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+  return ParseObjectsGroundTruth(text, path.string());
+}
+
+std::optional<NodeId> FindSession(const SceneGraph& graph, const std::string& session,
+                                  const std::string& what) {
+  if (session.empty()) return std::nullopt;
+  for (const NodeId id : graph.NodesOfType(NodeType::kSession)) {
+    if (graph.GetNode(id).As<SessionAttributes>().name == session ||
+        std::to_string(id) == session) {
+      return id;
+    }
+  }
+  ThrowInputError(what,
+                  "no session '" + session + "' in the map (sessions: " + SessionList(graph) + ")");
+}
+
+std::vector<EstimatedObject> EstimatedObjectsFromGraph(const SceneGraph& graph,
+                                                       std::optional<NodeId> session,
+                                                       const std::string& source) {
+  std::vector<EstimatedObject> objects;
+  for (const NodeId id : graph.NodesOfType(NodeType::kObject)) {
+    const Node& node = graph.GetNode(id);
+    const ObjectAttributes& attributes = node.As<ObjectAttributes>();
+    if (session && attributes.session != *session) continue;
+    const std::string where = "object node " + std::to_string(id);
+    EstimatedObject object;
+    object.id = static_cast<int64_t>(id);
+    object.label = attributes.label;
+    object.ellipsoid.center = attributes.center;
+    object.ellipsoid.rotation = attributes.rotation;
+    object.ellipsoid.semi_axes = attributes.semi_axes;
+    if (!ValidEllipsoid(object.ellipsoid)) {
+      ThrowInputError(source, where +
+                                  ": not a valid ellipsoid (non-finite values or a "
+                                  "semi-axis <= 0)");
+    }
+    object.ellipsoid.rotation.normalize();
+    if (node.metadata.is_object()) {
+      const auto list = node.metadata.find("observations");
+      if (list != node.metadata.end() && !list->is_null()) {
+        if (!list->is_array())
+          ThrowInputError(source, where +
+                                      ": metadata.observations: "
+                                      "expected an array");
+        for (size_t k = 0; k < list->size(); ++k) {
+          const Json& entry = (*list)[k];
+          const std::string path = where + ": metadata.observations[" + std::to_string(k) + "]";
+          const auto integer = [&](const char* key) -> int64_t {
+            const auto it = entry.is_object() ? entry.find(key) : entry.end();
+            if (!entry.is_object() || it == entry.end() || !it->is_number_integer()) {
+              ThrowInputError(source, path + "." + key + ": expected an integer");
+            }
+            return it->get<int64_t>();
+          };
+          DetectionKey key;
+          key.timestamp_ns = integer("timestamp_ns");
+          key.camera = static_cast<int>(integer("camera"));
+          key.detection = static_cast<int>(integer("detection"));
+          object.observations.push_back(key);
+        }
+      }
+    }
+    objects.push_back(std::move(object));
+  }
+  return objects;
+}
+
+Trajectory KeyframeTrajectoryOf(const SceneGraph& graph, std::optional<NodeId> session) {
+  Trajectory trajectory;
+  trajectory.source = "map keyframes";
+  for (const NodeId id : graph.NodesOfType(NodeType::kKeyframe)) {
+    const KeyframeAttributes& keyframe = graph.GetNode(id).As<KeyframeAttributes>();
+    if (session && keyframe.session != *session) continue;
+    trajectory.poses.push_back({keyframe.timestamp_ns, keyframe.map_from_body});
+  }
+  std::sort(
+      trajectory.poses.begin(), trajectory.poses.end(),
+      [](const StampedPose& a, const StampedPose& b) { return a.timestamp_ns < b.timestamp_ns; });
+  return trajectory;
+}
+
+std::set<int64_t> ObservedTimestamps(const std::vector<EstimatedObject>& estimates) {
+  std::set<int64_t> timestamps;
+  for (const EstimatedObject& object : estimates) {
+    for (const DetectionKey& key : object.observations) timestamps.insert(key.timestamp_ns);
+  }
+  return timestamps;
+}
+
+std::vector<DetectionTruth> ReadDetectionTruth(const std::filesystem::path& sequence_dir,
+                                               const std::set<int64_t>& timestamps,
+                                               DetectionTruthSummary* summary) {
+  SequenceOptions sequence_options;
+  sequence_options.read_perception = false;  // read below, only the frames asked for
+  const std::unique_ptr<SequenceReader> reader = OpenSequence(sequence_dir, sequence_options);
+  if (reader->perception_dir().empty()) {
+    ThrowInputError(sequence_dir.string(), "has no perception/ folder");
+  }
+  DetectionTruthSummary counts;
+  counts.frames_requested = timestamps.size();
+  std::map<int64_t, int64_t> frame_at;
+  for (size_t i = 0; i < reader->size(); ++i) {
+    frame_at.emplace(reader->timestamp_ns(i), reader->frame_number(i));
+  }
+  std::vector<DetectionTruth> detections;
+  for (const int64_t timestamp : timestamps) {
+    const auto frame = frame_at.find(timestamp);
+    if (frame == frame_at.end()) {
+      ++counts.frames_not_listed;
+      continue;
+    }
+    const std::optional<std::filesystem::path> path =
+        FindPerceptionFile(reader->perception_dir(), frame->second);
+    if (!path) {
+      ++counts.frames_without_file;
+      continue;
+    }
+    FramePerception perception = ReadPerceptionJson(*path);
+    ResolvePerceptionCameras(&perception, reader->rig(), path->string());
+    ++counts.frames_read;
+    for (const CameraPerception& camera : perception.cameras) {
+      for (size_t k = 0; k < camera.detections.size(); ++k) {
+        const Detection& detection = camera.detections[k];
+        DetectionTruth truth;
+        truth.key = {timestamp, camera.camera_index, static_cast<int>(k)};
+        truth.label = detection.label;
+        if (detection.gt) truth.instance_id = detection.gt->instance_id;
+        detections.push_back(std::move(truth));
+      }
+    }
+  }
+  if (summary != nullptr) *summary = counts;
+  return detections;
+}
+
+ObjectMapAlignment AlignMapToGroundTruth(const Trajectory& map_keyframes, const Trajectory& gt,
+                                         AlignmentMode mode, double max_dt_s) {
+  ObjectMapAlignment alignment;
+  alignment.mode = mode;
+  if (mode == AlignmentMode::kNone) return alignment;
+  if (map_keyframes.empty()) ThrowInputError("alignment", "the map has no keyframes to align");
+  if (gt.empty()) ThrowInputError(gt.source, "has no poses");
+  const Association association = AssociateTrajectories(gt, map_keyframes, max_dt_s);
+  alignment.pairs = association.pairs.size();
+  const size_t needed = mode == AlignmentMode::kSim3 ? 3 : 1;
+  if (alignment.pairs < needed) {
+    ThrowInputError(gt.source, std::to_string(alignment.pairs) +
+                                   " keyframe(s) of the map are within " + FormatNumber(max_dt_s) +
+                                   " s of a ground-truth pose; the alignment needs " +
+                                   std::to_string(needed));
+  }
+  std::vector<Eigen::Vector3d> source;
+  std::vector<Eigen::Vector3d> target;
+  for (const AssociatedPair& pair : association.pairs) {
+    const Rigid3d& map_pose = map_keyframes.poses[pair.est_index].world_from_body;
+    const Rigid3d& gt_pose = gt.poses[pair.gt_index].world_from_body;
+    source.push_back(map_pose.translation);
+    target.push_back(gt_pose.translation);
+    if (mode == AlignmentMode::kSe3) {
+      for (int axis = 0; axis < 3; ++axis) {
+        source.push_back(map_pose * Eigen::Vector3d::Unit(axis));
+        target.push_back(gt_pose * Eigen::Vector3d::Unit(axis));
+      }
+    }
+  }
+  alignment.gt_from_map = UmeyamaAlignment(source, target, mode == AlignmentMode::kSim3);
+  double sum_squares = 0.0;
+  for (const AssociatedPair& pair : association.pairs) {
+    const Eigen::Vector3d aligned =
+        alignment.gt_from_map * map_keyframes.poses[pair.est_index].world_from_body.translation;
+    sum_squares += (aligned - gt.poses[pair.gt_index].world_from_body.translation).squaredNorm();
+  }
+  alignment.position_rmse_m = std::sqrt(sum_squares / static_cast<double>(alignment.pairs));
+  return alignment;
+}
+
+void TransformEstimates(const Sim3d& gt_from_map, std::vector<EstimatedObject>* estimates) {
+  for (EstimatedObject& object : *estimates) {
+    object.ellipsoid.center = gt_from_map * object.ellipsoid.center;
+    object.ellipsoid.rotation = (gt_from_map.rotation * object.ellipsoid.rotation).normalized();
+    object.ellipsoid.semi_axes *= gt_from_map.scale;
+  }
+}
+
+}  // namespace mcoo

@@ -1,0 +1,541 @@
+// Object-map evaluation (src/slam/eval/object_eval.h): 3-D IoU against
+// analytic volumes and an independent grid count, one-to-one matching with
+// gates and classes, duplicates, pairwise association on a hand-counted
+// case, ground-truth parsing and the map-to-ground-truth alignment.
+
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "graph/util/error.h"
+#include "slam/eval/object_eval.h"
+
+namespace mcoo {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+EvalEllipsoid Sphere(const Eigen::Vector3d& center, double radius) {
+  EvalEllipsoid e;
+  e.center = center;
+  e.semi_axes = Eigen::Vector3d::Constant(radius);
+  return e;
+}
+
+EvalEllipsoid MakeEllipsoid(const Eigen::Vector3d& center, const Eigen::Vector3d& axes,
+                            const Eigen::Quaterniond& rotation) {
+  EvalEllipsoid e;
+  e.center = center;
+  e.semi_axes = axes;
+  e.rotation = rotation.normalized();
+  return e;
+}
+
+Eigen::Quaterniond RandomRotation(std::mt19937& random) {
+  std::normal_distribution<double> normal;
+  Eigen::Quaterniond q(normal(random), normal(random), normal(random), normal(random));
+  return q.normalized();
+}
+
+double SphereVolume(double r) { return 4.0 / 3.0 * kPi * r * r * r; }
+
+// Volume of the lens where spheres of radii r1, r2 with centres d apart
+// overlap (0 < |r1 - r2| < d < r1 + r2).
+double LensVolume(double r1, double r2, double d) {
+  return kPi * std::pow(r1 + r2 - d, 2) *
+         (d * d + 2 * d * r2 - 3 * r2 * r2 + 2 * d * r1 + 6 * r1 * r2 - 3 * r1 * r1) / (12 * d);
+}
+
+bool Inside(const EvalEllipsoid& e, const Eigen::Vector3d& x) {
+  const Eigen::Vector3d local = e.rotation.conjugate() * (x - e.center);
+  return local.cwiseQuotient(e.semi_axes).squaredNorm() <= 1.0;
+}
+
+// Independent reference: counts cell centres of an n^3 grid over the box
+// around both ellipsoids.
+double GridIoU(const EvalEllipsoid& a, const EvalEllipsoid& b, int n) {
+  const double ra = a.semi_axes.maxCoeff();
+  const double rb = b.semi_axes.maxCoeff();
+  const Eigen::Vector3d low = (a.center.array() - ra).min(b.center.array() - rb).matrix();
+  const Eigen::Vector3d high = (a.center.array() + ra).max(b.center.array() + rb).matrix();
+  const Eigen::Vector3d step = (high - low) / n;
+  long both = 0;
+  long either = 0;
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      for (int k = 0; k < n; ++k) {
+        const Eigen::Vector3d x =
+            low + step.cwiseProduct(Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5));
+        const bool in_a = Inside(a, x);
+        const bool in_b = Inside(b, x);
+        both += in_a && in_b;
+        either += in_a || in_b;
+      }
+    }
+  }
+  return either > 0 ? static_cast<double>(both) / either : 0.0;
+}
+
+TEST(EllipsoidIoUTest, IdenticalEllipsoidsGiveOne) {
+  std::mt19937 random(3);
+  for (int trial = 0; trial < 5; ++trial) {
+    const EvalEllipsoid e =
+        MakeEllipsoid(Eigen::Vector3d(trial, -2, 0.5), Eigen::Vector3d(0.3 + trial, 1.2, 0.4),
+                      RandomRotation(random));
+    EXPECT_NEAR(EllipsoidIntersectionOverUnion(e, e), 1.0, 1e-12);
+  }
+  // The same ellipsoid written with permuted axes and the matching rotation.
+  const EvalEllipsoid a = MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(2, 1, 0.5),
+                                        Eigen::Quaterniond::Identity());
+  const EvalEllipsoid b =
+      MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 2, 0.5),
+                    Eigen::Quaterniond(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ())));
+  EXPECT_NEAR(EllipsoidIntersectionOverUnion(a, b), 1.0, 1e-9);
+}
+
+TEST(EllipsoidIoUTest, NestedShapesGiveTheVolumeRatio) {
+  // Concentric spheres: (r1 / r2)^3 exactly.
+  for (const double r1 : {0.2, 0.5, 0.9}) {
+    const double expected = std::pow(r1 / 1.0, 3);
+    EXPECT_NEAR(EllipsoidIntersectionOverUnion(Sphere(Eigen::Vector3d(1, 2, 3), r1),
+                                               Sphere(Eigen::Vector3d(1, 2, 3), 1.0)),
+                expected, 1e-12);
+    EXPECT_NEAR(EllipsoidIntersectionOverUnion(Sphere(Eigen::Vector3d(1, 2, 3), 1.0),
+                                               Sphere(Eigen::Vector3d(1, 2, 3), r1)),
+                expected, 1e-12);
+  }
+  // A small rotated, off-centre ellipsoid well inside a large one.
+  std::mt19937 random(5);
+  const EvalEllipsoid big =
+      MakeEllipsoid(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(4, 3, 2), RandomRotation(random));
+  const EvalEllipsoid small = MakeEllipsoid(big.center + big.rotation * Eigen::Vector3d(0.5, 0, 0),
+                                            Eigen::Vector3d(0.6, 0.3, 0.2), RandomRotation(random));
+  EXPECT_NEAR(EllipsoidIntersectionOverUnion(small, big), small.Volume() / big.Volume(), 1e-12);
+}
+
+TEST(EllipsoidIoUTest, DisjointEllipsoidsGiveZero) {
+  EXPECT_EQ(EllipsoidIntersectionOverUnion(Sphere(Eigen::Vector3d::Zero(), 1.0),
+                                           Sphere(Eigen::Vector3d(2.001, 0, 0), 1.0)),
+            0.0);
+  // Bounding spheres overlap but the thin ellipsoids do not: side by side.
+  const EvalEllipsoid a = MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(3, 0.2, 0.2),
+                                        Eigen::Quaterniond::Identity());
+  const EvalEllipsoid b = MakeEllipsoid(Eigen::Vector3d(0, 0.5, 0), Eigen::Vector3d(3, 0.2, 0.2),
+                                        Eigen::Quaterniond::Identity());
+  EXPECT_EQ(EllipsoidIntersectionOverUnion(a, b), 0.0);
+  // Degenerate input.
+  EvalEllipsoid flat = a;
+  flat.semi_axes.z() = 0.0;
+  EXPECT_EQ(EllipsoidIntersectionOverUnion(flat, flat), 0.0);
+}
+
+TEST(EllipsoidIoUTest, OverlappingSpheresMatchTheLensVolume) {
+  const struct {
+    double r1, r2, d;
+  } cases[] = {{1.0, 1.0, 0.3}, {1.0, 1.0, 1.0}, {1.0, 1.0, 1.8}, {0.7, 1.3, 1.0}, {0.5, 2.0, 2.2}};
+  for (const auto& c : cases) {
+    const double lens = LensVolume(c.r1, c.r2, c.d);
+    const double expected = lens / (SphereVolume(c.r1) + SphereVolume(c.r2) - lens);
+    const EvalEllipsoid a = Sphere(Eigen::Vector3d(0.1, 0.2, 0.3), c.r1);
+    const EvalEllipsoid b = Sphere(Eigen::Vector3d(0.1, 0.2 + c.d, 0.3), c.r2);
+    const double iou = EllipsoidIntersectionOverUnion(a, b);
+    EXPECT_NEAR(iou, expected, 2e-3 * std::max(expected, 0.05))
+        << "r1 " << c.r1 << " r2 " << c.r2 << " d " << c.d;
+    EXPECT_EQ(iou, EllipsoidIntersectionOverUnion(b, a));  // symmetric
+  }
+}
+
+TEST(EllipsoidIoUTest, IsInvariantUnderACommonStretch) {
+  // IoU is a volume ratio, so stretching both spheres of a lens case by the
+  // same axes and rotation keeps the analytic value.
+  const double d = 0.8;
+  const double lens = LensVolume(1.0, 1.0, d);
+  const double expected = lens / (2 * SphereVolume(1.0) - lens);
+  const Eigen::Vector3d axes(3.0, 0.7, 0.4);
+  const Eigen::Quaterniond rotation(Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()));
+  const EvalEllipsoid a = MakeEllipsoid(Eigen::Vector3d(5, 5, 1), axes, rotation);
+  // The second sphere's centre sits d along the object's x axis, stretched.
+  const EvalEllipsoid b =
+      MakeEllipsoid(a.center + rotation * Eigen::Vector3d(d * axes.x(), 0, 0), axes, rotation);
+  EXPECT_NEAR(EllipsoidIntersectionOverUnion(a, b), expected, 2e-3);
+}
+
+TEST(EllipsoidIoUTest, AgreesWithAGridCountOnRandomPairs) {
+  std::mt19937 random(11);
+  std::uniform_real_distribution<double> axis(0.3, 2.0);
+  std::uniform_real_distribution<double> offset(-1.0, 1.0);
+  int overlapping = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    const EvalEllipsoid a = MakeEllipsoid(Eigen::Vector3d::Zero(),
+                                          Eigen::Vector3d(axis(random), axis(random), axis(random)),
+                                          RandomRotation(random));
+    const EvalEllipsoid b = MakeEllipsoid(
+        Eigen::Vector3d(offset(random), offset(random), offset(random)),
+        Eigen::Vector3d(axis(random), axis(random), axis(random)), RandomRotation(random));
+    const double reference = GridIoU(a, b, 160);
+    const double iou = EllipsoidIntersectionOverUnion(a, b);
+    EXPECT_NEAR(iou, reference, 0.01) << "trial " << trial;
+    if (reference > 0.05) ++overlapping;
+  }
+  EXPECT_GE(overlapping, 4);  // the trials exercise partial overlap
+}
+
+// --- Matching ---------------------------------------------------------------
+
+GroundTruthObject Gt(int64_t id, const std::string& name, const Eigen::Vector3d& center,
+                     double radius = 0.5) {
+  GroundTruthObject object;
+  object.instance_id = id;
+  object.class_name = name;
+  object.ellipsoid = Sphere(center, radius);
+  return object;
+}
+
+EstimatedObject Est(int64_t id, const std::string& label, const Eigen::Vector3d& center,
+                    double radius = 0.5) {
+  EstimatedObject object;
+  object.id = id;
+  object.label = label;
+  object.ellipsoid = Sphere(center, radius);
+  return object;
+}
+
+TEST(ObjectEvalTest, MatchesOneToOneWithinTheGate) {
+  const std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {10, 0, 0}),
+                                             Gt(3, "bench", {20, 0, 0}), Gt(4, "tree", {30, 0, 0})};
+  const std::vector<EstimatedObject> est = {
+      Est(100, "car", {0.3, 0, 0}),       // car 1, 0.3 m
+      Est(101, "Car ", {10, 0.4, 0}),     // car 2 (label case and blanks ignored), 0.4 m
+      Est(102, "bench", {22.5, 0, 0}),    // outside the 2 m gate
+      Est(103, "tree", {30, 0, 0}, 0.25)  // exact centre, half the radius
+  };
+  const ObjectEvaluation result = EvaluateObjects(gt, est);
+  ASSERT_EQ(result.matches.size(), 3u);
+  EXPECT_EQ(result.matches[0].est_index, 0u);
+  EXPECT_EQ(result.matches[1].est_index, 1u);
+  EXPECT_EQ(result.matches[2].gt_index, 3u);
+  EXPECT_NEAR(result.matches[0].centre_error_m, 0.3, 1e-12);
+  EXPECT_NEAR(result.matches[2].iou, 0.125, 1e-12);
+  EXPECT_NEAR(result.precision, 0.75, 1e-12);
+  EXPECT_NEAR(result.recall, 0.75, 1e-12);
+  EXPECT_EQ(result.missed_gt, std::vector<size_t>{2});
+  EXPECT_EQ(result.false_estimates, std::vector<size_t>{2});
+  EXPECT_TRUE(result.duplicate_estimates.empty());
+  EXPECT_NEAR(result.centre_error_m.median, 0.3, 1e-12);
+  EXPECT_NEAR(result.centre_error_m.rmse, std::sqrt((0.09 + 0.16) / 3), 1e-12);
+  // IoUs: ~0.37 (0.3 m offset), ~0.28 (0.4 m), 0.125: the median is car 2's.
+  EXPECT_NEAR(result.iou.median, EllipsoidIntersectionOverUnion(gt[1].ellipsoid, est[1].ellipsoid),
+              1e-12);
+  EXPECT_NEAR(result.iou.min, 0.125, 1e-12);
+  EXPECT_FALSE(result.association);
+  EXPECT_FALSE(result.visible_gt);
+
+  // A wider gate takes the bench too.
+  ObjectEvalOptions wide;
+  wide.max_centre_distance_m = 3.0;
+  EXPECT_EQ(EvaluateObjects(gt, est, wide).matches.size(), 4u);
+
+  // Per class.
+  ASSERT_EQ(result.classes.size(), 3u);
+  const ClassEvaluation& bench = result.classes[0];
+  EXPECT_EQ(bench.name, "bench");
+  EXPECT_EQ(bench.gt_objects, 1u);
+  EXPECT_EQ(bench.estimated_objects, 1u);
+  EXPECT_EQ(bench.matched_gt, 0u);
+  EXPECT_EQ(bench.recall, 0.0);
+  const ClassEvaluation& car = result.classes[1];
+  EXPECT_EQ(car.name, "car");
+  EXPECT_EQ(car.gt_objects, 2u);
+  EXPECT_EQ(car.matched_gt, 2u);
+  EXPECT_EQ(car.matched_estimates, 2u);
+  EXPECT_NEAR(car.centre_error_m.median, 0.35, 1e-12);
+}
+
+TEST(ObjectEvalTest, MaximizesMatchesBeforeDistance) {
+  // Greedy nearest-first would pair X with B (0.9 m) and leave A and Y
+  // unmatched; the optimal one-to-one assignment within the gate makes two
+  // pairs: X-A (1.1 m) and Y-B (1.5 m).
+  const std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {2, 0, 0})};
+  const std::vector<EstimatedObject> est = {Est(10, "car", {1.1, 0, 0}),
+                                            Est(11, "car", {3.5, 0, 0})};
+  const ObjectEvaluation result = EvaluateObjects(gt, est);
+  ASSERT_EQ(result.matches.size(), 2u);
+  EXPECT_EQ(result.matches[0].est_index, 0u);
+  EXPECT_EQ(result.matches[1].est_index, 1u);
+  EXPECT_NEAR(result.centre_error_m.max, 1.5, 1e-12);
+}
+
+TEST(ObjectEvalTest, ClassesGateTheMatchUnlessTurnedOff) {
+  const std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0})};
+  const std::vector<EstimatedObject> est = {Est(10, "truck", {0.2, 0, 0})};
+  const ObjectEvaluation by_class = EvaluateObjects(gt, est);
+  EXPECT_TRUE(by_class.matches.empty());
+  EXPECT_EQ(by_class.false_estimates.size(), 1u);
+  EXPECT_TRUE(by_class.duplicate_estimates.empty());
+  ObjectEvalOptions any_class;
+  any_class.match_classes = false;
+  const ObjectEvaluation any = EvaluateObjects(gt, est, any_class);
+  ASSERT_EQ(any.matches.size(), 1u);
+  EXPECT_EQ(any.precision, 1.0);
+  EXPECT_EQ(any.recall, 1.0);
+}
+
+TEST(ObjectEvalTest, CountsDuplicatesOfMatchedObjects) {
+  const std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {20, 0, 0})};
+  const std::vector<EstimatedObject> est = {
+      Est(10, "car", {0.1, 0, 0}),    // matches car 1
+      Est(11, "car", {1.5, 0, 0}),    // a second copy of car 1: duplicate
+      Est(12, "bench", {0.5, 0, 0}),  // other class near car 1: a false positive
+      Est(13, "car", {8, 0, 0}),      // far from everything: a false positive
+      Est(14, "car", {19, 0.5, 0}),   // matches car 2
+  };
+  const ObjectEvaluation result = EvaluateObjects(gt, est);
+  EXPECT_EQ(result.matches.size(), 2u);
+  EXPECT_EQ(result.duplicate_estimates, std::vector<size_t>{1});
+  EXPECT_EQ(result.false_estimates, (std::vector<size_t>{2, 3}));
+  EXPECT_NEAR(result.precision, 0.4, 1e-12);
+  EXPECT_EQ(result.recall, 1.0);
+  for (const ClassEvaluation& c : result.classes) {
+    EXPECT_EQ(c.duplicates, c.name == "car" ? 1u : 0u) << c.name;
+  }
+  const nlohmann::json json = result.ToJson(gt, est);
+  EXPECT_EQ(json["duplicates"], 1);
+  EXPECT_EQ(json["duplicate_objects"], nlohmann::json::array({11}));
+  EXPECT_EQ(json["false_positive_objects"], nlohmann::json::array({12, 13}));
+  EXPECT_EQ(json["matched"], 2);
+}
+
+TEST(ObjectEvalTest, EmptyInputsGiveZeroes) {
+  const ObjectEvaluation none = EvaluateObjects({}, {});
+  EXPECT_EQ(none.precision, 0.0);
+  EXPECT_EQ(none.recall, 0.0);
+  EXPECT_EQ(none.centre_error_m.count, 0u);
+  const ObjectEvaluation missed = EvaluateObjects({Gt(1, "car", {0, 0, 0})}, {});
+  EXPECT_EQ(missed.missed_gt.size(), 1u);
+}
+
+TEST(ObjectEvalTest, OptionsAreChecked) {
+  ObjectEvalOptions options;
+  EXPECT_NO_THROW(options.Check());
+  for (const double gate : {0.0, -1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    options.max_centre_distance_m = gate;
+    EXPECT_THROW(options.Check(), InputError) << gate;
+  }
+  options = {};
+  options.iou_samples = 0;
+  try {
+    options.Check();
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("iou_samples"), std::string::npos);
+  }
+  EXPECT_THROW(EvaluateObjects({}, {}, options), InputError);
+}
+
+// --- Association --------------------------------------------------------------
+
+DetectionTruth Det(int64_t t, int camera, int detection, std::optional<int64_t> instance) {
+  DetectionTruth truth;
+  truth.key = {t, camera, detection};
+  truth.label = "car";
+  truth.instance_id = instance;
+  return truth;
+}
+
+TEST(ObjectEvalTest, PairwiseAssociationOnAHandCountedCase) {
+  // Frames 1 and 2 are observed; frame 3 is not (its detection is ignored).
+  const std::vector<DetectionTruth> detections = {
+      Det(1, 0, 0, 1), Det(1, 0, 1, 2), Det(1, 0, 2, std::nullopt),
+      Det(1, 1, 0, 1), Det(2, 0, 0, 1), Det(2, 0, 1, 2),
+      Det(2, 1, 0, 3), Det(2, 1, 1, 1), Det(3, 0, 0, 4)};
+  std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {10, 0, 0}),
+                                       Gt(3, "car", {20, 0, 0}), Gt(4, "car", {30, 0, 0})};
+  std::vector<EstimatedObject> est = {Est(100, "car", {0, 0, 0}), Est(101, "car", {10, 0, 0}),
+                                      Est(102, "car", {50, 0, 0})};
+  est[0].observations = {{1, 0, 0}, {1, 1, 0}, {2, 0, 1}};  // instances 1, 1, 2
+  est[1].observations = {{2, 0, 0}, {1, 0, 1}, {1, 0, 2}};  // 1, 2, false positive
+  est[2].observations = {{2, 5, 0}};                        // names no detection
+
+  const ObjectEvaluation result = EvaluateObjects(gt, est, {}, &detections);
+  ASSERT_TRUE(result.association);
+  const AssociationEvaluation& a = *result.association;
+  EXPECT_EQ(a.frames, 2u);
+  EXPECT_EQ(a.detections, 8u);
+  EXPECT_EQ(a.true_detections, 7u);
+  EXPECT_EQ(a.assigned_detections, 5u);
+  EXPECT_EQ(a.observations, 7u);
+  EXPECT_EQ(a.unresolved_observations, 1u);
+  // Same instance: instance 1 has 4 detections (6 pairs), instance 2 has 2
+  // (1 pair). Same object: 3 true detections of object 100 (3 pairs), 2 of
+  // object 101 (1 pair). Both: only object 100's two instance-1 detections.
+  EXPECT_EQ(a.pairs_same_instance, 7.0);
+  EXPECT_EQ(a.pairs_same_object, 4.0);
+  EXPECT_EQ(a.pairs_both, 1.0);
+  EXPECT_NEAR(a.precision, 0.25, 1e-12);
+  EXPECT_NEAR(a.recall, 1.0 / 7.0, 1e-12);
+  EXPECT_NEAR(a.f1, 2.0 / 11.0, 1e-12);
+
+  // Instances 1-3 were seen in frames 1-2; instance 4 only in frame 3.
+  ASSERT_TRUE(result.visible_gt);
+  EXPECT_EQ(*result.visible_gt, 3u);
+  EXPECT_EQ(*result.matched_visible_gt, 2u);
+  EXPECT_NEAR(*result.recall_visible, 2.0 / 3.0, 1e-12);
+  EXPECT_NEAR(result.recall, 0.5, 1e-12);
+  ASSERT_EQ(result.classes.size(), 1u);
+  EXPECT_EQ(*result.classes[0].visible_gt, 3u);
+
+  const nlohmann::json json = result.ToJson(gt, est);
+  EXPECT_EQ(json["association"]["pairs_both"], 1.0);
+  EXPECT_EQ(json["visible"]["gt_objects"], 3);
+}
+
+TEST(ObjectEvalTest, PerfectAssociationScoresOne) {
+  const std::vector<DetectionTruth> detections = {Det(1, 0, 0, 1), Det(2, 0, 0, 1), Det(2, 1, 0, 2),
+                                                  Det(3, 1, 0, 2)};
+  std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {10, 0, 0})};
+  std::vector<EstimatedObject> est = {Est(1, "car", {0, 0, 0}), Est(2, "car", {10, 0, 0})};
+  est[0].observations = {{1, 0, 0}, {2, 0, 0}};
+  est[1].observations = {{2, 1, 0}, {3, 1, 0}};
+  const ObjectEvaluation result = EvaluateObjects(gt, est, {}, &detections);
+  EXPECT_EQ(result.association->precision, 1.0);
+  EXPECT_EQ(result.association->recall, 1.0);
+  EXPECT_EQ(result.association->f1, 1.0);
+  EXPECT_EQ(*result.recall_visible, 1.0);
+}
+
+// --- Inputs -------------------------------------------------------------------
+
+std::string InputErrorOf(const std::function<void()>& action) {
+  try {
+    action();
+  } catch (const InputError& error) {
+    return error.what();
+  }
+  return "";
+}
+
+TEST(ObjectGroundTruthTest, ParsesObjectsGtJson) {
+  const std::vector<GroundTruthObject> objects = ParseObjectsGroundTruth(
+      R"({"frame": "world", "objects": [
+           {"id": 1, "class": "car", "center": [1, 2, 0.7], "semi_axes": [2.2, 0.9, 0.7],
+            "rotation": [0, 0, 0.7071067811865476, 0.7071067811865476], "road_segment": 3},
+           {"id": 7, "class": "fire hydrant", "center": [4, 5, 0.4], "semi_axes": [0.2, 0.2, 0.4]}]})",
+      "objects_gt.json");
+  ASSERT_EQ(objects.size(), 2u);
+  EXPECT_EQ(objects[0].instance_id, 1);
+  EXPECT_EQ(objects[0].class_name, "car");
+  EXPECT_EQ(objects[0].ellipsoid.center, Eigen::Vector3d(1, 2, 0.7));
+  EXPECT_NEAR(objects[0].ellipsoid.rotation.angularDistance(
+                  Eigen::Quaterniond(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ()))),
+              0.0, 1e-12);
+  EXPECT_EQ(objects[1].instance_id, 7);
+  EXPECT_TRUE(objects[1].ellipsoid.rotation.isApprox(Eigen::Quaterniond::Identity()));
+}
+
+TEST(ObjectGroundTruthTest, BadInputNamesTheFileAndField) {
+  const auto error = [](const std::string& text) {
+    return InputErrorOf([&] { ParseObjectsGroundTruth(text, "gt.json"); });
+  };
+  EXPECT_NE(error("{").find("gt.json: malformed JSON"), std::string::npos);
+  EXPECT_NE(error("[]").find("gt.json"), std::string::npos);
+  EXPECT_NE(error(R"({"roads": []})").find("objects: missing required field"), std::string::npos);
+  EXPECT_NE(error(R"({"objects": [{"id": 1, "class": "car", "center": [0, 0],
+                                   "semi_axes": [1, 1, 1]}]})")
+                .find("objects[0].center: expected an array of 3 numbers"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"objects": [{"id": 1, "class": "car", "center": [0, 0, 0],
+                                   "semi_axes": [1, 0, 1]}]})")
+                .find("objects[0].semi_axes"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"objects": [{"id": 1, "class": "car", "center": [0, 0, 0],
+                                   "semi_axes": [1, 1, 1]},
+                                  {"id": 1, "class": "car", "center": [0, 0, 0],
+                                   "semi_axes": [1, 1, 1]}]})")
+                .find("objects[1].id: repeated id 1"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"objects": [{"class": "car"}]})").find("objects[0].id"), std::string::npos);
+  EXPECT_NE(InputErrorOf([] {
+              ReadObjectsGroundTruth("/nonexistent/objects_gt.json");
+            }).find("/nonexistent/objects_gt.json: no such file"),
+            std::string::npos);
+}
+
+// --- Alignment ----------------------------------------------------------------
+
+Trajectory Drive(bool straight) {
+  Trajectory trajectory;
+  trajectory.source = "gt";
+  for (int i = 0; i < 20; ++i) {
+    const double s = 0.5 * i;
+    const double yaw = straight ? 0.0 : 0.15 * s;
+    trajectory.poses.push_back(
+        {1'000'000'000 + i * 100'000'000LL,
+         Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ())),
+                 straight
+                     ? Eigen::Vector3d(s, 2, 1.6)
+                     : Eigen::Vector3d(4 * std::sin(0.15 * s), 4 - 4 * std::cos(0.15 * s), 1.6))});
+  }
+  return trajectory;
+}
+
+TEST(ObjectMapAlignmentTest, RecoversTheMapFrame) {
+  Sim3d gt_from_map;
+  gt_from_map.rotation =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.8, Eigen::Vector3d(0.1, 0.2, 1).normalized()));
+  gt_from_map.translation = Eigen::Vector3d(3, -4, 0.5);
+  const Sim3d map_from_gt = gt_from_map.Inverse();
+  for (const bool straight : {false, true}) {
+    const Trajectory gt = Drive(straight);
+    Trajectory map = gt;
+    for (StampedPose& pose : map.poses) pose.world_from_body = map_from_gt * pose.world_from_body;
+    // A straight drive has collinear positions; the poses' axes still fix
+    // the rotation.
+    const ObjectMapAlignment alignment = AlignMapToGroundTruth(map, gt, AlignmentMode::kSe3);
+    EXPECT_EQ(alignment.pairs, 20u);
+    EXPECT_NEAR(alignment.position_rmse_m, 0.0, 1e-9);
+    EXPECT_NEAR(alignment.gt_from_map.rotation.angularDistance(gt_from_map.rotation), 0.0, 1e-9);
+    EXPECT_NEAR((alignment.gt_from_map.translation - gt_from_map.translation).norm(), 0.0, 1e-9);
+    EXPECT_NEAR(alignment.gt_from_map.scale, 1.0, 1e-12);
+
+    // Objects move with it.
+    std::vector<EstimatedObject> objects = {Est(1, "car", map_from_gt * Eigen::Vector3d(1, 2, 3))};
+    objects[0].ellipsoid.rotation = map_from_gt.rotation;
+    TransformEstimates(alignment.gt_from_map, &objects);
+    EXPECT_NEAR((objects[0].ellipsoid.center - Eigen::Vector3d(1, 2, 3)).norm(), 0.0, 1e-9);
+    EXPECT_NEAR(objects[0].ellipsoid.rotation.angularDistance(Eigen::Quaterniond::Identity()), 0.0,
+                1e-9);
+  }
+  // Sim3: scale too (a curved drive).
+  Sim3d scaled = gt_from_map;
+  scaled.scale = 2.5;
+  const Trajectory gt = Drive(false);
+  Trajectory map = gt;
+  for (StampedPose& pose : map.poses) {
+    pose.world_from_body.translation = scaled.Inverse() * pose.world_from_body.translation;
+  }
+  const ObjectMapAlignment sim3 = AlignMapToGroundTruth(map, gt, AlignmentMode::kSim3);
+  EXPECT_NEAR(sim3.gt_from_map.scale, 2.5, 1e-9);
+  std::vector<EstimatedObject> objects = {
+      Est(1, "car", scaled.Inverse() * Eigen::Vector3d(1, 2, 3), 0.2)};
+  TransformEstimates(sim3.gt_from_map, &objects);
+  EXPECT_NEAR(objects[0].ellipsoid.semi_axes.x(), 0.5, 1e-9);
+
+  // No overlap in time: a clear error.
+  Trajectory late = map;
+  for (StampedPose& pose : late.poses) pose.timestamp_ns += 1'000'000'000'000LL;
+  EXPECT_NE(InputErrorOf([&] {
+              AlignMapToGroundTruth(late, gt, AlignmentMode::kSe3);
+            }).find("0 keyframe(s)"),
+            std::string::npos);
+  EXPECT_TRUE(AlignMapToGroundTruth(late, gt, AlignmentMode::kNone)
+                  .gt_from_map.rotation.isApprox(Eigen::Quaterniond::Identity()));
+}
+
+}  // namespace
+}  // namespace mcoo
