@@ -65,5 +65,6 @@ add_library(mcoo_slam
 target_include_directories(mcoo_slam PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(mcoo_slam
   PUBLIC mcoo_graph Eigen3::Eigen opencv_core
-  PRIVATE yaml-cpp opencv_imgproc opencv_imgcodecs opencv_features2d spdlog::spdlog Ceres::ceres opengv)
+  PRIVATE yaml-cpp opencv_imgproc opencv_imgcodecs opencv_features2d opencv_calib3d spdlog::spdlog
+          Ceres::ceres opengv)
 target_compile_options(mcoo_slam PRIVATE ${MCOO_WARNINGS})

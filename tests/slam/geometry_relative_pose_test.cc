@@ -209,6 +209,93 @@ TEST(GeometryRelativePose, CentralRecoversRotationAndDirection) {
   }
 }
 
+// A camera 1.5 m above a flat road looking along it (x right, y down, z
+// forward) drives forward and turns slightly. All matches but
+// `off_plane_ratio` of them (on poles 4 m left and right) lie on the road.
+Scene MakePlanarScene(uint64_t seed, int points, double noise_rad, double outlier_ratio,
+                      double off_plane_ratio = 0.25) {
+  std::mt19937_64 rng(seed);
+  Scene scene;
+  scene.body_from_cam = {Rigid3d::Identity()};
+  scene.first_from_second =
+      Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(4.0 * kDegrees, Eigen::Vector3d::UnitY())),
+              Eigen::Vector3d(0.1, 0.0, 1.0));
+  std::uniform_real_distribution<double> across(-6.0, 6.0);
+  std::uniform_real_distribution<double> along(4.0, 25.0);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  const Rigid3d second_from_first = scene.first_from_second.Inverse();
+  while (static_cast<int>(scene.correspondences.size()) < points) {
+    Eigen::Vector3d point(across(rng), 1.5, along(rng));
+    if (uniform(rng) < off_plane_ratio) {
+      point.x() = point.x() < 0 ? -3.0 : 3.0;
+      point.y() = 1.5 - 3.0 * uniform(rng);
+    }
+    const Eigen::Vector3d in_second = second_from_first * point;
+    if (in_second.z() < 1.0) continue;
+    const bool outlier = uniform(rng) < outlier_ratio;
+    RelativeCorrespondence correspondence;
+    correspondence.bearing1_in_cam = PerturbBearing(point.normalized(), noise_rad, &rng);
+    correspondence.bearing2_in_cam =
+        outlier ? PerturbBearing(Eigen::Vector3d(across(rng), across(rng) / 4, 10).normalized(),
+                                 0.0, &rng)
+                : PerturbBearing(in_second.normalized(), noise_rad, &rng);
+    scene.correspondences.push_back(correspondence);
+    scene.is_outlier.push_back(outlier);
+  }
+  return scene;
+}
+
+TEST(GeometryRelativePose, HomographyRefusesTheTwofoldAmbiguityOfAPurePlane) {
+  // Only the plane: two decompositions explain every match; no guess.
+  const Scene scene = MakePlanarScene(8, 300, kOnePixelRad, 0.2, 0.0);
+  const std::optional<RelativePoseResult> result =
+      EstimateCentralHomographyPose(RelativePoseOptions(), scene.correspondences);
+  EXPECT_FALSE(result.has_value()) << "a guess between two equally good solutions";
+}
+
+TEST(GeometryRelativePose, HomographyRecoversMotionOverAPlane) {
+  const Scene scene = MakePlanarScene(8, 300, kOnePixelRad, 0.2);
+  const std::optional<RelativePoseResult> result =
+      EstimateCentralHomographyPose(RelativePoseOptions(), scene.correspondences);
+  ASSERT_TRUE(result);
+  EXPECT_LT(RotationErrorDeg(result->first_from_second, scene.first_from_second), 0.2);
+  EXPECT_NEAR(result->first_from_second.translation.norm(), 1.0, 1e-9);
+  EXPECT_LT(AngleDeg(result->first_from_second.translation, scene.first_from_second.translation),
+            2.0);
+  EXPECT_LE(AcceptedOutliers(scene, result->inlier_mask), 3);
+  EXPECT_GE(KeptInliers(scene, result->inlier_mask), 0.95 * Inliers(scene));
+}
+
+TEST(GeometryRelativePose, TwoViewSelectionPicksTheModelThatFitsTheScene) {
+  // Planar: the homography explains the matches as well as the essential
+  // matrix does, with stronger constraints.
+  const Scene planar = MakePlanarScene(9, 300, kOnePixelRad, 0.2);
+  const std::optional<CentralTwoViewResult> on_plane =
+      EstimateCentralTwoViewPose(RelativePoseOptions(), planar.correspondences);
+  ASSERT_TRUE(on_plane);
+  EXPECT_EQ(on_plane->model, TwoViewModel::kHomography) << on_plane->homography_ratio;
+  EXPECT_GT(on_plane->homography_ratio, 0.45);
+  EXPECT_LT(RotationErrorDeg(on_plane->pose.first_from_second, planar.first_from_second), 0.2);
+  EXPECT_LT(
+      AngleDeg(on_plane->pose.first_from_second.translation, planar.first_from_second.translation),
+      2.0);
+  // Depth spread over 3-12 m all around: no plane fits; the essential
+  // matrix is chosen and recovers the motion.
+  const Scene general = MakeCentralScene(4, 300, kOnePixelRad, 0.3);
+  const std::optional<CentralTwoViewResult> in_space =
+      EstimateCentralTwoViewPose(RelativePoseOptions(), general.correspondences);
+  ASSERT_TRUE(in_space);
+  EXPECT_EQ(in_space->model, TwoViewModel::kEssential) << in_space->homography_ratio;
+  EXPECT_LT(in_space->homography_ratio, 0.45);
+  EXPECT_LT(RotationErrorDeg(in_space->pose.first_from_second, general.first_from_second), 0.1);
+  // Forcing either model: threshold 0 always prefers the homography, 1 never.
+  EXPECT_EQ(EstimateCentralTwoViewPose(RelativePoseOptions(), planar.correspondences, 1.0)->model,
+            TwoViewModel::kEssential);
+  EXPECT_THROW(EstimateCentralTwoViewPose(RelativePoseOptions(), planar.correspondences, 1.5),
+               InputError);
+  EXPECT_EQ(TwoViewModelName(TwoViewModel::kHomography), "homography");
+}
+
 TEST(GeometryRelativePose, CentralIsExactWithoutNoise) {
   const Scene scene = MakeCentralScene(5, 200, 0.0, 0.2);
   // Tight thresholds: a random outlier near its epipolar line passes a

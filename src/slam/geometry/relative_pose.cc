@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 
@@ -10,6 +12,8 @@
 #include <ceres/problem.h>
 #include <ceres/solver.h>
 #include <ceres/sphere_manifold.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
 #include <opengv/relative_pose/CentralRelativeAdapter.hpp>
 #include <opengv/relative_pose/NoncentralRelativeAdapter.hpp>
 #include <opengv/sac/Ransac.hpp>
@@ -428,6 +432,215 @@ std::optional<RelativePoseResult> EstimateCentralRelativePose(
   const std::vector<Rigid3d> identity_rig = {Rigid3d::Identity()};
   return Finish(options, identity_rig, checked, cam1_from_cam2, inliers, iterations,
                 /*unit_translation=*/true);
+}
+
+namespace {
+
+// Bearings at least this far in front (z of the unit vector) go onto the
+// normalized plane for the homography.
+constexpr double kMinPlaneZ = 0.2;
+
+bool InFrontOfBoth(const RelativeCorrespondence& c) {
+  return c.bearing1_in_cam.z() >= kMinPlaneZ && c.bearing2_in_cam.z() >= kMinPlaneZ;
+}
+
+double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return std::atan2(a.cross(b).norm(), a.dot(b)) / kRadiansPerDegree;
+}
+
+// ORB-SLAM's truncated score of one transfer error.
+double TransferScore(double error_deg, double sigma_deg, double chi2_bound) {
+  const double chi2 = (error_deg / sigma_deg) * (error_deg / sigma_deg);
+  return chi2 < chi2_bound ? 5.99 - chi2 : 0.0;
+}
+
+// Scores of a homography (x2 ~ H x1 on the normalized plane) and of a
+// relative pose (cam1_from_cam2) as an essential matrix, on `checked`.
+double HomographyScore(const Eigen::Matrix3d& H, const std::vector<RelativeCorrespondence>& checked,
+                       double sigma_deg) {
+  const Eigen::Matrix3d H_inv = H.inverse();
+  double score = 0.0;
+  for (const RelativeCorrespondence& c : checked) {
+    if (!InFrontOfBoth(c)) continue;
+    score += TransferScore(AngleDeg(H * c.bearing1_in_cam, c.bearing2_in_cam), sigma_deg, 5.99);
+    score += TransferScore(AngleDeg(H_inv * c.bearing2_in_cam, c.bearing1_in_cam), sigma_deg, 5.99);
+  }
+  return score;
+}
+
+double EssentialScore(const Rigid3d& cam1_from_cam2,
+                      const std::vector<RelativeCorrespondence>& checked, double sigma_deg) {
+  Eigen::Matrix3d t_cross;
+  const Eigen::Vector3d t = cam1_from_cam2.translation.normalized();
+  t_cross << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  const Eigen::Matrix3d E = t_cross * cam1_from_cam2.rotation.toRotationMatrix();
+  double score = 0.0;
+  for (const RelativeCorrespondence& c : checked) {
+    if (!InFrontOfBoth(c)) continue;
+    // Angle of each bearing to the epipolar plane of the other.
+    const Eigen::Vector3d n1 = E * c.bearing2_in_cam;
+    const Eigen::Vector3d n2 = E.transpose() * c.bearing1_in_cam;
+    const double e1 =
+        std::asin(std::min(1.0, std::abs(c.bearing1_in_cam.dot(n1)) / std::max(n1.norm(), 1e-12)));
+    const double e2 =
+        std::asin(std::min(1.0, std::abs(c.bearing2_in_cam.dot(n2)) / std::max(n2.norm(), 1e-12)));
+    score += TransferScore(e1 / kRadiansPerDegree, sigma_deg, 3.84);
+    score += TransferScore(e2 / kRadiansPerDegree, sigma_deg, 3.84);
+  }
+  return score;
+}
+
+// The homography of the matches in front of both views; empty on failure.
+std::optional<Eigen::Matrix3d> FitHomography(const RelativePoseOptions& options,
+                                             const std::vector<RelativeCorrespondence>& checked) {
+  std::vector<cv::Point2d> plane1;
+  std::vector<cv::Point2d> plane2;
+  for (const RelativeCorrespondence& c : checked) {
+    if (!InFrontOfBoth(c)) continue;
+    plane1.emplace_back(c.bearing1_in_cam.x() / c.bearing1_in_cam.z(),
+                        c.bearing1_in_cam.y() / c.bearing1_in_cam.z());
+    plane2.emplace_back(c.bearing2_in_cam.x() / c.bearing2_in_cam.z(),
+                        c.bearing2_in_cam.y() / c.bearing2_in_cam.z());
+  }
+  if (static_cast<int>(plane1.size()) < std::max(4, options.min_inliers)) return std::nullopt;
+  cv::Mat mask;
+  const cv::Mat H = cv::findHomography(
+      plane1, plane2, cv::RANSAC, std::tan(options.ransac_max_error_deg * kRadiansPerDegree), mask,
+      options.ransac_max_iterations, options.ransac_confidence);
+  if (H.empty() || cv::countNonZero(mask) < std::max(4, options.min_inliers)) return std::nullopt;
+  Eigen::Matrix3d result;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) result(r, c) = H.at<double>(r, c);
+  }
+  if (!result.allFinite() || std::abs(result.determinant()) < 1e-12) return std::nullopt;
+  return result;
+}
+
+std::optional<RelativePoseResult> PoseFromHomography(
+    const RelativePoseOptions& options, const std::vector<RelativeCorrespondence>& checked,
+    const Eigen::Matrix3d& H) {
+  cv::Mat H_cv(3, 3, CV_64F);
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) H_cv.at<double>(r, c) = H(r, c);
+  }
+  std::vector<cv::Mat> rotations;
+  std::vector<cv::Mat> translations;
+  std::vector<cv::Mat> normals;
+  cv::decomposeHomographyMat(H_cv, cv::Mat::eye(3, 3, CV_64F), rotations, translations, normals);
+  const std::vector<Rigid3d> identity_rig = {Rigid3d::Identity()};
+  // Up to four solutions; cheirality removes two. Over a plane the other two
+  // explain the plane's matches equally well: matches off the plane decide,
+  // after refinement, and a near tie is refused (ambiguous: wait for more
+  // parallax or structure) rather than guessed.
+  std::vector<RelativePoseResult> candidates;
+  for (size_t k = 0; k < rotations.size(); ++k) {
+    // OpenCV's (R, t) move points of view 1 into view 2: cam2_from_cam1.
+    Eigen::Matrix3d R;
+    Eigen::Vector3d t;
+    for (int r = 0; r < 3; ++r) {
+      t(r) = translations[k].at<double>(r);
+      for (int c = 0; c < 3; ++c) R(r, c) = rotations[k].at<double>(r, c);
+    }
+    if (!(t.norm() > 1e-6)) continue;  // a pure rotation fixes no translation
+    const Rigid3d cam1_from_cam2 =
+        Rigid3d(Eigen::Quaterniond(R).normalized(), t.normalized()).Inverse();
+    RelativePoseResult marks;
+    std::vector<std::optional<Eigen::Vector3d>> points;
+    if (MarkInliers(identity_rig, checked, cam1_from_cam2, options.ransac_max_error_deg, &marks,
+                    &points) < options.min_inliers) {
+      continue;
+    }
+    std::vector<int> inliers;
+    for (size_t i = 0; i < marks.inlier_mask.size(); ++i) {
+      if (marks.inlier_mask[i]) inliers.push_back(static_cast<int>(i));
+    }
+    if (std::optional<RelativePoseResult> refined =
+            Finish(options, identity_rig, checked, cam1_from_cam2, inliers, 0, true)) {
+      candidates.push_back(std::move(*refined));
+    }
+  }
+  if (candidates.empty()) return std::nullopt;
+  // Among the solutions with comparable support (>= 90% of the largest),
+  // the one with the smallest RMS error wins if every other differing one
+  // has at least 1.5 times its error: the wrong twin fits the matches off
+  // the plane only roughly; on a pure plane both fit equally and none is
+  // chosen.
+  int most = 0;
+  for (const RelativePoseResult& c : candidates) most = std::max(most, c.num_inliers);
+  const RelativePoseResult* best = nullptr;
+  for (const RelativePoseResult& c : candidates) {
+    if (c.num_inliers >= 0.9 * most && (best == nullptr || c.rms_error_deg < best->rms_error_deg)) {
+      best = &c;
+    }
+  }
+  for (const RelativePoseResult& c : candidates) {
+    if (&c == best || c.num_inliers < 0.9 * most) continue;
+    const bool different =
+        AngleDeg(best->first_from_second.translation, c.first_from_second.translation) > 1.0 ||
+        RotationAngle(best->first_from_second.rotation * c.first_from_second.rotation.conjugate()) /
+                kRadiansPerDegree >
+            0.5;
+    if (different && c.rms_error_deg < 1.5 * best->rms_error_deg) return std::nullopt;
+  }
+  return *best;
+}
+
+}  // namespace
+
+std::string_view TwoViewModelName(TwoViewModel model) {
+  return model == TwoViewModel::kHomography ? "homography" : "essential";
+}
+
+std::optional<RelativePoseResult> EstimateCentralHomographyPose(
+    const RelativePoseOptions& options,
+    const std::vector<RelativeCorrespondence>& correspondences) {
+  options.Check();
+  const std::vector<RelativeCorrespondence> checked =
+      CheckedCorrespondences(correspondences, /*cameras=*/0);
+  const std::optional<Eigen::Matrix3d> H = FitHomography(options, checked);
+  if (!H) return std::nullopt;
+  return PoseFromHomography(options, checked, *H);
+}
+
+std::optional<CentralTwoViewResult> EstimateCentralTwoViewPose(
+    const RelativePoseOptions& options, const std::vector<RelativeCorrespondence>& correspondences,
+    double homography_ratio_threshold) {
+  options.Check();
+  if (!(homography_ratio_threshold >= 0.0 && homography_ratio_threshold <= 1.0)) {
+    ThrowInputError("homography_ratio_threshold", "must be in [0, 1]");
+  }
+  const std::vector<RelativeCorrespondence> checked =
+      CheckedCorrespondences(correspondences, /*cameras=*/0);
+  const double sigma_deg = options.ransac_max_error_deg / std::sqrt(5.99);
+  const std::optional<RelativePoseResult> essential =
+      EstimateCentralRelativePose(options, correspondences);
+  const std::optional<Eigen::Matrix3d> H = FitHomography(options, checked);
+  const double s_e =
+      essential ? EssentialScore(essential->first_from_second, checked, sigma_deg) : 0.0;
+  const double s_h = H ? HomographyScore(*H, checked, sigma_deg) : 0.0;
+  if (s_e + s_h <= 0.0) return std::nullopt;
+  CentralTwoViewResult result;
+  result.homography_ratio = s_h / (s_h + s_e);
+  const bool prefer_homography = result.homography_ratio > homography_ratio_threshold;
+  std::optional<RelativePoseResult> from_homography;
+  if (H && (prefer_homography || !essential))
+    from_homography = PoseFromHomography(options, checked, *H);
+  if (prefer_homography && from_homography) {
+    result.pose = std::move(*from_homography);
+    result.model = TwoViewModel::kHomography;
+    return result;
+  }
+  if (essential) {
+    result.pose = *essential;
+    result.model = TwoViewModel::kEssential;
+    return result;
+  }
+  if (from_homography) {
+    result.pose = std::move(*from_homography);
+    result.model = TwoViewModel::kHomography;
+    return result;
+  }
+  return std::nullopt;
 }
 
 }  // namespace mcoo

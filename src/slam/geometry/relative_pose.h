@@ -88,4 +88,37 @@ std::optional<RelativePoseResult> EstimateGeneralizedRelativePose(
 std::optional<RelativePoseResult> EstimateCentralRelativePose(
     const RelativePoseOptions& options, const std::vector<RelativeCorrespondence>& correspondences);
 
+// Relative pose of one camera (cam1_from_cam2, unit translation) through a
+// plane-induced homography: cv::findHomography (RANSAC) on the normalized
+// plane of the bearings in front of both views (z >= 0.2, i.e. within ~78
+// degrees of the optical axis), cv::decomposeHomographyMat, the solution that
+// puts the most matches in front of both views with a small error, then the
+// same refinement as the essential estimator on all matches. The model for
+// planar scenes (a road, a wall) and small parallax, where the essential
+// matrix is ill-conditioned. Nullopt for too few matches or a pure rotation.
+std::optional<RelativePoseResult> EstimateCentralHomographyPose(
+    const RelativePoseOptions& options, const std::vector<RelativeCorrespondence>& correspondences);
+
+enum class TwoViewModel { kEssential, kHomography };
+std::string_view TwoViewModelName(TwoViewModel model);
+
+struct CentralTwoViewResult {
+  RelativePoseResult pose;
+  TwoViewModel model = TwoViewModel::kEssential;
+  // S_H / (S_H + S_E): the homography's share of the two models' scores.
+  double homography_ratio = 0.0;
+};
+
+// Monocular two-view initialization with model selection (Mur-Artal et al.,
+// ORB-SLAM, 2015): both models are estimated and scored on the matches in
+// front of both views, S_M = sum over both transfer directions of
+// max(0, 5.99 - e^2 / sigma^2) for errors under the model's chi-square bound
+// (homography: 5.99, transfer angle; essential: 3.84, angle to the epipolar
+// plane), with sigma = ransac_max_error_deg / sqrt(5.99). The homography is
+// chosen when S_H / (S_H + S_E) > `homography_ratio_threshold`; when the
+// chosen model yields no pose the other is tried.
+std::optional<CentralTwoViewResult> EstimateCentralTwoViewPose(
+    const RelativePoseOptions& options, const std::vector<RelativeCorrespondence>& correspondences,
+    double homography_ratio_threshold = 0.45);
+
 }  // namespace mcoo

@@ -83,6 +83,7 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"initialization.min_matches", &i.min_matches},
       {"initialization.min_parallax_deg", &i.min_parallax_deg},
       {"initialization.min_points", &i.min_points},
+      {"initialization.homography_ratio", &i.homography_ratio},
       {"initialization.max_frames", &i.max_frames},
   };
   for (const auto& [prefix, f] :
@@ -208,6 +209,7 @@ void InitializationOptions::Check() const {
   RequireRange(min_matches, 8, 100000, "initialization.min_matches");
   RequireRange(min_parallax_deg, 0.0, 90.0, "initialization.min_parallax_deg");
   RequireRange(min_points, 6, 100000, "initialization.min_points");
+  RequireRange(homography_ratio, 0.0, 1.0, "initialization.homography_ratio");
   RequireRange(max_frames, 1, 100000, "initialization.max_frames");
   relative_pose.Check();
 }

@@ -98,6 +98,9 @@ struct InitializationOptions {
   int min_matches = 100;
   double min_parallax_deg = 3.0;
   int min_points = 60;
+  // One camera: the homography is chosen over the essential matrix when its
+  // share of the two models' scores exceeds this (ORB-SLAM's 0.45; 1 never).
+  double homography_ratio = 0.45;
   // Frames to wait for parallax before the first multi-frame is replaced.
   int max_frames = 30;
   RelativePoseOptions relative_pose;

@@ -368,7 +368,15 @@ bool SlamSystem::InitializeTwoView(const MultiFrame& frame, MultiFrameFeatures* 
   std::optional<RelativePoseResult> relative;
   Rigid3d first_from_second;
   if (rig_.size() == 1) {
-    relative = EstimateCentralRelativePose(options.relative_pose, correspondences);
+    // Essential matrix or homography, whichever explains the matches
+    // better (a planar road ahead, little parallax).
+    if (std::optional<CentralTwoViewResult> two_view =
+            EstimateCentralTwoViewPose(options.relative_pose, correspondences,
+                                       options.homography_ratio)) {
+      spdlog::debug("frame {}: two-view {} model (homography share {:.2f})", frame.frame,
+                    TwoViewModelName(two_view->model), two_view->homography_ratio);
+      relative = std::move(two_view->pose);
+    }
     if (relative) {
       first_from_second =
           body_from_cam_[0] * relative->first_from_second * body_from_cam_[0].Inverse();
