@@ -206,6 +206,7 @@ struct EvalObjectsFlags {
   std::string session;
   std::string max_distance = "2.0";
   std::string iou_samples = "4096";
+  std::string min_visible_frames = "1";
   std::string align = "auto";
   std::string gt_trajectory;
   bool any_class = false;
@@ -351,6 +352,10 @@ void RegisterEvalObjectsCommand(CLI::App* eval, CommandContext& context) {
   command->add_option("--iou-samples", flags->iou_samples, "Chords per ellipsoid for the 3-D IoU")
       ->capture_default_str();
   command
+      ->add_option("--min-visible-frames", flags->min_visible_frames,
+                   "A ground-truth object is visible when detected in this many observed frames")
+      ->capture_default_str();
+  command
       ->add_option("--align", flags->align,
                    "Map to ground-truth frame: auto (se3 when a ground-truth trajectory is "
                    "found), none, se3 or sim3")
@@ -366,6 +371,8 @@ void RegisterEvalObjectsCommand(CLI::App* eval, CommandContext& context) {
     options.iou_samples =
         ParseCount(flags->iou_samples, "--iou-samples", 16, "an integer in [16, 10000000]");
     options.match_classes = !flags->any_class;
+    options.min_visible_frames =
+        ParseCount(flags->min_visible_frames, "--min-visible-frames", 1, "an integer >= 1");
     options.Check();
     const std::string align = ToLower(flags->align);
     const bool auto_align = align == "auto";

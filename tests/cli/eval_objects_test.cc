@@ -327,6 +327,11 @@ TEST_F(EvalObjectsTest, OptionsChangeTheResult) {
   EXPECT_EQ(tight["matched"], 2);
   EXPECT_EQ(tight["options"]["max_distance_m"], 0.25);
 
+  // Visible in at least 4 frames: car 1 (5 frames) only.
+  const json seen = EvalJson({"--session", "drive", "--min-visible-frames", "4"});
+  EXPECT_EQ(seen["visible"]["gt_objects"], 1);
+  EXPECT_EQ(seen["options"]["min_visible_frames"], 4);
+
   // Without alignment the map frame is far from the world: nothing matches.
   const json unaligned = EvalJson({"--session", "drive", "--align", "none"});
   EXPECT_EQ(unaligned["alignment"]["mode"], "none");

@@ -328,6 +328,9 @@ TEST(ObjectEvalTest, OptionsAreChecked) {
     EXPECT_THROW(options.Check(), InputError) << gate;
   }
   options = {};
+  options.min_visible_frames = 0;
+  EXPECT_THROW(options.Check(), InputError);
+  options = {};
   options.iou_samples = 0;
   try {
     options.Check();
@@ -389,6 +392,13 @@ TEST(ObjectEvalTest, PairwiseAssociationOnAHandCountedCase) {
   EXPECT_NEAR(result.recall, 0.5, 1e-12);
   ASSERT_EQ(result.classes.size(), 1u);
   EXPECT_EQ(*result.classes[0].visible_gt, 3u);
+
+  // Seen in two frames: instances 1 and 2 only.
+  ObjectEvalOptions twice;
+  twice.min_visible_frames = 2;
+  const ObjectEvaluation seen_twice = EvaluateObjects(gt, est, twice, &detections);
+  EXPECT_EQ(*seen_twice.visible_gt, 2u);
+  EXPECT_EQ(*seen_twice.recall_visible, 1.0);
 
   const nlohmann::json json = result.ToJson(gt, est);
   EXPECT_EQ(json["association"]["pairs_both"], 1.0);

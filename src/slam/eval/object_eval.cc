@@ -163,6 +163,10 @@ void ObjectEvalOptions::Check() const {
   if (iou_samples < 16 || iou_samples > 10'000'000) {
     ThrowInputError("iou_samples", "must be in [16, 10000000], got " + std::to_string(iou_samples));
   }
+  if (min_visible_frames < 1) {
+    ThrowInputError("min_visible_frames",
+                    "must be at least 1, got " + std::to_string(min_visible_frames));
+  }
 }
 
 Json RatioStats::ToJson() const {
@@ -310,6 +314,7 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     std::map<int64_t, size_t> gt_index_of_instance;
     for (size_t i = 0; i < gt.size(); ++i) gt_index_of_instance[gt[i].instance_id] = i;
 
+    std::vector<std::set<int64_t>> frames_of_gt(gt.size());
     AssociationEvaluation association;
     association.frames = observed.size();
     association.detections = by_key.size();
@@ -335,7 +340,7 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       ++association.true_detections;
       ++per_instance[instance];
       const auto found = gt_index_of_instance.find(instance);
-      if (found != gt_index_of_instance.end()) visible[found->second] = true;
+      if (found != gt_index_of_instance.end()) frames_of_gt[found->second].insert(key.timestamp_ns);
       const auto held = owner.find(key);
       if (held == owner.end()) continue;  // a singleton: no pairs
       ++association.assigned_detections;
@@ -355,6 +360,9 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     association.f1 = sum > 0.0 ? 2.0 * association.precision * association.recall / sum : 0.0;
     result.association = association;
 
+    for (size_t i = 0; i < gt.size(); ++i) {
+      visible[i] = frames_of_gt[i].size() >= static_cast<size_t>(options.min_visible_frames);
+    }
     size_t visible_count = 0;
     size_t matched_visible = 0;
     for (size_t i = 0; i < gt.size(); ++i) {
@@ -418,7 +426,8 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
   Json json;
   json["options"] = {{"max_distance_m", options.max_centre_distance_m},
                      {"match_classes", options.match_classes},
-                     {"iou_samples", options.iou_samples}};
+                     {"iou_samples", options.iou_samples},
+                     {"min_visible_frames", options.min_visible_frames}};
   json["gt_objects"] = gt_objects;
   json["estimated_objects"] = estimated_objects;
   json["matched"] = matches.size();

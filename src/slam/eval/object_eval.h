@@ -100,6 +100,9 @@ struct ObjectEvalOptions {
   bool match_classes = true;
   // Chords per ellipsoid for the 3-D IoU; in [16, 10^7].
   int iou_samples = 4096;
+  // A ground-truth object counts as visible when detections show it in at
+  // least this many observed frames; >= 1.
+  int min_visible_frames = 1;
 
   // Throws InputError naming the violated field.
   void Check() const;
