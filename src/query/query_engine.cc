@@ -85,6 +85,16 @@ NodeType SearchLayerType(SearchLayer layer) {
   return layer == SearchLayer::kObject ? NodeType::kObject : NodeType::kSegment;
 }
 
+namespace {
+
+// The detector's confidence in a node's label (ties in text search).
+double LabelConfidence(const Node& node) {
+  return node.Is<ObjectAttributes>() ? node.As<ObjectAttributes>().label_score
+                                     : node.As<SegmentAttributes>().label_score;
+}
+
+}  // namespace
+
 std::string SearchMethodName(SearchMethod method) {
   return method == SearchMethod::kEmbedding ? "embedding" : "label";
 }
@@ -94,7 +104,9 @@ struct QueryEngine::LayerTable {
   std::vector<const Node*> nodes;
   std::vector<Eigen::Vector3d> positions;
   std::vector<std::string> labels;  // normalized (singular tokens)
-  // Raw label -> row indices, so that text is scored once per distinct label.
+  // Raw label -> row indices, so that text is scored once per distinct
+  // label; each list in answer order (label confidence descending, then id),
+  // so that a text search reads only the first k rows of each label.
   std::map<std::string, std::vector<size_t>> rows_by_label;
   // Road segments / intersections each row stands on (object_on_road edges;
   // for segments, those of their parent object).
@@ -137,6 +149,14 @@ QueryEngine::QueryEngine(std::shared_ptr<const SceneGraph> graph, uint64_t versi
         }
       }
       table->roads.push_back(std::move(roads));
+    }
+    for (auto& [label, rows] : table->rows_by_label) {
+      std::sort(rows.begin(), rows.end(), [&](size_t a, size_t b) {
+        const double ca = LabelConfidence(*table->nodes[a]);
+        const double cb = LabelConfidence(*table->nodes[b]);
+        if (ca != cb) return ca > cb;
+        return table->nodes[a]->id < table->nodes[b]->id;
+      });
     }
     tables_[static_cast<size_t>(layer)] = std::move(table);
   }
@@ -407,40 +427,55 @@ SearchResponse QueryEngine::SearchEmbedding(const SearchRequest& request,
   return response;
 }
 
-SearchResponse QueryEngine::SearchLabel(const SearchRequest& request,
-                                        const ResolvedFilter& filter,
+SearchResponse QueryEngine::SearchLabel(const SearchRequest& request, const ResolvedFilter& filter,
                                         const Deadline& deadline) const {
   DeadlineTicker tick(deadline, "search");
   SearchResponse response;
   response.method = SearchMethod::kLabel;
   const LayerTable& table = Table(request.layer);
+  // Matching labels, best score first. Results rank by (score, label
+  // confidence, id): labels of one score form a group whose rows merge by
+  // (confidence, id); each label's rows are stored in that order, so the
+  // first `need` passing rows of each label of a group hold the group's top.
+  std::vector<std::pair<double, const std::vector<size_t>*>> matching;
   for (const auto& [label, rows] : table.rows_by_label) {
+    tick();
     const double score = LabelMatchScore(request.text, label);
-    if (score <= 0.0 || score < request.min_score) continue;
-    for (const size_t row : rows) {
-      tick();
-      if (!Matches(*table.nodes[row], &table.positions[row], filter)) continue;
-      QueryHit hit;
-      hit.node = table.nodes[row];
-      hit.score = score;
-      response.hits.push_back(hit);
-    }
+    if (score > 0.0 && score >= request.min_score) matching.emplace_back(score, &rows);
   }
-  const auto confidence = [](const Node& node) {
-    return node.Is<ObjectAttributes>() ? node.As<ObjectAttributes>().label_score
-                                       : node.As<SegmentAttributes>().label_score;
-  };
-  const auto better = [&](const QueryHit& a, const QueryHit& b) {
-    if (*a.score != *b.score) return *a.score > *b.score;
-    const double ca = confidence(*a.node);
-    const double cb = confidence(*b.node);
+  std::stable_sort(matching.begin(), matching.end(),
+                   [](const auto& a, const auto& b) { return a.first > b.first; });
+  const auto better = [](const QueryHit& a, const QueryHit& b) {
+    const double ca = LabelConfidence(*a.node);
+    const double cb = LabelConfidence(*b.node);
     if (ca != cb) return ca > cb;
     return a.node->id < b.node->id;
   };
-  const size_t keep = std::min(request.k, response.hits.size());
-  std::partial_sort(response.hits.begin(), response.hits.begin() + static_cast<long>(keep),
-                    response.hits.end(), better);
-  response.hits.resize(keep);
+  for (size_t group = 0; group < matching.size() && response.hits.size() < request.k;) {
+    size_t group_end = group;
+    while (group_end < matching.size() && matching[group_end].first == matching[group].first) {
+      ++group_end;
+    }
+    const size_t need = request.k - response.hits.size();
+    std::vector<QueryHit> hits;
+    for (size_t m = group; m < group_end; ++m) {
+      size_t taken = 0;
+      for (const size_t row : *matching[m].second) {
+        if (taken == need) break;
+        tick();
+        if (!Matches(*table.nodes[row], &table.positions[row], filter)) continue;
+        QueryHit hit;
+        hit.node = table.nodes[row];
+        hit.score = matching[m].first;
+        hits.push_back(hit);
+        ++taken;
+      }
+    }
+    if (group_end - group > 1) std::sort(hits.begin(), hits.end(), better);
+    if (hits.size() > need) hits.resize(need);
+    response.hits.insert(response.hits.end(), hits.begin(), hits.end());
+    group = group_end;
+  }
   return response;
 }
 
@@ -707,11 +742,23 @@ ListResponse QueryEngine::List(const ListRequest& request, const Deadline& deadl
     // Objects or segments: scan the flat table (rows in id order) with its
     // cached positions; the total needs every row checked.
     const LayerTable& table = Table(*searchable);
-    for (size_t row = 0; row < table.nodes.size(); ++row) {
-      tick();
-      if (!Matches(*table.nodes[row], &table.positions[row], filter)) continue;
-      ++response.total;
-      if (!more) take(*table.nodes[row]);
+    if (filter.empty) {
+      // Every row matches: the total is the table size and the page starts
+      // at the first id after the cursor (rows are in id order).
+      response.total = table.nodes.size();
+      auto row = std::upper_bound(table.nodes.begin(), table.nodes.end(), request.after,
+                                  [](NodeId after, const Node* node) { return after < node->id; });
+      row += static_cast<long>(
+          std::min<size_t>(request.offset, static_cast<size_t>(table.nodes.end() - row)));
+      skipped = request.offset;
+      for (; row != table.nodes.end() && take(**row); ++row) tick();
+    } else {
+      for (size_t row = 0; row < table.nodes.size(); ++row) {
+        tick();
+        if (!Matches(*table.nodes[row], &table.positions[row], filter)) continue;
+        ++response.total;
+        if (!more) take(*table.nodes[row]);
+      }
     }
   } else if (filter.empty) {
     // Counts come from the graph's per-type tallies; the scan stops at the

@@ -430,6 +430,41 @@ TEST_F(QueryEngineTest, TextSearchMatchesLabelsAndSynonyms) {
   EXPECT_THROW(engine_.Search(request), InputError);
 }
 
+// Text search returns exactly the brute-force ranking (label score, then
+// label confidence, then id) for every k, with and without a filter, also
+// when two labels tie on score ("traffic": sign and light merge).
+TEST_F(QueryEngineTest, TextSearchRankingMatchesBruteForce) {
+  for (const std::string text : {"traffic", "car", "traffic lights", "tree"}) {
+    for (const bool filtered : {false, true}) {
+      std::vector<std::tuple<double, double, NodeId>> expected;
+      for (const NodeId id : Objects()) {
+        const double score = LabelMatchScore(text, Label(id));
+        if (score <= 0.0) continue;
+        if (filtered && Center(id).x() < 20.0) continue;
+        expected.emplace_back(-score, -graph_->GetNode(id).As<ObjectAttributes>().label_score, id);
+      }
+      std::sort(expected.begin(), expected.end());
+      ASSERT_FALSE(expected.empty()) << text;
+      for (const size_t k : {size_t{1}, size_t{2}, size_t{5}, size_t{1000}}) {
+        SearchRequest request;
+        request.text = text;
+        request.k = k;
+        if (filtered) {
+          request.filter.box =
+              Box{Eigen::Vector3d(20.0, -1e6, -1e6), Eigen::Vector3d(1e6, 1e6, 1e6)};
+        }
+        const SearchResponse response = engine_.Search(request);
+        ASSERT_EQ(response.hits.size(), std::min(k, expected.size())) << text << " k " << k;
+        for (size_t i = 0; i < response.hits.size(); ++i) {
+          EXPECT_EQ(response.hits[i].node->id, std::get<2>(expected[i]))
+              << text << " k " << k << " filtered " << filtered << " rank " << i;
+          EXPECT_DOUBLE_EQ(*response.hits[i].score, -std::get<0>(expected[i]));
+        }
+      }
+    }
+  }
+}
+
 TEST(QueryEngineSynonymTest, HydrantsAndVehicles) {
   SceneGraph graph;
   IdGenerator ids(7);
