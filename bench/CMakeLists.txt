@@ -17,3 +17,10 @@ add_executable(query_bench query_bench.cc)
 target_include_directories(query_bench PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(query_bench PRIVATE mcoo_query Threads::Threads)
 target_compile_options(query_bench PRIVATE ${MCOO_WARNINGS})
+
+# Object landmarks on the rendered synthetic stream (shares the stream and
+# the scoring with tests/objects).
+add_executable(object_bench object_bench.cc)
+target_include_directories(object_bench PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/tests)
+target_link_libraries(object_bench PRIVATE mcoo_slam)
+target_compile_options(object_bench PRIVATE ${MCOO_WARNINGS})

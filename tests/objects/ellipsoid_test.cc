@@ -170,8 +170,12 @@ TEST(EllipsoidTest, FisheyeDetectionBeyondNinetyDegreesOffAxis) {
     detection.label = "car";
     detection.score = 0.9;
     detection.contour = *pixels;
+    // Exact ellipsoid outlines: the ellipse fit is the exact model (the
+    // default extent model is for upright objects' masks).
+    ObservationOptions options;
+    options.ellipse_model = EllipseModel::kOutlineFit;
     const std::optional<ObjectObservation> observation =
-        MakeObservation(detection, camera, Rigid3d::Identity(), world_from_cam);
+        MakeObservation(detection, camera, Rigid3d::Identity(), world_from_cam, options);
     ASSERT_TRUE(observation) << off_axis_deg;
     EXPECT_FALSE(observation->truncated);
     const std::optional<Ellipse2d> predicted = ProjectEllipsoid(e, observation->plane);
@@ -204,6 +208,52 @@ TEST(EllipsoidTest, ObservationDropsImageBorderPoints) {
   if (observation) {
     EXPECT_TRUE(observation->truncated);
   }
+}
+
+TEST(EllipsoidTest, ObservationEllipseModels) {
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  preset.model = "pinhole";
+  const Rig rig = MakeRigPreset(preset);
+  const CameraModel& camera = *rig.camera(0).model;
+  // A small ellipse around the principal point: on the normalized plane it
+  // is (nearly) the same ellipse scaled by 1/f.
+  const Eigen::Vector2d centre(0.5 * (camera.width() - 1), 0.5 * (camera.height() - 1));
+  const double f = (*camera.Unproject(centre + Eigen::Vector2d(1, 0)) - *camera.Unproject(centre))
+                       .norm();  // plane units per pixel, ~1/f
+  Detection detection;
+  detection.label = "bin";
+  detection.score = 0.9;
+  const double angle = 0.5;
+  for (int k = 0; k < 200; ++k) {
+    const double t = 2.0 * kPi * k / 200;
+    const Eigen::Vector2d local(30.0 * std::cos(t), 12.0 * std::sin(t));
+    detection.contour.push_back(
+        centre + Eigen::Vector2d(std::cos(angle) * local.x() - std::sin(angle) * local.y(),
+                                 std::sin(angle) * local.x() + std::cos(angle) * local.y()));
+  }
+  ObservationOptions options;
+  options.contour_samples = 200;
+  for (const EllipseModel model : {EllipseModel::kMoments, EllipseModel::kOutlineFit}) {
+    options.ellipse_model = model;
+    const std::optional<ObjectObservation> o =
+        MakeObservation(detection, camera, Rigid3d::Identity(), Rigid3d::Identity(), options);
+    ASSERT_TRUE(o);
+    EXPECT_NEAR(o->ellipse.semi_axes.x(), 30.0 * f, 0.03 * 30.0 * f);
+    EXPECT_NEAR(o->ellipse.semi_axes.y(), 12.0 * f, 0.03 * 12.0 * f);
+    EXPECT_NEAR(std::abs(o->ellipse.angle), angle, 0.03);
+  }
+  // The extent model: the axis-aligned ellipse inscribed in the outline's
+  // box, half extents sqrt(a^2 cos^2 + b^2 sin^2) and sqrt(a^2 sin^2 + b^2 cos^2).
+  options.ellipse_model = EllipseModel::kExtent;
+  const std::optional<ObjectObservation> o =
+      MakeObservation(detection, camera, Rigid3d::Identity(), Rigid3d::Identity(), options);
+  ASSERT_TRUE(o);
+  const double c2 = std::pow(std::cos(angle), 2), s2 = std::pow(std::sin(angle), 2);
+  EXPECT_NEAR(o->ellipse.semi_axes.x(), std::sqrt(900 * c2 + 144 * s2) * f, 0.03 * 30 * f);
+  EXPECT_NEAR(o->ellipse.semi_axes.y(), std::sqrt(900 * s2 + 144 * c2) * f, 0.03 * 30 * f);
+  EXPECT_NEAR(o->ellipse.angle, 0.0, 1e-12);
+  EXPECT_LT(o->ellipse.center.norm(), 0.02 * 30 * f);
 }
 
 }  // namespace

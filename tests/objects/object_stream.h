@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "objects/object_test_util.h"
+#include "slam/objects/object_mapper.h"
 #include "slam/rig/rig_presets.h"
 #include "slam/sequence/perception.h"
 #include "slam/synthetic/drive.h"
@@ -39,6 +40,8 @@ struct StreamKeyframe {
   int64_t timestamp_ns = 0;
   Rigid3d world_from_body;
   std::vector<CameraPerception> cameras;
+  // Map points inside each detection, parallel to `cameras` (empty: none).
+  PointsInDetections points;
 };
 
 struct Stream {

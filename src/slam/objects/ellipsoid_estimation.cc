@@ -169,6 +169,7 @@ void EllipsoidInitOptions::Check() const {
 
 void EllipsoidRefineOptions::Check() const {
   if (!(sigma > 0.0)) ThrowInputError("refine.sigma", "must be > 0");
+  if (!(relative_sigma >= 0.0)) ThrowInputError("refine.relative_sigma", "must be >= 0");
   if (!(huber_scale > 0.0)) ThrowInputError("refine.huber_scale", "must be > 0");
   if (!(centre_weight_per_observation >= 0.0)) {
     ThrowInputError("refine.centre_weight_per_observation", "must be >= 0");
@@ -326,6 +327,27 @@ bool EvaluateWassersteinResidual(const ObjectObservation& observation, double si
   return true;
 }
 
+double ObservationSigma(const ObjectObservation& observation,
+                        const EllipsoidRefineOptions& options) {
+  const double size = std::sqrt(observation.ellipse.semi_axes.prod());
+  return std::sqrt(options.sigma * options.sigma + std::pow(options.relative_sigma * size, 2));
+}
+
+double RelativeWassersteinRms(const std::vector<const ObjectObservation*>& observations,
+                              const Ellipsoid& ellipsoid, double failure_cost) {
+  if (observations.empty()) return 0.0;
+  double total = 0.0;
+  for (const ObjectObservation* o : observations) {
+    const std::optional<Eigen::Matrix3d> dual = ProjectEllipsoidDualConic(ellipsoid, o->plane);
+    const std::optional<Gaussian2d> predicted =
+        dual ? DualConicToGaussian(*dual) : std::optional<Gaussian2d>();
+    const double size2 = o->ellipse.semi_axes.prod();
+    total +=
+        predicted ? Wasserstein2SquaredFrobenius(*predicted, o->gaussian) / size2 : failure_cost;
+  }
+  return std::sqrt(total / static_cast<double>(observations.size()));
+}
+
 double TotalWasserstein(const std::vector<const ObjectObservation*>& observations,
                         const Ellipsoid& ellipsoid, double failure_cost) {
   double total = 0.0;
@@ -381,7 +403,8 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
   std::vector<const ObjectObservation*> used;
   for (const ObjectObservation* o : observations) {
     if (o->truncated) continue;
-    auto* cost = new WassersteinAutoDiff(new WassersteinCost(MakeCost(*o, options.sigma)));
+    auto* cost =
+        new WassersteinAutoDiff(new WassersteinCost(MakeCost(*o, ObservationSigma(*o, options))));
     double residual[5];
     const double* parameters[3] = {center, angle_axis, log_axes};
     // Residuals that fail at the start (ellipsoid behind the plane) would
@@ -441,6 +464,7 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
   if (refined.center.allFinite() && refined.semi_axes.allFinite()) *ellipsoid = refined;
   summary.rms_wasserstein =
       std::sqrt(TotalWasserstein(used, *ellipsoid) / static_cast<double>(used.size()));
+  summary.relative_rms = RelativeWassersteinRms(used, *ellipsoid);
   return summary;
 }
 

@@ -50,7 +50,12 @@ std::optional<Ellipsoid> InitializeEllipsoidFromPoints(const std::vector<Eigen::
                                                        const EllipsoidInitOptions& options = {});
 
 struct EllipsoidRefineOptions {
-  double sigma = 0.01;       // plane-unit noise of the Wasserstein residual (~2 px at f=200)
+  double sigma = 0.01;  // plane-unit noise of the Wasserstein residual (~2 px at f=200)
+  // ... plus this share of the observed ellipse's size sqrt(a b), in
+  // quadrature: outlines are wrong in proportion to their size (occlusion,
+  // perspective of box-like objects seen close up), so without it the few
+  // closest views dominate the fit.
+  double relative_sigma = 0.1;
   double huber_scale = 3.0;  // robust loss threshold, in units of sigma
   // The centre term w_c |c - c_points|^2 (1/m^2) with
   // w_c = min(centre_weight_per_observation * n_observations, max_centre_weight).
@@ -62,7 +67,7 @@ struct EllipsoidRefineOptions {
   double shape_prior_weight = 0.02;
   // Keep the ellipsoid upright (yaw only about world z), for gravity-aligned maps.
   bool gravity_aligned = false;
-  int max_iterations = 30;
+  int max_iterations = 15;
   double min_semi_axis_m = 0.04;  // the log-parametrized axes are bounded to [min, max]
   double max_semi_axis_m = 30.0;
 
@@ -75,6 +80,7 @@ struct EllipsoidRefineSummary {
   double initial_cost = 0.0;  // Ceres cost
   double final_cost = 0.0;
   double rms_wasserstein = 0.0;  // sqrt(mean W2) over observations after, plane units
+  double relative_rms = 0.0;     // sqrt(mean W2 / size^2), size = sqrt(a b) of the observed ellipse
   int iterations = 0;
   bool converged = false;
 };
@@ -99,6 +105,16 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
 // whose prediction fails count `failure_cost` each).
 double TotalWasserstein(const std::vector<const ObjectObservation*>& observations,
                         const Ellipsoid& ellipsoid, double failure_cost = 1.0);
+
+// sqrt(mean over the observations of W2_frobenius / size^2), size =
+// sqrt(a b) of the observed ellipse: the fit error relative to the
+// outlines' sizes (failed predictions count `failure_cost` each).
+double RelativeWassersteinRms(const std::vector<const ObjectObservation*>& observations,
+                              const Ellipsoid& ellipsoid, double failure_cost = 1.0);
+
+// The residual noise of one observation: sqrt(sigma^2 + (relative_sigma size)^2).
+double ObservationSigma(const ObjectObservation& observation,
+                        const EllipsoidRefineOptions& options);
 
 // The closest upright ellipsoid (one axis along world z, yaw only).
 Ellipsoid MakeUpright(const Ellipsoid& ellipsoid);

@@ -11,6 +11,9 @@ namespace mcoo::objects {
 
 void AssociationOptions::Check() const {
   if (!(wasserstein_scale > 0.0)) ThrowInputError("association.wasserstein_scale", "must be > 0");
+  if (!(relative_wasserstein_scale >= 0.0)) {
+    ThrowInputError("association.relative_wasserstein_scale", "must be >= 0");
+  }
   if (!(accept_score >= 0.0 && accept_score <= 1.0)) {
     ThrowInputError("association.accept_score", "must be in [0, 1]");
   }
@@ -38,12 +41,17 @@ void ObjectMapperOptions::Check() const {
   if (min_init_keyframes < 1) ThrowInputError("min_init_keyframes", "must be at least 1");
   if (refine_always_below < 0) ThrowInputError("refine_always_below", "must be >= 0");
   if (refine_interval < 1) ThrowInputError("refine_interval", "must be at least 1");
+  if (max_refine_observations < 3) {
+    ThrowInputError("max_refine_observations", "must be at least 3");
+  }
+  if (incremental_iterations < 1) ThrowInputError("incremental_iterations", "must be at least 1");
   if (min_observations < 1) ThrowInputError("min_observations", "must be at least 1");
   if (prune_after_keyframes < 0) ThrowInputError("prune_after_keyframes", "must be >= 0");
   if (!(max_axis_ratio >= 1.0)) ThrowInputError("max_axis_ratio", "must be >= 1");
   if (!(max_semi_axis_m > 0.0)) ThrowInputError("max_semi_axis_m", "must be > 0");
-  if (!(max_rms_wasserstein > 0.0)) ThrowInputError("max_rms_wasserstein", "must be > 0");
+  if (!(max_relative_rms > 0.0)) ThrowInputError("max_relative_rms", "must be > 0");
   if (!(merge_iou > 0.0 && merge_iou <= 1.0)) ThrowInputError("merge_iou", "must be in (0, 1]");
+  if (!(merge_centre_factor >= 0.0)) ThrowInputError("merge_centre_factor", "must be >= 0");
 }
 
 std::string AssociationScoreName(AssociationScore score) {
@@ -72,6 +80,60 @@ std::optional<Eigen::Vector3d> ObjectLandmark::PointCentroid() const {
   return Eigen::Vector3d(sum / static_cast<double>(points.size()));
 }
 
+namespace {
+
+// At most `count` of the observations, evenly spread over the list (which
+// is in time order), the newest always included.
+std::vector<const ObjectObservation*> SpreadSubset(
+    const std::vector<const ObjectObservation*>& observations, int count) {
+  const size_t n = observations.size();
+  if (count <= 0 || n <= static_cast<size_t>(count)) return observations;
+  std::vector<const ObjectObservation*> subset;
+  subset.reserve(static_cast<size_t>(count));
+  for (int k = 0; k < count; ++k) {
+    const size_t index =
+        (n - 1) - static_cast<size_t>(static_cast<double>(k) * (n - 1) / (count - 1));
+    subset.push_back(observations[index]);
+  }
+  std::reverse(subset.begin(), subset.end());
+  return subset;
+}
+
+// The object's map points that lie inside its outlines from (almost) every
+// view: the pipeline passes every point whose keypoint falls in a
+// detection's box, background and ground included; those leave the
+// silhouette as the viewpoint moves, points on the object stay in it.
+std::vector<Eigen::Vector3d> ConsistentPoints(
+    const ObjectLandmark& object, const std::vector<const ObjectObservation*>& observations,
+    int min_views, double min_inside_share) {
+  std::vector<Eigen::Vector3d> kept;
+  for (const auto& [id, position] : object.points) {
+    int seen = 0;
+    int inside = 0;
+    for (const ObjectObservation* o : observations) {
+      const std::optional<Eigen::Vector2d> p = o->plane.Project(position, 1e-3);
+      if (!p) continue;
+      ++seen;
+      // A little slack: outlines are noisy and points sit on the rim.
+      Ellipse2d grown = o->ellipse;
+      grown.semi_axes *= 1.15;
+      if (grown.Contains(*p)) ++inside;
+    }
+    if (seen >= min_views && inside >= min_inside_share * seen) kept.push_back(position);
+  }
+  return kept;
+}
+
+std::optional<Eigen::Vector3d> Centroid(const std::vector<Eigen::Vector3d>& points,
+                                        size_t min_points) {
+  if (points.size() < std::max<size_t>(1, min_points)) return std::nullopt;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& p : points) sum += p;
+  return Eigen::Vector3d(sum / static_cast<double>(points.size()));
+}
+
+}  // namespace
+
 ObjectMapper::ObjectMapper(const ObjectMapperOptions& options) : options_(options) {
   options_.Check();
 }
@@ -91,12 +153,26 @@ double ObjectMapper::Score(const ObjectLandmark& object,
                            const ObjectObservation& observation) const {
   const std::optional<Ellipse2d> predicted = PredictEllipse(object, observation);
   if (!predicted) return 0.0;
-  const double scale = options_.association.wasserstein_scale;
+  // C grows with the observed ellipse for large (near) objects, so that the
+  // Wasserstein factor judges a near object's error relative to its size as
+  // it does a far one's.
+  const double scale = std::max(options_.association.wasserstein_scale,
+                                options_.association.relative_wasserstein_scale *
+                                    std::sqrt(observation.ellipse.semi_axes.prod()));
+  // 96-gons: IoU within about 1e-3, plenty for a score, and 7x cheaper to
+  // clip than the 256-gons of the accurate EllipseIoU.
+  constexpr int kScoreVertices = 96;
   switch (options_.association.score) {
-    case AssociationScore::kWeighted:
-      return WassersteinScore(*predicted, observation.ellipse, scale);
+    case AssociationScore::kWeighted: {
+      // The Wasserstein factor bounds the score: skip the clipping when it
+      // alone rules the pair out.
+      const double w2 = Wasserstein2Squared(EllipseToGaussian(*predicted), observation.gaussian);
+      const double factor = std::exp(-std::sqrt(w2) / scale);
+      if (factor < 1e-4) return 0.0;
+      return factor * EllipseIoU(*predicted, observation.ellipse, kScoreVertices);
+    }
     case AssociationScore::kIoU:
-      return EllipseIoU(*predicted, observation.ellipse);
+      return EllipseIoU(*predicted, observation.ellipse, kScoreVertices);
     case AssociationScore::kWasserstein: {
       const double w2 = Wasserstein2Squared(EllipseToGaussian(*predicted), observation.gaussian);
       return std::exp(-std::sqrt(w2) / scale);
@@ -358,49 +434,77 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
     views.insert({o.keyframe_id, o.camera});
   }
   const int count = static_cast<int>(usable.size());
-  const std::optional<Eigen::Vector3d> centroid = object->PointCentroid();
+  // The consistent map points, only once a refinement is due (they cost a
+  // projection per point and observation).
+  std::vector<Eigen::Vector3d> positions;
+  std::optional<Eigen::Vector3d> centroid;
+  auto gather_points = [&]() {
+    if (object->points.empty()) return;
+    positions = ConsistentPoints(*object, SpreadSubset(usable, 20), options_.point_min_views,
+                                 options_.point_min_inside_share);
+    centroid = Centroid(positions, static_cast<size_t>(options_.init.min_points));
+  };
   if (!object->initialized) {
     if (count < options_.min_init_observations) return;
     if (static_cast<int>(keyframes.size()) < options_.min_init_keyframes &&
         static_cast<int>(views.size()) < options_.min_init_keyframes + 1) {
       return;
     }
-    // Every initializer competes; the one whose projections fit best wins.
+    gather_points();
+    // Every initializer competes; the one whose projections fit best after
+    // a short refinement wins and is refined fully.
+    const std::vector<const ObjectObservation*> subset =
+        SpreadSubset(usable, options_.max_refine_observations);
     std::vector<Ellipsoid> starts;
-    if (auto e = InitializeEllipsoidFromConics(usable, options_.init)) starts.push_back(*e);
-    if (auto e = InitializeEllipsoidFromRays(usable, options_.init)) starts.push_back(*e);
-    std::vector<Eigen::Vector3d> positions;
-    for (const auto& [id, p] : object->points) positions.push_back(p);
+    if (auto e = InitializeEllipsoidFromConics(SpreadSubset(usable, 12), options_.init)) {
+      starts.push_back(*e);
+    }
+    if (auto e = InitializeEllipsoidFromRays(subset, options_.init)) starts.push_back(*e);
     if (auto e = InitializeEllipsoidFromPoints(positions, options_.init)) starts.push_back(*e);
     if (starts.empty()) return;
+    EllipsoidRefineOptions quick = options_.refine;
+    quick.max_iterations = std::min(quick.max_iterations, options_.incremental_iterations);
     double best_cost = std::numeric_limits<double>::infinity();
     Ellipsoid best;
     for (Ellipsoid start : starts) {
       const EllipsoidRefineSummary summary =
-          RefineEllipsoid(usable, centroid, options_.refine, &start);
+          RefineEllipsoid(subset, centroid, starts.size() > 1 ? quick : options_.refine, &start);
       if (summary.residuals == 0) continue;
-      const double cost = TotalWasserstein(usable, start);
-      if (cost < best_cost) {
-        best_cost = cost;
+      if (summary.relative_rms < best_cost) {
+        best_cost = summary.relative_rms;
         best = start;
       }
     }
     if (!std::isfinite(best_cost)) return;
+    if (starts.size() > 1) {
+      const EllipsoidRefineSummary summary =
+          RefineEllipsoid(subset, centroid, options_.refine, &best);
+      if (summary.residuals > 0) best_cost = summary.relative_rms;
+    }
     object->ellipsoid = best;
-    object->rms_wasserstein = std::sqrt(best_cost / count);
+    object->rms_wasserstein = std::sqrt(TotalWasserstein(subset, best) / subset.size());
+    object->relative_rms = best_cost;
     object->initialized = true;
     object->observations_at_refine = count;
     return;
   }
+  const int grown = count - object->observations_at_refine;
   const bool due = count < options_.refine_always_below ||
-                   count - object->observations_at_refine >= options_.refine_interval;
-  if (!force && (!due || count == object->observations_at_refine)) return;
+                   grown >= std::max(options_.refine_interval, object->observations_at_refine / 4);
+  if (!force && (!due || grown == 0)) return;
+  gather_points();
   Ellipsoid ellipsoid = object->ellipsoid;
+  EllipsoidRefineOptions refine = options_.refine;
+  if (!force) {
+    refine.max_iterations = std::min(refine.max_iterations, options_.incremental_iterations);
+  }
   const EllipsoidRefineSummary summary =
-      RefineEllipsoid(usable, centroid, options_.refine, &ellipsoid);
+      RefineEllipsoid(SpreadSubset(usable, (force ? 2 : 1) * options_.max_refine_observations),
+                      centroid, refine, &ellipsoid);
   if (summary.residuals == 0) return;
   object->ellipsoid = ellipsoid;
   object->rms_wasserstein = summary.rms_wasserstein;
+  object->relative_rms = summary.relative_rms;
   object->observations_at_refine = count;
 }
 
@@ -440,7 +544,7 @@ bool ObjectMapper::IsDegenerate(const ObjectLandmark& object) const {
   if (!axes.allFinite() || !object.ellipsoid.center.allFinite()) return true;
   if (axes.maxCoeff() > options_.max_semi_axis_m) return true;
   if (axes.maxCoeff() > options_.max_axis_ratio * axes.minCoeff()) return true;
-  return object.rms_wasserstein > options_.max_rms_wasserstein;
+  return object.relative_rms > options_.max_relative_rms;
 }
 
 void ObjectMapper::RemoveObject(ObjectId id) {
@@ -460,7 +564,7 @@ std::vector<ObjectId> ObjectMapper::Prune(bool final) {
     if (IsDegenerate(object)) {
       if (final) {
         remove = true;
-      } else {
+      } else if (options_.reset_degenerate) {
         object.initialized = false;
       }
     }
@@ -514,9 +618,16 @@ std::vector<std::pair<ObjectId, ObjectId>> ObjectMapper::MergeDuplicates() {
           }
         }
         if (together) continue;
-        if (EllipsoidIoU(a->second.ellipsoid, b->second.ellipsoid, 4000) < options_.merge_iou) {
-          continue;
-        }
+        // Either the ellipsoids overlap, or one's centre lies well inside the
+        // other (a piece of a split object often overlaps little with the
+        // whole, but sits in it).
+        const Ellipsoid& ea = a->second.ellipsoid;
+        const Ellipsoid& eb = b->second.ellipsoid;
+        const double distance = (ea.center - eb.center).norm();
+        const bool nested =
+            distance < options_.merge_centre_factor *
+                           std::max(ea.semi_axes.minCoeff(), eb.semi_axes.minCoeff());
+        if (!nested && EllipsoidIoU(ea, eb, 4000) < options_.merge_iou) continue;
         ObjectLandmark* kept = &a->second;
         ObjectLandmark* merged = &b->second;
         if (merged->observation_count() > kept->observation_count()) std::swap(kept, merged);

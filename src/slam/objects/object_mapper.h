@@ -36,8 +36,11 @@ enum class AssociationScore {
 struct AssociationOptions {
   AssociationScore score = AssociationScore::kWeighted;
   double wasserstein_scale = 0.05;  // C of the score, plane units (tangent of angle)
+  // ... at least this times the observed ellipse's size sqrt(a b) (0 = a
+  // constant C): near objects' outlines are off by more plane units.
+  double relative_wasserstein_scale = 0.3;
   // A tracker link (memory) is kept when the group's mean score reaches this.
-  double accept_score = 0.05;
+  double accept_score = 0.01;
   // The Hungarian re-assignment takes pairs scoring at least this.
   double assign_score = 0.15;
   // Score factor for a candidate whose majority label differs from the
@@ -63,20 +66,41 @@ struct ObjectMapperOptions {
   int min_init_observations = 3;  // non-truncated observations before an ellipsoid is estimated
   int min_init_keyframes = 2;     // ... from at least this many keyframes (or cameras)
   // Refine an initialized object when it gets new observations, until it has
-  // this many; afterwards every `refine_interval` new observations.
-  int refine_always_below = 30;
+  // this many; afterwards when it has `refine_interval` more, or 25% more,
+  // than at the last refinement (whichever is larger): O(log n) refinements.
+  int refine_always_below = 6;
   int refine_interval = 5;
+  // Incremental refinements use at most this many observations, evenly
+  // spread over the object's history (Optimize() twice as many).
+  int max_refine_observations = 24;
+  // Iterations of an incremental refinement (it starts from the last estimate).
+  int incremental_iterations = 5;
   // Pruning: objects with fewer observations than `min_observations` once
   // unseen for `prune_after_keyframes` keyframes. A degenerate ellipsoid is
   // reset (re-initialized later from all observations) during the run and
   // removed by the final prune.
   int min_observations = 4;
+  // Reset a degenerate ellipsoid during the run (re-initialized later from
+  // all observations, usually better conditioned than the first few); the
+  // final prune removes objects still degenerate.
+  bool reset_degenerate = true;
   int prune_after_keyframes = 8;
-  double max_axis_ratio = 40.0;  // longest / shortest semi-axis (signs, poles are thin)
+  double max_axis_ratio = 100.0;  // longest / shortest semi-axis (signs, poles are thin)
   double max_semi_axis_m = 15.0;
-  double max_rms_wasserstein = 0.08;  // plane units, after refinement
+  // Fit error after refinement relative to the outlines' sizes (see
+  // RelativeWassersteinRms); above it the ellipsoid explains its
+  // observations poorly.
+  double max_relative_rms = 5.0;
+  // Map points count for an object (centre term, point initialization)
+  // when seen from at least `point_min_views` of its observations and
+  // inside the outline in this share of them.
+  int point_min_views = 3;
+  double point_min_inside_share = 0.8;
   // Merge same-label objects whose ellipsoids overlap this much (3D IoU).
   double merge_iou = 0.25;
+  // ... or whose centres are closer than this times the larger of the two
+  // smallest semi-axes (0 = IoU only).
+  double merge_centre_factor = 3.0;
 
   // Throws InputError naming the field that is out of range.
   void Check() const;
@@ -97,6 +121,7 @@ struct ObjectLandmark {
   int64_t last_keyframe = -1;
   std::map<int64_t, Eigen::Vector3d> points;  // associated map points by id (latest position)
   double rms_wasserstein = 0.0;               // after the last refinement, plane units
+  double relative_rms = 0.0;                  // the same relative to the outlines' sizes
   int observations_at_refine = 0;
 
   int64_t observation_count() const { return static_cast<int64_t>(observations.size()); }

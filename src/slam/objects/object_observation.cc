@@ -24,6 +24,57 @@ Polygon2d InscribedBoxEllipse(const std::array<double, 4>& bbox, int count) {
   return outline;
 }
 
+// The axis-aligned ellipse inscribed in the points' extent.
+std::optional<EllipseFitResult> ExtentEllipse(const std::vector<Eigen::Vector2d>& points) {
+  if (points.size() < 3) return std::nullopt;
+  Eigen::Vector2d low = points.front();
+  Eigen::Vector2d high = points.front();
+  for (const Eigen::Vector2d& p : points) {
+    low = low.cwiseMin(p);
+    high = high.cwiseMax(p);
+  }
+  EllipseFitResult result;
+  result.ellipse.center = 0.5 * (low + high);
+  result.ellipse.semi_axes = 0.5 * (high - low);
+  result.ellipse.angle = 0.0;
+  result.inlier_ratio = 1.0;
+  return result;
+}
+
+// The ellipse with the area moments of the polygon through the points (in
+// order): mean = centroid, shape matrix = 4 x covariance (exact for an ellipse).
+std::optional<EllipseFitResult> MomentEllipse(const std::vector<Eigen::Vector2d>& points) {
+  const size_t n = points.size();
+  if (n < 3) return std::nullopt;
+  const Eigen::Vector2d origin = points.front();
+  double area = 0.0;
+  Eigen::Vector2d first = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d second = Eigen::Matrix2d::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d p = points[i] - origin;
+    const Eigen::Vector2d q = points[(i + 1) % n] - origin;
+    const double cross = p.x() * q.y() - q.x() * p.y();
+    area += 0.5 * cross;
+    first += cross * (p + q) / 6.0;
+    second(0, 0) += cross * (p.x() * p.x() + p.x() * q.x() + q.x() * q.x()) / 12.0;
+    second(1, 1) += cross * (p.y() * p.y() + p.y() * q.y() + q.y() * q.y()) / 12.0;
+    second(0, 1) +=
+        cross * (2 * p.x() * p.y() + p.x() * q.y() + q.x() * p.y() + 2 * q.x() * q.y()) / 24.0;
+  }
+  if (!(std::abs(area) > 0.0)) return std::nullopt;
+  second(1, 0) = second(0, 1);
+  const Eigen::Vector2d mean = first / area;
+  Gaussian2d gaussian;
+  gaussian.mean = mean + origin;
+  gaussian.covariance = 4.0 * (second / area - mean * mean.transpose());
+  const std::optional<Ellipse2d> ellipse = GaussianToEllipse(gaussian);
+  if (!ellipse) return std::nullopt;
+  EllipseFitResult result;
+  result.ellipse = *ellipse;
+  result.inlier_ratio = 1.0;
+  return result;
+}
+
 }  // namespace
 
 void ObservationOptions::Check() const {
@@ -133,12 +184,20 @@ std::optional<ObjectObservation> MakeObservation(const Detection& detection,
     plane_length += (plane_points[i] - plane_points[i - 1]).norm();
     pixel_length += (plane_pixels[i] - plane_pixels[i - 1]).norm();
   }
-  EllipseFitOptions fit_options = options.fit;
-  if (pixel_length > 0.0) {
-    fit_options.min_inlier_distance = std::max(
-        fit_options.min_inlier_distance, options.inlier_distance_px * plane_length / pixel_length);
+  std::optional<EllipseFitResult> fit;
+  if (options.ellipse_model == EllipseModel::kOutlineFit) {
+    EllipseFitOptions fit_options = options.fit;
+    if (pixel_length > 0.0) {
+      fit_options.min_inlier_distance =
+          std::max(fit_options.min_inlier_distance,
+                   options.inlier_distance_px * plane_length / pixel_length);
+    }
+    fit = FitEllipseRobust(plane_points, fit_options);
+  } else if (options.ellipse_model == EllipseModel::kExtent) {
+    fit = ExtentEllipse(plane_points);
+  } else {
+    fit = MomentEllipse(plane_points);
   }
-  const std::optional<EllipseFitResult> fit = FitEllipseRobust(plane_points, fit_options);
   if (!fit) return std::nullopt;
   const Ellipse2d& ellipse = fit->ellipse;
   if (!(ellipse.semi_axes.minCoeff() >= options.min_semi_axis) ||

@@ -41,7 +41,21 @@ struct ObjectObservation {
   std::vector<Eigen::Vector3d> point_positions;  // their world positions (same order)
 };
 
+// Which ellipse stands for a detection's outline on its local plane.
+enum class EllipseModel {
+  // The axis-aligned ellipse inscribed in the outline's extent on the plane:
+  // the ground-truth convention (the ellipsoid inscribed in the object's
+  // box) for upright objects, and stable for silhouettes that are no
+  // ellipse (a tree's crown on its trunk, a lamp's pole and arm).
+  kExtent,
+  // The ellipse of the filled outline's area moments (mean, 4 x covariance).
+  kMoments,
+  // A robust (RANSAC) ellipse fit to the outline points.
+  kOutlineFit,
+};
+
 struct ObservationOptions {
+  EllipseModel ellipse_model = EllipseModel::kExtent;
   int contour_samples = 72;            // outline points after uniform resampling along the polygon
   double border_margin_px = 2.0;       // outline points this close to the image edge are dropped
   double max_dropped_fraction = 0.15;  // more dropped outline points than this = truncated
