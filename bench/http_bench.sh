@@ -97,7 +97,12 @@ vec = vec["node"]["embedding"]
 body = json.dumps({"embedding": vec, "k": 10})
 t = time.time()
 req = urllib.request.Request(url + "/api/v1/search", body.encode(), {"Content-Type": "application/json"})
-json.load(urllib.request.urlopen(req, timeout=600))
+while True:  # 503 while the server's background index build runs
+    try:
+        json.load(urllib.request.urlopen(req, timeout=600)); break
+    except urllib.error.HTTPError as error:
+        if error.code != 503: raise
+        time.sleep(1)
 open(lua, "w").write('wrk.method = "POST"\nwrk.headers["Content-Type"] = "application/json"\n'
                      'wrk.body = %s\n' % json.dumps(body))
 print(f"  first embedding search (index ready) after {time.time() - t:.1f} s")

@@ -34,6 +34,8 @@ class Deadline {
   static Deadline After(std::chrono::milliseconds budget, Clock::time_point start = Clock::now());
 
   bool never() const { return !at_; }
+  // When it expires (nullopt: never).
+  const std::optional<Clock::time_point>& at() const { return at_; }
   bool Expired() const { return at_ && Clock::now() >= *at_; }
   // The budget it was made with (0 for never).
   std::chrono::milliseconds budget() const { return budget_; }

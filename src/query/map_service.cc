@@ -105,7 +105,7 @@ void MapService::Insert(MapVersion version, const std::shared_ptr<const QueryEng
   cache_.emplace_front(version, engine);
   if (options_.warm_up && version == store_->latest_version()) {
     // The thread shares the engine; an index build in progress only makes
-    // a concurrent first search wait for it (std::call_once).
+    // a concurrent first search wait for it (up to its deadline).
     for (auto it = warmers_.begin(); it != warmers_.end();) {
       if (it->second->load()) {
         it->first.join();

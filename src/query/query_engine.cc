@@ -179,12 +179,37 @@ const QueryEngine::LayerTable& QueryEngine::Table(SearchLayer layer) const {
   return *tables_[static_cast<size_t>(layer)];
 }
 
-const EmbeddingIndex& QueryEngine::Index(SearchLayer layer) const {
+const EmbeddingIndex& QueryEngine::Index(SearchLayer layer, const Deadline& deadline) const {
   const auto slot = static_cast<size_t>(layer);
-  std::call_once(index_once_[slot], [&]() {
-    indexes_[slot] = std::make_unique<EmbeddingIndex>(
+  std::unique_lock<std::mutex> lock(index_mutex_);
+  while (!indexes_[slot] && index_building_[slot]) {
+    if (!deadline.at()) {
+      index_cv_.wait(lock);
+    } else if (index_cv_.wait_until(lock, *deadline.at()) == std::cv_status::timeout &&
+               !indexes_[slot]) {
+      throw DeadlineExceededError("search: the embedding index of map version " +
+                                  std::to_string(version_) +
+                                  " is still being built (seconds at 1e5 vectors); retry shortly");
+    }
+  }
+  if (indexes_[slot]) return *indexes_[slot];
+  // Build it here, unlocked (other layers and label searches go on).
+  index_building_[slot] = true;
+  lock.unlock();
+  std::unique_ptr<EmbeddingIndex> built;
+  try {
+    built = std::make_unique<EmbeddingIndex>(
         EmbeddingIndex::FromGraph(*graph_, index_options_, {SearchLayerType(layer)}));
-  });
+  } catch (...) {
+    lock.lock();
+    index_building_[slot] = false;
+    index_cv_.notify_all();  // a waiter retries the build and reports its error
+    throw;
+  }
+  lock.lock();
+  indexes_[slot] = std::move(built);
+  index_building_[slot] = false;
+  index_cv_.notify_all();
   return *indexes_[slot];
 }
 
@@ -405,7 +430,7 @@ SearchResponse QueryEngine::SearchEmbedding(const SearchRequest& request,
     return response;
   }
 
-  const EmbeddingIndex& index = Index(request.layer);
+  const EmbeddingIndex& index = Index(request.layer, deadline);
   if (index.size() == 0) return response;
   // Ask for more than k while the filter throws results away, doubling until
   // k pass or the whole index was returned.

@@ -19,12 +19,13 @@
 // objects stand above the road surface.
 //
 // A QueryEngine is immutable after construction except for its lazily built
-// indexes, which are built under std::call_once: any number of threads may
-// query one engine at once. Every query takes an optional Deadline (the HTTP
-// server's per-request time limit); scans check it and throw
-// DeadlineExceededError once it has passed.
+// indexes, each built once by its first user while others wait: any number
+// of threads may query one engine at once. Every query takes an optional
+// Deadline (the HTTP server's per-request time limit); scans and waits for
+// an index build check it and throw DeadlineExceededError once it passed.
 
 #include <array>
+#include <condition_variable>
 #include <cstddef>
 #include <memory>
 #include <mutex>
@@ -249,8 +250,7 @@ class QueryEngine {
   // from it. Ordered from `from` to `to` (`along` in [0, 1]; `distance_m`
   // from the axis).
   std::vector<QueryHit> Between(const Anchor& from, const Anchor& to, double width_m,
-                                const QueryFilter& filter,
-                                SearchLayer layer = SearchLayer::kObject,
+                                const QueryFilter& filter, SearchLayer layer = SearchLayer::kObject,
                                 const Deadline& deadline = {}) const;
 
   // --- Lookup and listing --------------------------------------------------
@@ -271,7 +271,10 @@ class QueryEngine {
   struct ResolvedFilter;
 
   const LayerTable& Table(SearchLayer layer) const;
-  const EmbeddingIndex& Index(SearchLayer layer) const;
+  // The layer's embedding index, built on first use. While another thread
+  // builds it (the server's warm-up), waits at most until `deadline`, then
+  // throws DeadlineExceededError ("still being built").
+  const EmbeddingIndex& Index(SearchLayer layer, const Deadline& deadline = {}) const;
   ResolvedFilter ResolveFilter(const QueryFilter& filter) const;
   bool Matches(const Node& node, const Eigen::Vector3d* position,
                const ResolvedFilter& filter) const;
@@ -287,7 +290,9 @@ class QueryEngine {
   QueryLimits limits_;
   EmbeddingIndexOptions index_options_;
   std::array<std::unique_ptr<LayerTable>, 2> tables_;
-  mutable std::array<std::once_flag, 2> index_once_;
+  mutable std::mutex index_mutex_;
+  mutable std::condition_variable index_cv_;
+  mutable std::array<bool, 2> index_building_{};
   mutable std::array<std::unique_ptr<EmbeddingIndex>, 2> indexes_;
 };
 

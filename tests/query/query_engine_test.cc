@@ -10,6 +10,7 @@
 #include <memory>
 #include <set>
 #include <string>
+#include <thread>
 #include <tuple>
 #include <vector>
 
@@ -463,6 +464,27 @@ TEST_F(QueryEngineTest, TextSearchRankingMatchesBruteForce) {
       }
     }
   }
+}
+
+// Concurrent first embedding searches: one builds the index, the others
+// wait for it; all answer alike.
+TEST_F(QueryEngineTest, ConcurrentFirstEmbeddingSearchesShareOneIndex) {
+  const QueryEngine engine(graph_, 1);
+  SearchRequest request;
+  request.embedding = graph_->GetNode(Objects()[3]).embedding;
+  request.k = 5;
+  std::vector<std::vector<NodeId>> answers(4);
+  std::vector<std::thread> threads;
+  for (size_t i = 0; i < answers.size(); ++i) {
+    threads.emplace_back([&, i] {
+      const Deadline deadline = Deadline::After(std::chrono::seconds(60));
+      answers[i] = Ids(engine.Search(request, deadline).hits);
+    });
+  }
+  for (std::thread& thread : threads) thread.join();
+  ASSERT_EQ(answers[0].size(), 5u);
+  EXPECT_EQ(answers[0][0], Objects()[3]);
+  for (const std::vector<NodeId>& answer : answers) EXPECT_EQ(answer, answers[0]);
 }
 
 TEST(QueryEngineSynonymTest, HydrantsAndVehicles) {
