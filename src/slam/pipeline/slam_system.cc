@@ -800,16 +800,24 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
       }
       const CameraFeatures& features = keyframe->features.cameras[c];
       for (const Detection& detection : cameras[c].detections) {
+        // Inside the outline when there is one (a box also holds background
+        // behind the object), else inside the box.
+        std::vector<cv::Point2f> outline;
+        for (const Eigen::Vector2d& p : detection.contour) {
+          outline.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()));
+        }
         objects::DetectionPoints inside;
         for (size_t k = 0; k < features.size(); ++k) {
           const MapPointId point = keyframe->point_ids[c][k];
           if (point == kNoMapPoint || !map_.HasPoint(point)) continue;
           const cv::Point2f& pixel = features.keypoints[k].pt;
-          if (pixel.x >= detection.bbox[0] && pixel.x <= detection.bbox[2] &&
-              pixel.y >= detection.bbox[1] && pixel.y <= detection.bbox[3]) {
-            inside.ids.push_back(static_cast<int64_t>(point));
-            inside.positions.push_back(map_.point(point).position_world);
+          if (pixel.x < detection.bbox[0] || pixel.x > detection.bbox[2] ||
+              pixel.y < detection.bbox[1] || pixel.y > detection.bbox[3]) {
+            continue;
           }
+          if (outline.size() >= 3 && cv::pointPolygonTest(outline, pixel, false) < 0) continue;
+          inside.ids.push_back(static_cast<int64_t>(point));
+          inside.positions.push_back(map_.point(point).position_world);
         }
         points[c].push_back(std::move(inside));
       }

@@ -118,7 +118,7 @@ class SlamSystem {
 
   // Object landmarks from the keyframes' detections: every keyframe with
   // perception, in time order, at its final (optimized) pose, with the map
-  // points whose keypoints fall inside each detection's box, through the
+  // points whose keypoints fall inside each detection's outline (else box), through the
   // three-stage association of ObjectMapper; then a final optimization and
   // pruning. Call after Finish().
   objects::ObjectMapper MapObjects(const objects::ObjectMapperOptions& options = {}) const;
