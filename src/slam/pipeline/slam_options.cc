@@ -63,6 +63,7 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"keyframes.min_frames", &k.min_frames},
       {"mapping.async", &m.async},
       {"mapping.max_queued_keyframes", &m.max_queued_keyframes},
+      {"mapping.max_keyframes_without_ba", &m.max_keyframes_without_ba},
       {"mapping.triangulation.min_parallax_deg", &m.triangulation.min_parallax_deg},
       {"mapping.triangulation.max_error_deg", &m.triangulation.max_error_deg},
       {"mapping.max_descriptor_distance", &m.match.max_distance},
@@ -200,6 +201,7 @@ void MappingOptions::Check() const {
   RequireRange(fusion_radius_px, 0.0, 100.0, "mapping.fusion_radius_px");
   RequireRange(local_ba_keyframes, 1, 200, "mapping.local_ba_keyframes");
   RequireRange(max_queued_keyframes, 1, 1000, "mapping.max_queued_keyframes");
+  RequireRange(max_keyframes_without_ba, 1, 1000, "mapping.max_keyframes_without_ba");
   bundle_adjustment.Check();
   culling.Check();
 }

@@ -85,6 +85,9 @@ struct MappingOptions {
   // frame; an unbounded backlog would leave tracking with stale points and
   // local BA (skipped while keyframes wait) would never run.
   int max_queued_keyframes = 1;
+  // Local BA waits while more keyframes are queued (they join its window),
+  // but runs at least once every this many keyframes (>= 1).
+  int max_keyframes_without_ba = 2;
 
   void Check() const;
 };

@@ -676,7 +676,7 @@ void SlamSystem::ProcessKeyframe(KeyframeId id, bool more_pending) {
   // Local BA waits while more keyframes are queued (they extend its
   // window), but not for ever: under fast motion one always is.
   ++keyframes_since_ba_;
-  if (!more_pending || keyframes_since_ba_ >= 2) {
+  if (!more_pending || keyframes_since_ba_ >= options.max_keyframes_without_ba) {
     keyframes_since_ba_ = 0;
     ScopedStage stage(&timer_, "local_ba");
     std::optional<LocalBundle> bundle;
