@@ -8,7 +8,8 @@
 # timeouts) and the server's resident memory sampled over each run.
 #
 # Usage: [BUILD=build] [SIZES="10000 100000"] [DURATION=60] [CONNECTIONS=64]
-#        [SERVER_THREADS=64] [WRK_THREADS=2] bench/http_bench.sh
+#        [SERVER_THREADS=64] [WRK_THREADS=2] [ENDPOINTS="text embedding nodes"]
+#        bench/http_bench.sh
 # Needs wrk (Debian package `wrk`) and a build with -DMCOO_BUILD_BENCH=ON.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -108,9 +109,13 @@ open(lua, "w").write('wrk.method = "POST"\nwrk.headers["Content-Type"] = "applic
 print(f"  first embedding search (index ready) after {time.time() - t:.1f} s")
 PY
   echo "$size objects ($(du -sh "$map" | cut -f1) on disk):"
-  run_wrk "search-text-$size" "$url/api/v1/search?q=car&k=10"
-  run_wrk "search-embedding-$size" "$url/api/v1/search" "$lua"
-  run_wrk "nodes-$size" "$url/api/v1/nodes?type=object&limit=100"
+  for endpoint in ${ENDPOINTS:-text embedding nodes}; do
+    case "$endpoint" in
+      text) run_wrk "search-text-$size" "$url/api/v1/search?q=car&k=10" ;;
+      embedding) run_wrk "search-embedding-$size" "$url/api/v1/search" "$lua" ;;
+      nodes) run_wrk "nodes-$size" "$url/api/v1/nodes?type=object&limit=100" ;;
+    esac
+  done
   kill "$server_pid"
   wait "$server_pid" 2>/dev/null || true
   server_pid=""

@@ -266,6 +266,11 @@ void HttpServer::Impl::Install() {
   server.set_read_timeout(options.read_timeout_s, 0);
   server.set_write_timeout(options.write_timeout_s, 0);
   server.set_keep_alive_timeout(options.keep_alive_timeout_s);
+  // cpp-httplib gives each connection a worker until it closes: a client
+  // connecting while every worker holds a keep-alive connection waits for
+  // one to close (size --threads above the expected connections). Rare
+  // closes keep reconnects, and with them the library's short listen
+  // backlog (SYN retries of 1-3 s under load), out of the way.
   server.set_keep_alive_max_count(1000);
   // Small JSON answers: without TCP_NODELAY, Nagle's algorithm and delayed
   // ACKs add ~40 ms to every keep-alive request.
