@@ -8,9 +8,12 @@
 # timeouts) and the server's resident memory sampled over each run.
 #
 # Usage: [BUILD=build] [SIZES="10000 100000"] [DURATION=60] [CONNECTIONS=64]
-#        [SERVER_THREADS=64] [WRK_THREADS=2] [ENDPOINTS="text embedding nodes"]
+#        [SERVER_THREADS=64] [WRK_THREADS=2] [WRK_NICE=-10] [ENDPOINTS="text embedding nodes"]
 #        bench/http_bench.sh
 # Needs wrk (Debian package `wrk`) and a build with -DMCOO_BUILD_BENCH=ON.
+# wrk shares the machine with the server: on 2 cores, 64 busy server threads
+# starve a normal-priority wrk, which then reports its own stalls as
+# latency and timeouts; WRK_NICE=-10 (root) keeps the load generator fed.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 build="${BUILD:-build}"
@@ -43,7 +46,7 @@ run_wrk() {
   : > "$samples"
   ( while kill -0 "$server_pid" 2>/dev/null; do rss_kib "$server_pid" >> "$samples"; sleep 5; done ) &
   local sampler=$!
-  wrk "${args[@]}" "$url" > "$dir/wrk-$name.txt" 2>&1
+  nice -n "${WRK_NICE:-0}" wrk "${args[@]}" "$url" > "$dir/wrk-$name.txt" 2>&1
   kill "$sampler" 2>/dev/null || true
   wait "$sampler" 2>/dev/null || true
   rss_kib "$server_pid" >> "$samples"

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <set>
 #include <system_error>
@@ -266,12 +267,12 @@ void HttpServer::Impl::Install() {
   server.set_read_timeout(options.read_timeout_s, 0);
   server.set_write_timeout(options.write_timeout_s, 0);
   server.set_keep_alive_timeout(options.keep_alive_timeout_s);
-  // cpp-httplib gives each connection a worker until it closes: a client
-  // connecting while every worker holds a keep-alive connection waits for
-  // one to close (size --threads above the expected connections). Rare
-  // closes keep reconnects, and with them the library's short listen
-  // backlog (SYN retries of 1-3 s under load), out of the way.
-  server.set_keep_alive_max_count(1000);
+  // cpp-httplib gives each connection a worker until it closes (after 5 s
+  // idle): size --threads to the expected keep-alive connections. The
+  // server does not close busy connections itself: the reconnects would
+  // meet the library's listen backlog of 5, and under load a dropped SYN
+  // costs the client a 1-3 s retry.
+  server.set_keep_alive_max_count(std::numeric_limits<int>::max() / 2);
   // Small JSON answers: without TCP_NODELAY, Nagle's algorithm and delayed
   // ACKs add ~40 ms to every keep-alive request.
   server.set_tcp_nodelay(true);
