@@ -9,6 +9,7 @@
 #
 # Usage: [BUILD=build] [SIZES="10000 100000"] [DURATION=60] [CONNECTIONS=64]
 #        [SERVER_THREADS=64] [WRK_THREADS=2] [WRK_NICE=-10] [ENDPOINTS="text embedding nodes"]
+#        [SERVE_ARGS="--refresh 100000"]
 #        bench/http_bench.sh
 # Needs wrk (Debian package `wrk`) and a build with -DMCOO_BUILD_BENCH=ON.
 # wrk shares the machine with the server: on 2 cores, 64 busy server threads
@@ -77,7 +78,7 @@ for size in $sizes; do
   "$build/bench/query_bench" --objects "$size" --dim 512 --write-only --dir "$dir" >/dev/null
   map="$dir/map-$size"
   "$build/src/cli/mcoo" serve --map "$map" --port 0 --no-web --no-access-log \
-    --threads "$server_threads" --json > "$dir/serve.json" 2> "$dir/serve.log" &
+    --threads "$server_threads" ${SERVE_ARGS:-} --json > "$dir/serve.json" 2> "$dir/serve.log" &
   server_pid=$!
   # The start-up document (--json) names the bound port.
   url=$(python3 - "$dir/serve.json" <<'PY'
