@@ -79,8 +79,8 @@ Eigen::Quaterniond Yaw(double yaw) {
   return Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
 }
 
-EvalEllipsoid GtEllipsoid(const GtSpec& spec) {
-  EvalEllipsoid e;
+objects::Ellipsoid GtEllipsoid(const GtSpec& spec) {
+  objects::Ellipsoid e;
   e.center = spec.center;
   e.semi_axes = spec.axes;
   e.rotation = Yaw(spec.yaw);
@@ -276,10 +276,10 @@ TEST_F(EvalObjectsTest, MeasuresTheMapInTheGroundTruthFrame) {
   for (size_t k = 0; k < 3; ++k) {
     const json& match = j["matches"][k];
     EXPECT_EQ(match["gt_id"], GtObjects()[k].id);
-    EvalEllipsoid moved = GtEllipsoid(GtObjects()[k]);
+    objects::Ellipsoid moved = GtEllipsoid(GtObjects()[k]);
     moved.center += offsets[k];
     EXPECT_NEAR(match["iou"].get<double>(),
-                EllipsoidIntersectionOverUnion(GtEllipsoid(GtObjects()[k]), moved), 1e-6);
+                objects::EllipsoidIoU(GtEllipsoid(GtObjects()[k]), moved), 1e-6);
     EXPECT_GT(match["iou"].get<double>(), 0.5);
   }
   EXPECT_EQ(j["matches"][0]["object_id"], 200);

@@ -21,16 +21,16 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-EvalEllipsoid Sphere(const Eigen::Vector3d& center, double radius) {
-  EvalEllipsoid e;
+objects::Ellipsoid Sphere(const Eigen::Vector3d& center, double radius) {
+  objects::Ellipsoid e;
   e.center = center;
   e.semi_axes = Eigen::Vector3d::Constant(radius);
   return e;
 }
 
-EvalEllipsoid MakeEllipsoid(const Eigen::Vector3d& center, const Eigen::Vector3d& axes,
-                            const Eigen::Quaterniond& rotation) {
-  EvalEllipsoid e;
+objects::Ellipsoid MakeEllipsoid(const Eigen::Vector3d& center, const Eigen::Vector3d& axes,
+                                 const Eigen::Quaterniond& rotation) {
+  objects::Ellipsoid e;
   e.center = center;
   e.semi_axes = axes;
   e.rotation = rotation.normalized();
@@ -52,14 +52,14 @@ double LensVolume(double r1, double r2, double d) {
          (d * d + 2 * d * r2 - 3 * r2 * r2 + 2 * d * r1 + 6 * r1 * r2 - 3 * r1 * r1) / (12 * d);
 }
 
-bool Inside(const EvalEllipsoid& e, const Eigen::Vector3d& x) {
+bool Inside(const objects::Ellipsoid& e, const Eigen::Vector3d& x) {
   const Eigen::Vector3d local = e.rotation.conjugate() * (x - e.center);
   return local.cwiseQuotient(e.semi_axes).squaredNorm() <= 1.0;
 }
 
 // Independent reference: counts cell centres of an n^3 grid over the box
 // around both ellipsoids.
-double GridIoU(const EvalEllipsoid& a, const EvalEllipsoid& b, int n) {
+double GridIoU(const objects::Ellipsoid& a, const objects::Ellipsoid& b, int n) {
   const double ra = a.semi_axes.maxCoeff();
   const double rb = b.semi_axes.maxCoeff();
   const Eigen::Vector3d low = (a.center.array() - ra).min(b.center.array() - rb).matrix();
@@ -85,54 +85,55 @@ double GridIoU(const EvalEllipsoid& a, const EvalEllipsoid& b, int n) {
 TEST(EllipsoidIoUTest, IdenticalEllipsoidsGiveOne) {
   std::mt19937 random(3);
   for (int trial = 0; trial < 5; ++trial) {
-    const EvalEllipsoid e =
+    const objects::Ellipsoid e =
         MakeEllipsoid(Eigen::Vector3d(trial, -2, 0.5), Eigen::Vector3d(0.3 + trial, 1.2, 0.4),
                       RandomRotation(random));
-    EXPECT_NEAR(EllipsoidIntersectionOverUnion(e, e), 1.0, 1e-12);
+    EXPECT_NEAR(objects::EllipsoidIoU(e, e), 1.0, 1e-12);
   }
   // The same ellipsoid written with permuted axes and the matching rotation.
-  const EvalEllipsoid a = MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(2, 1, 0.5),
-                                        Eigen::Quaterniond::Identity());
-  const EvalEllipsoid b =
+  const objects::Ellipsoid a = MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(2, 1, 0.5),
+                                             Eigen::Quaterniond::Identity());
+  const objects::Ellipsoid b =
       MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 2, 0.5),
                     Eigen::Quaterniond(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ())));
-  EXPECT_NEAR(EllipsoidIntersectionOverUnion(a, b), 1.0, 1e-9);
+  EXPECT_NEAR(objects::EllipsoidIoU(a, b), 1.0, 1e-9);
 }
 
 TEST(EllipsoidIoUTest, NestedShapesGiveTheVolumeRatio) {
   // Concentric spheres: (r1 / r2)^3 exactly.
   for (const double r1 : {0.2, 0.5, 0.9}) {
     const double expected = std::pow(r1 / 1.0, 3);
-    EXPECT_NEAR(EllipsoidIntersectionOverUnion(Sphere(Eigen::Vector3d(1, 2, 3), r1),
-                                               Sphere(Eigen::Vector3d(1, 2, 3), 1.0)),
+    EXPECT_NEAR(objects::EllipsoidIoU(Sphere(Eigen::Vector3d(1, 2, 3), r1),
+                                      Sphere(Eigen::Vector3d(1, 2, 3), 1.0)),
                 expected, 1e-12);
-    EXPECT_NEAR(EllipsoidIntersectionOverUnion(Sphere(Eigen::Vector3d(1, 2, 3), 1.0),
-                                               Sphere(Eigen::Vector3d(1, 2, 3), r1)),
+    EXPECT_NEAR(objects::EllipsoidIoU(Sphere(Eigen::Vector3d(1, 2, 3), 1.0),
+                                      Sphere(Eigen::Vector3d(1, 2, 3), r1)),
                 expected, 1e-12);
   }
   // A small rotated, off-centre ellipsoid well inside a large one.
   std::mt19937 random(5);
-  const EvalEllipsoid big =
+  const objects::Ellipsoid big =
       MakeEllipsoid(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(4, 3, 2), RandomRotation(random));
-  const EvalEllipsoid small = MakeEllipsoid(big.center + big.rotation * Eigen::Vector3d(0.5, 0, 0),
-                                            Eigen::Vector3d(0.6, 0.3, 0.2), RandomRotation(random));
-  EXPECT_NEAR(EllipsoidIntersectionOverUnion(small, big), small.Volume() / big.Volume(), 1e-12);
+  const objects::Ellipsoid small =
+      MakeEllipsoid(big.center + big.rotation * Eigen::Vector3d(0.5, 0, 0),
+                    Eigen::Vector3d(0.6, 0.3, 0.2), RandomRotation(random));
+  EXPECT_NEAR(objects::EllipsoidIoU(small, big), small.Volume() / big.Volume(), 1e-12);
 }
 
 TEST(EllipsoidIoUTest, DisjointEllipsoidsGiveZero) {
-  EXPECT_EQ(EllipsoidIntersectionOverUnion(Sphere(Eigen::Vector3d::Zero(), 1.0),
-                                           Sphere(Eigen::Vector3d(2.001, 0, 0), 1.0)),
+  EXPECT_EQ(objects::EllipsoidIoU(Sphere(Eigen::Vector3d::Zero(), 1.0),
+                                  Sphere(Eigen::Vector3d(2.001, 0, 0), 1.0)),
             0.0);
   // Bounding spheres overlap but the thin ellipsoids do not: side by side.
-  const EvalEllipsoid a = MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(3, 0.2, 0.2),
-                                        Eigen::Quaterniond::Identity());
-  const EvalEllipsoid b = MakeEllipsoid(Eigen::Vector3d(0, 0.5, 0), Eigen::Vector3d(3, 0.2, 0.2),
-                                        Eigen::Quaterniond::Identity());
-  EXPECT_EQ(EllipsoidIntersectionOverUnion(a, b), 0.0);
+  const objects::Ellipsoid a = MakeEllipsoid(Eigen::Vector3d::Zero(), Eigen::Vector3d(3, 0.2, 0.2),
+                                             Eigen::Quaterniond::Identity());
+  const objects::Ellipsoid b = MakeEllipsoid(
+      Eigen::Vector3d(0, 0.5, 0), Eigen::Vector3d(3, 0.2, 0.2), Eigen::Quaterniond::Identity());
+  EXPECT_EQ(objects::EllipsoidIoU(a, b), 0.0);
   // Degenerate input.
-  EvalEllipsoid flat = a;
+  objects::Ellipsoid flat = a;
   flat.semi_axes.z() = 0.0;
-  EXPECT_EQ(EllipsoidIntersectionOverUnion(flat, flat), 0.0);
+  EXPECT_EQ(objects::EllipsoidIoU(flat, flat), 0.0);
 }
 
 TEST(EllipsoidIoUTest, OverlappingSpheresMatchTheLensVolume) {
@@ -142,12 +143,12 @@ TEST(EllipsoidIoUTest, OverlappingSpheresMatchTheLensVolume) {
   for (const auto& c : cases) {
     const double lens = LensVolume(c.r1, c.r2, c.d);
     const double expected = lens / (SphereVolume(c.r1) + SphereVolume(c.r2) - lens);
-    const EvalEllipsoid a = Sphere(Eigen::Vector3d(0.1, 0.2, 0.3), c.r1);
-    const EvalEllipsoid b = Sphere(Eigen::Vector3d(0.1, 0.2 + c.d, 0.3), c.r2);
-    const double iou = EllipsoidIntersectionOverUnion(a, b);
+    const objects::Ellipsoid a = Sphere(Eigen::Vector3d(0.1, 0.2, 0.3), c.r1);
+    const objects::Ellipsoid b = Sphere(Eigen::Vector3d(0.1, 0.2 + c.d, 0.3), c.r2);
+    const double iou = objects::EllipsoidIoU(a, b);
     EXPECT_NEAR(iou, expected, 2e-3 * std::max(expected, 0.05))
         << "r1 " << c.r1 << " r2 " << c.r2 << " d " << c.d;
-    EXPECT_EQ(iou, EllipsoidIntersectionOverUnion(b, a));  // symmetric
+    EXPECT_EQ(iou, objects::EllipsoidIoU(b, a));  // symmetric
   }
 }
 
@@ -159,11 +160,11 @@ TEST(EllipsoidIoUTest, IsInvariantUnderACommonStretch) {
   const double expected = lens / (2 * SphereVolume(1.0) - lens);
   const Eigen::Vector3d axes(3.0, 0.7, 0.4);
   const Eigen::Quaterniond rotation(Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()));
-  const EvalEllipsoid a = MakeEllipsoid(Eigen::Vector3d(5, 5, 1), axes, rotation);
+  const objects::Ellipsoid a = MakeEllipsoid(Eigen::Vector3d(5, 5, 1), axes, rotation);
   // The second sphere's centre sits d along the object's x axis, stretched.
-  const EvalEllipsoid b =
+  const objects::Ellipsoid b =
       MakeEllipsoid(a.center + rotation * Eigen::Vector3d(d * axes.x(), 0, 0), axes, rotation);
-  EXPECT_NEAR(EllipsoidIntersectionOverUnion(a, b), expected, 2e-3);
+  EXPECT_NEAR(objects::EllipsoidIoU(a, b), expected, 2e-3);
 }
 
 TEST(EllipsoidIoUTest, AgreesWithAGridCountOnRandomPairs) {
@@ -172,14 +173,14 @@ TEST(EllipsoidIoUTest, AgreesWithAGridCountOnRandomPairs) {
   std::uniform_real_distribution<double> offset(-1.0, 1.0);
   int overlapping = 0;
   for (int trial = 0; trial < 6; ++trial) {
-    const EvalEllipsoid a = MakeEllipsoid(Eigen::Vector3d::Zero(),
-                                          Eigen::Vector3d(axis(random), axis(random), axis(random)),
-                                          RandomRotation(random));
-    const EvalEllipsoid b = MakeEllipsoid(
+    const objects::Ellipsoid a = MakeEllipsoid(
+        Eigen::Vector3d::Zero(), Eigen::Vector3d(axis(random), axis(random), axis(random)),
+        RandomRotation(random));
+    const objects::Ellipsoid b = MakeEllipsoid(
         Eigen::Vector3d(offset(random), offset(random), offset(random)),
         Eigen::Vector3d(axis(random), axis(random), axis(random)), RandomRotation(random));
     const double reference = GridIoU(a, b, 160);
-    const double iou = EllipsoidIntersectionOverUnion(a, b);
+    const double iou = objects::EllipsoidIoU(a, b);
     EXPECT_NEAR(iou, reference, 0.01) << "trial " << trial;
     if (reference > 0.05) ++overlapping;
   }
@@ -230,8 +231,7 @@ TEST(ObjectEvalTest, MatchesOneToOneWithinTheGate) {
   EXPECT_NEAR(result.centre_error_m.median, 0.3, 1e-12);
   EXPECT_NEAR(result.centre_error_m.rmse, std::sqrt((0.09 + 0.16) / 3), 1e-12);
   // IoUs: ~0.37 (0.3 m offset), ~0.28 (0.4 m), 0.125: the median is car 2's.
-  EXPECT_NEAR(result.iou.median, EllipsoidIntersectionOverUnion(gt[1].ellipsoid, est[1].ellipsoid),
-              1e-12);
+  EXPECT_NEAR(result.iou.median, objects::EllipsoidIoU(gt[1].ellipsoid, est[1].ellipsoid), 1e-12);
   EXPECT_NEAR(result.iou.min, 0.125, 1e-12);
   EXPECT_FALSE(result.association);
   EXPECT_FALSE(result.visible_gt);

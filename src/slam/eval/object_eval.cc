@@ -11,6 +11,7 @@
 
 #include "graph/util/error.h"
 #include "graph/util/string_util.h"
+#include "slam/objects/ellipsoid.h"
 #include "slam/objects/hungarian.h"
 #include "slam/sequence/perception.h"
 #include "slam/sequence/sequence.h"
@@ -20,8 +21,6 @@ namespace {
 
 using Json = nlohmann::json;
 
-constexpr double kPi = 3.14159265358979323846;
-
 std::string FormatNumber(double value) {
   std::ostringstream text;
   text << value;
@@ -30,49 +29,6 @@ std::string FormatNumber(double value) {
 
 // Labels compare case-insensitively without surrounding blanks.
 std::string NormalizeLabel(const std::string& label) { return ToLower(Trim(label)); }
-
-bool ValidEllipsoid(const EvalEllipsoid& e) {
-  return e.center.allFinite() && e.semi_axes.allFinite() && (e.semi_axes.array() > 0.0).all() &&
-         e.rotation.coeffs().allFinite() && e.rotation.norm() > 0.0;
-}
-
-// |first and second| measured by chords of `first` (see the header): the
-// volume of `first` times the fraction of its chord length inside `second`.
-double IntersectionFromChords(const EvalEllipsoid& first, const EvalEllipsoid& second,
-                              int samples) {
-  const Eigen::Matrix3d first_rotation = first.rotation.normalized().toRotationMatrix();
-  // second's normalized frame: q = M (x - c), inside when |q| <= 1.
-  const Eigen::Matrix3d to_second = second.semi_axes.cwiseInverse().asDiagonal() *
-                                    second.rotation.normalized().toRotationMatrix().transpose();
-  const Eigen::Vector3d chord_direction = first_rotation.col(2) * first.semi_axes.z();
-  const Eigen::Vector3d e = to_second * chord_direction;
-  const double ee = e.squaredNorm();
-  // Sunflower (Vogel) points: area-uniform and low-discrepancy on the disk.
-  const double golden_angle = kPi * (3.0 - std::sqrt(5.0));
-  double inside = 0.0;
-  double total = 0.0;
-  for (int i = 0; i < samples; ++i) {
-    const double radius = std::sqrt((i + 0.5) / samples);
-    const double angle = golden_angle * i;
-    const double u = radius * std::cos(angle);
-    const double v = radius * std::sin(angle);
-    const double half = std::sqrt(std::max(0.0, 1.0 - u * u - v * v));
-    total += 2.0 * half;
-    // The chord {base + t * chord_direction, |t| <= half} of `first`.
-    const Eigen::Vector3d base =
-        first.center +
-        first_rotation * Eigen::Vector3d(first.semi_axes.x() * u, first.semi_axes.y() * v, 0.0);
-    const Eigen::Vector3d q0 = to_second * (base - second.center);
-    const double b = q0.dot(e);
-    const double discriminant = b * b - ee * (q0.squaredNorm() - 1.0);
-    if (discriminant <= 0.0) continue;
-    const double root = std::sqrt(discriminant);
-    const double t_low = std::max(-half, (-b - root) / ee);
-    const double t_high = std::min(half, (-b + root) / ee);
-    if (t_high > t_low) inside += t_high - t_low;
-  }
-  return total > 0.0 ? first.Volume() * inside / total : 0.0;
-}
 
 double Pairs(double n) { return n * (n - 1.0) / 2.0; }
 
@@ -125,35 +81,6 @@ std::string SessionList(const SceneGraph& graph) {
 }
 
 }  // namespace
-
-double EvalEllipsoid::Volume() const {
-  return 4.0 / 3.0 * kPi * semi_axes.x() * semi_axes.y() * semi_axes.z();
-}
-
-double EllipsoidIntersectionOverUnion(const EvalEllipsoid& first, const EvalEllipsoid& second,
-                                      int samples) {
-  if (!ValidEllipsoid(first) || !ValidEllipsoid(second)) return 0.0;
-  samples = std::max(samples, 1);
-  if ((first.center - second.center).norm() >
-      first.semi_axes.maxCoeff() + second.semi_axes.maxCoeff()) {
-    return 0.0;
-  }
-  const double v1 = first.Volume();
-  const double v2 = second.Volume();
-  // Chords of the smaller ellipsoid: when it lies inside the other every
-  // chord is fully inside and the ratio is exactly 1.
-  double intersection = 0.0;
-  if (v1 < v2) {
-    intersection = IntersectionFromChords(first, second, samples);
-  } else if (v2 < v1) {
-    intersection = IntersectionFromChords(second, first, samples);
-  } else {
-    intersection = 0.5 * (IntersectionFromChords(first, second, samples) +
-                          IntersectionFromChords(second, first, samples));
-  }
-  intersection = std::clamp(intersection, 0.0, std::min(v1, v2));
-  return std::clamp(intersection / (v1 + v2 - intersection), 0.0, 1.0);
-}
 
 void ObjectEvalOptions::Check() const {
   if (!(std::isfinite(max_centre_distance_m) && max_centre_distance_m > 0.0)) {
@@ -272,8 +199,7 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     match.gt_index = i;
     match.est_index = j;
     match.centre_error_m = distance(i, j);
-    match.iou = EllipsoidIntersectionOverUnion(gt[i].ellipsoid, estimates[j].ellipsoid,
-                                               options.iou_samples);
+    match.iou = objects::EllipsoidIoU(gt[i].ellipsoid, estimates[j].ellipsoid, options.iou_samples);
     centre_errors.push_back(match.centre_error_m);
     ious.push_back(match.iou);
     result.matches.push_back(match);
@@ -578,7 +504,7 @@ std::vector<EstimatedObject> EstimatedObjectsFromGraph(const SceneGraph& graph,
     object.ellipsoid.center = attributes.center;
     object.ellipsoid.rotation = attributes.rotation;
     object.ellipsoid.semi_axes = attributes.semi_axes;
-    if (!ValidEllipsoid(object.ellipsoid)) {
+    if (!object.ellipsoid.Valid()) {
       ThrowInputError(source, where +
                                   ": not a valid ellipsoid (non-finite values or a "
                                   "semi-axis <= 0)");

@@ -26,29 +26,9 @@
 #include "graph/scene/scene_graph.h"
 #include "graph/trajectory/trajectory_io.h"
 #include "slam/eval/trajectory_eval.h"
+#include "slam/objects/ellipsoid.h"
 
 namespace mcoo {
-
-// An ellipsoid {x : |diag(semi_axes)^-1 R^T (x - center)| <= 1}, R =
-// world_from_object.
-struct EvalEllipsoid {
-  Eigen::Vector3d center = Eigen::Vector3d::Zero();
-  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
-  Eigen::Vector3d semi_axes = Eigen::Vector3d::Ones();
-
-  double Volume() const;
-};
-
-// The 3-D IoU of two ellipsoids, deterministic and symmetric. The
-// intersection volume is integrated over the smaller ellipsoid (both, on a
-// volume tie) with exact inner integrals: along `samples` chords parallel to
-// its third axis, through quasi-random (sunflower) points of its
-// cross-section, the overlap of the chord with the other ellipsoid is solved
-// in closed form. The result is exact (up to rounding) when one ellipsoid
-// contains the other or they are disjoint; otherwise the error is about
-// 1e-3 at 4096 samples. Degenerate (non-positive or non-finite) axes give 0.
-double EllipsoidIntersectionOverUnion(const EvalEllipsoid& first, const EvalEllipsoid& second,
-                                      int samples = 4096);
 
 // One detection of a frame's perception: the frame's timestamp, the rig
 // camera index and the index in that camera's detection list.
@@ -71,7 +51,7 @@ struct DetectionKey {
 struct EstimatedObject {
   int64_t id = 0;     // the map's node id (any unique id in tests)
   std::string label;  // class label
-  EvalEllipsoid ellipsoid;
+  objects::Ellipsoid ellipsoid;
   // The detections the object was made from (may be empty, e.g. a
   // ground-truth map); only the association metrics use them.
   std::vector<DetectionKey> observations;
@@ -81,7 +61,7 @@ struct EstimatedObject {
 struct GroundTruthObject {
   int64_t instance_id = 0;  // the id detections carry in gt.instance_id
   std::string class_name;
-  EvalEllipsoid ellipsoid;
+  objects::Ellipsoid ellipsoid;
 };
 
 // One detection of the perception with its ground truth, when it has some.

@@ -444,10 +444,6 @@ bool InFrontOfBoth(const RelativeCorrespondence& c) {
   return c.bearing1_in_cam.z() >= kMinPlaneZ && c.bearing2_in_cam.z() >= kMinPlaneZ;
 }
 
-double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::atan2(a.cross(b).norm(), a.dot(b)) / kRadiansPerDegree;
-}
-
 // ORB-SLAM's truncated score of one transfer error.
 double TransferScore(double error_deg, double sigma_deg, double chi2_bound) {
   const double chi2 = (error_deg / sigma_deg) * (error_deg / sigma_deg);

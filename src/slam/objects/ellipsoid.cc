@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <random>
 
 #include <Eigen/Eigenvalues>
 
@@ -11,29 +10,51 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-// Fraction of `samples` uniform points inside `from` that also lie in `to`.
-double FractionInside(const Ellipsoid& from, const Ellipsoid& to, int samples, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> normal(0.0, 1.0);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  const Eigen::Matrix3d rotation = from.rotation.toRotationMatrix();
-  int inside = 0;
+// |first and second| measured by chords of `first` (see the header): the
+// volume of `first` times the fraction of its chord length inside `second`.
+double IntersectionFromChords(const Ellipsoid& first, const Ellipsoid& second, int samples) {
+  const Eigen::Matrix3d first_rotation = first.rotation.normalized().toRotationMatrix();
+  // second's normalized frame: q = M (x - c), inside when |q| <= 1.
+  const Eigen::Matrix3d to_second = second.semi_axes.cwiseInverse().asDiagonal() *
+                                    second.rotation.normalized().toRotationMatrix().transpose();
+  const Eigen::Vector3d chord_direction = first_rotation.col(2) * first.semi_axes.z();
+  const Eigen::Vector3d e = to_second * chord_direction;
+  const double ee = e.squaredNorm();
+  // Sunflower (Vogel) points: area-uniform and low-discrepancy on the disk.
+  const double golden_angle = kPi * (3.0 - std::sqrt(5.0));
+  double inside = 0.0;
+  double total = 0.0;
   for (int i = 0; i < samples; ++i) {
-    // Uniform in the unit ball: a random direction and radius u^(1/3).
-    Eigen::Vector3d direction(normal(rng), normal(rng), normal(rng));
-    const double norm = direction.norm();
-    if (norm <= 0.0) continue;
-    const double radius = std::cbrt(uniform(rng));
-    const Eigen::Vector3d local = (radius / norm) * direction;
-    const Eigen::Vector3d world = from.center + rotation * local.cwiseProduct(from.semi_axes);
-    if (to.Contains(world)) ++inside;
+    const double radius = std::sqrt((i + 0.5) / samples);
+    const double angle = golden_angle * i;
+    const double u = radius * std::cos(angle);
+    const double v = radius * std::sin(angle);
+    const double half = std::sqrt(std::max(0.0, 1.0 - u * u - v * v));
+    total += 2.0 * half;
+    // The chord {base + t * chord_direction, |t| <= half} of `first`.
+    const Eigen::Vector3d base =
+        first.center +
+        first_rotation * Eigen::Vector3d(first.semi_axes.x() * u, first.semi_axes.y() * v, 0.0);
+    const Eigen::Vector3d q0 = to_second * (base - second.center);
+    const double b = q0.dot(e);
+    const double discriminant = b * b - ee * (q0.squaredNorm() - 1.0);
+    if (discriminant <= 0.0) continue;
+    const double root = std::sqrt(discriminant);
+    const double t_low = std::max(-half, (-b - root) / ee);
+    const double t_high = std::min(half, (-b + root) / ee);
+    if (t_high > t_low) inside += t_high - t_low;
   }
-  return static_cast<double>(inside) / std::max(1, samples);
+  return total > 0.0 ? first.Volume() * inside / total : 0.0;
 }
 
 }  // namespace
 
 double Ellipsoid::Volume() const { return 4.0 / 3.0 * kPi * semi_axes.prod(); }
+
+bool Ellipsoid::Valid() const {
+  return center.allFinite() && semi_axes.allFinite() && (semi_axes.array() > 0.0).all() &&
+         rotation.coeffs().allFinite() && rotation.norm() > 0.0;
+}
 
 bool Ellipsoid::Contains(const Eigen::Vector3d& point) const {
   const Eigen::Vector3d local = rotation.conjugate() * (point - center);
@@ -120,17 +141,26 @@ std::optional<Ellipse2d> ProjectEllipsoid(const Ellipsoid& ellipsoid, const Loca
 }
 
 double EllipsoidIoU(const Ellipsoid& first, const Ellipsoid& second, int samples) {
-  const double v1 = first.Volume();
-  const double v2 = second.Volume();
-  if (!(v1 > 0.0) || !(v2 > 0.0)) return 0.0;
+  if (!first.Valid() || !second.Valid()) return 0.0;
+  samples = std::max(samples, 1);
   if ((first.center - second.center).norm() >
       first.semi_axes.maxCoeff() + second.semi_axes.maxCoeff()) {
     return 0.0;
   }
-  const int half = std::max(1, samples / 2);
-  const double in_second = FractionInside(first, second, half, 0x5eed1) * v1;
-  const double in_first = FractionInside(second, first, half, 0x5eed2) * v2;
-  const double intersection = 0.5 * (in_second + in_first);
+  const double v1 = first.Volume();
+  const double v2 = second.Volume();
+  // Chords of the smaller ellipsoid: when it lies inside the other every
+  // chord is fully inside and the ratio is exactly 1.
+  double intersection = 0.0;
+  if (v1 < v2) {
+    intersection = IntersectionFromChords(first, second, samples);
+  } else if (v2 < v1) {
+    intersection = IntersectionFromChords(second, first, samples);
+  } else {
+    intersection = 0.5 * (IntersectionFromChords(first, second, samples) +
+                          IntersectionFromChords(second, first, samples));
+  }
+  intersection = std::clamp(intersection, 0.0, std::min(v1, v2));
   return std::clamp(intersection / (v1 + v2 - intersection), 0.0, 1.0);
 }
 

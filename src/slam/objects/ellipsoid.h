@@ -17,6 +17,8 @@ struct Ellipsoid {
   Eigen::Vector3d semi_axes = Eigen::Vector3d::Ones();           // along the object's x, y, z
 
   double Volume() const;
+  // Finite centre and rotation, positive finite semi-axes.
+  bool Valid() const;
   // True when `point` (world) lies inside or on the ellipsoid.
   bool Contains(const Eigen::Vector3d& point) const;
 };
@@ -57,9 +59,14 @@ std::optional<Eigen::Matrix3d> ProjectEllipsoidDualConic(const Ellipsoid& ellips
                                                          const LocalPlane& plane);
 std::optional<Ellipse2d> ProjectEllipsoid(const Ellipsoid& ellipsoid, const LocalPlane& plane);
 
-// The 3-D IoU of two ellipsoids, estimated from `samples` stratified points
-// inside each ellipsoid (deterministic): |A and B| is measured from both
-// sides and averaged, so the estimate is symmetric.
-double EllipsoidIoU(const Ellipsoid& first, const Ellipsoid& second, int samples = 20000);
+// The 3-D IoU of two ellipsoids, deterministic and symmetric. The
+// intersection volume is integrated over the smaller ellipsoid (both, on a
+// volume tie) with exact inner integrals: along `samples` chords parallel to
+// its third axis, through quasi-random (sunflower) points of its
+// cross-section, the overlap of the chord with the other ellipsoid is solved
+// in closed form. The result is exact (up to rounding) when one ellipsoid
+// contains the other or they are disjoint; otherwise the error is about
+// 1e-3 at 4096 samples. Degenerate (non-positive or non-finite) axes give 0.
+double EllipsoidIoU(const Ellipsoid& first, const Ellipsoid& second, int samples = 4096);
 
 }  // namespace mcoo::objects
