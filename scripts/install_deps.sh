@@ -16,6 +16,7 @@ PACKAGES=(
   librocksdb-dev libflann-dev liboctomap-dev libtinygltf-dev
   libhnswlib-dev libfaiss-dev
   libcpp-httplib-dev
+  iproute2
   chromium
 )
 # Node.js and npm for web/ (three.js, the browser test). A Node.js that is

@@ -38,6 +38,8 @@ struct ServeFlags {
   std::string max_body = "1048576";
   std::string refresh = "1";
   std::string deadline_ms = "2000";
+  std::string backlog = "1024";
+  std::string max_running = "0";
   bool no_access_log = false;
 };
 
@@ -106,6 +108,14 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
       ->add_option("--deadline-ms", flags->deadline_ms,
                    "Compute time one query may take before it is answered 503")
       ->capture_default_str();
+  command
+      ->add_option("--max-running", flags->max_running,
+                   "Queries computing at once, the rest wait in arrival order (0: --threads)")
+      ->capture_default_str();
+  command
+      ->add_option("--backlog", flags->backlog,
+                   "Pending-connection queue of the listening socket")
+      ->capture_default_str();
   command->add_flag("--no-access-log", flags->no_access_log, "No log line per request");
 
   command->callback([flags, &context]() {
@@ -118,6 +128,9 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
         static_cast<size_t>(IntegerFlag(flags->max_body, "--max-body", 1, 1LL << 32));
     options.request_deadline_ms =
         static_cast<int>(IntegerFlag(flags->deadline_ms, "--deadline-ms", 1, 3600 * 1000));
+    options.max_running_queries =
+        static_cast<int>(IntegerFlag(flags->max_running, "--max-running", 0, 256));
+    options.listen_backlog = static_cast<int>(IntegerFlag(flags->backlog, "--backlog", 1, 65535));
     options.access_log = !flags->no_access_log;
     if (flags->no_web && flags->web) ThrowInputError("--web", "conflicts with --no-web");
     if (!flags->no_web) options.web_root = flags->web ? *flags->web : DefaultWebRoot();

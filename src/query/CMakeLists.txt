@@ -7,6 +7,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 add_library(mcoo_query
   deadline.cc
+  admission.cc
   text_match.cc
   query_engine.cc
   query_api.cc

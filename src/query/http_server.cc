@@ -1,11 +1,14 @@
 #include "query/http_server.h"
 
 #include <arpa/inet.h>
+#include <sys/socket.h>
 
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -22,6 +25,7 @@
 #include "graph/export/map_export.h"
 #include "graph/util/error.h"
 #include "graph/util/string_util.h"
+#include "query/admission.h"
 #include "query/query_api.h"
 
 namespace mcoo::query {
@@ -198,6 +202,10 @@ void HttpServerOptions::Check() const {
   require(write_timeout_s >= 1, "write_timeout_s", "must be >= 1");
   require(keep_alive_timeout_s >= 1, "keep_alive_timeout_s", "must be >= 1");
   require(request_deadline_ms >= 1, "request_deadline_ms", "must be >= 1");
+  require(max_running_queries >= 0 && max_running_queries <= 256, "max_running_queries",
+          "must be in [0, 256] (0: one per hardware thread)");
+  require(listen_backlog >= 1 && listen_backlog <= 65535, "listen_backlog",
+          "must be in [1, 65535]");
   require(token.find_first_of("\r\n") == std::string::npos, "token",
           "must not contain line breaks");
 }
@@ -234,6 +242,9 @@ struct HttpServer::Impl {
   // Canonical web root ("" when none).
   fs::path web_root;
   std::atomic<int> port{0};
+  // The socket cpp-httplib last created for listening (-1 before Bind).
+  std::atomic<int> listen_socket{-1};
+  std::unique_ptr<AdmissionGate> gate;
   bool bound = false;
   std::thread thread;
   Clock::time_point started = Clock::now();
@@ -263,19 +274,26 @@ void HttpServer::Impl::Install() {
   // pointer); the pool bounds how many requests run at once.
   const auto threads = static_cast<size_t>(options.threads);
   server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
+  const int running = options.max_running_queries;
+  gate = std::make_unique<AdmissionGate>(running == 0 ? options.threads
+                                                      : std::min(running, options.threads));
   server.set_payload_max_length(options.max_body_bytes);
   server.set_read_timeout(options.read_timeout_s, 0);
   server.set_write_timeout(options.write_timeout_s, 0);
   server.set_keep_alive_timeout(options.keep_alive_timeout_s);
   // cpp-httplib gives each connection a worker until it closes (after 5 s
   // idle): size --threads to the expected keep-alive connections. The
-  // server does not close busy connections itself: the reconnects would
-  // meet the library's listen backlog of 5, and under load a dropped SYN
-  // costs the client a 1-3 s retry.
+  // server does not close busy connections itself: reconnecting costs the
+  // client a handshake and, in a burst, a full listen queue.
   server.set_keep_alive_max_count(std::numeric_limits<int>::max() / 2);
   // Small JSON answers: without TCP_NODELAY, Nagle's algorithm and delayed
   // ACKs add ~40 ms to every keep-alive request.
   server.set_tcp_nodelay(true);
+  // Remember the listening socket: Bind() widens its backlog.
+  server.set_socket_options([this](socket_t sock) {
+    httplib::default_socket_options(sock);
+    listen_socket = static_cast<int>(sock);
+  });
 
   server.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
     request_start = Clock::now();
@@ -351,8 +369,10 @@ void HttpServer::Impl::Install() {
   });
 
   server.Get("/api/v1/nodes", [this](const httplib::Request& req, httplib::Response& res) {
+    const Deadline deadline = RequestDeadline();
+    const AdmissionGate::Pass pass(*gate, deadline, "nodes");
     const auto engine = EngineFor(req, nullptr);
-    json answer = RunList(*engine, req.params, RequestDeadline());
+    json answer = RunList(*engine, req.params, deadline);
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
   });
@@ -374,8 +394,10 @@ void HttpServer::Impl::Install() {
 
   const auto search = [this](const httplib::Request& req, httplib::Response& res,
                              const json& body) {
+    const Deadline deadline = RequestDeadline();
+    const AdmissionGate::Pass pass(*gate, deadline, "search");
     const auto engine = EngineFor(req, &body);
-    json answer = RunSearch(*engine, body, RequestDeadline());
+    json answer = RunSearch(*engine, body, deadline);
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
   };
@@ -388,8 +410,10 @@ void HttpServer::Impl::Install() {
 
   server.Post("/api/v1/query", [this](const httplib::Request& req, httplib::Response& res) {
     const json body = ParseBody(req);
+    const Deadline deadline = RequestDeadline();
+    const AdmissionGate::Pass pass(*gate, deadline, "query");
     const auto engine = EngineFor(req, &body);
-    json answer = RunRelation(*engine, body, RequestDeadline());
+    json answer = RunRelation(*engine, body, deadline);
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
   });
@@ -566,6 +590,13 @@ int HttpServer::Bind() {
   } else if (!impl_->server.bind_to_port(options.host, port)) {
     ThrowInputError("--port", "cannot bind " + options.host + ":" + std::to_string(port) +
                                   " (in use, or not an address of this machine)");
+  }
+  // listen() on a listening socket only resizes its queue (POSIX allows
+  // it, Linux applies it), replacing the library's backlog of 5.
+  const int sock = impl_->listen_socket;
+  if (sock >= 0 && ::listen(sock, options.listen_backlog) != 0) {
+    spdlog::warn("serve: cannot widen the listen backlog to {}: {}", options.listen_backlog,
+                 std::strerror(errno));
   }
   impl_->port = port;
   impl_->bound = true;

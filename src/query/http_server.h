@@ -49,6 +49,17 @@ struct HttpServerOptions {
   // after it is answered 503 "deadline_exceeded", so that no request holds
   // a worker thread for long.
   int request_deadline_ms = 2000;
+  // Pending-connection queue of the listening socket (1..65535; the kernel
+  // caps it at net.core.somaxconn). cpp-httplib's compiled-in backlog is 5:
+  // a burst of new connections beyond it has SYNs dropped, and each drop
+  // costs the client a 1-3 s retransmission.
+  int listen_backlog = 1024;
+  // Searches, relational queries and listings computing at once (0: no
+  // bound but `threads`); the rest wait in arrival order until their
+  // deadline (see query/admission.h). On a machine shared by many busy
+  // connections a bound near the core count trades throughput for a
+  // shorter latency tail.
+  int max_running_queries = 0;
   // One access-log line (spdlog, info) per request.
   bool access_log = true;
 

@@ -5,6 +5,8 @@
 
 #include "query/http_server.h"
 
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <set>
@@ -500,6 +502,42 @@ TEST(HttpServerDeadlineTest, LongQueryAnswered503AndServerServesOn) {
   EXPECT_GT(json::parse(full->body)["count"].get<int>(), 0);
 
   options.request_deadline_ms = 0;
+  EXPECT_THROW(options.Check(), InputError);
+}
+
+// The listening socket queues --backlog pending connections, not the
+// library's 5 (read back with iproute2's ss, which reports a listening
+// socket's queue limit as Send-Q).
+TEST_F(HttpServerTest, ListenBacklogIsWidened) {
+  if (std::system("command -v ss >/dev/null 2>&1") != 0) GTEST_SKIP() << "ss (iproute2) absent";
+  const auto send_q = [](int port) {
+    const std::string command =
+        "ss -Hltn 'sport = :" + std::to_string(port) + "' | awk '{print $3}'";
+    FILE* pipe = popen(command.c_str(), "r");
+    if (pipe == nullptr) return -1;
+    int value = -1;
+    if (std::fscanf(pipe, "%d", &value) != 1) value = -1;
+    pclose(pipe);
+    return value;
+  };
+  EXPECT_EQ(send_q(port_), HttpServerOptions().listen_backlog);
+
+  HttpServerOptions options;
+  options.port = 0;
+  options.access_log = false;
+  options.listen_backlog = 77;
+  HttpServer narrow(MapService::Open(map_dir_), options);
+  const int port = narrow.Start();
+  EXPECT_EQ(send_q(port), 77);
+  httplib::Client client("127.0.0.1", port);
+  const httplib::Result health = client.Get("/api/v1/health");
+  ASSERT_TRUE(health);
+  EXPECT_EQ(health->status, 200);
+
+  options.listen_backlog = 0;
+  EXPECT_THROW(options.Check(), InputError);
+  options.listen_backlog = 16;
+  options.max_running_queries = -1;
   EXPECT_THROW(options.Check(), InputError);
 }
 
