@@ -117,6 +117,11 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
 
   const auto start = std::chrono::steady_clock::now();
   SlamSystem slam(reader->rig(), options);
+  if (options.mapping.object_aided_matching && !reader->perception_dir().empty()) {
+    // The mapping thread reads each new keyframe's detections itself.
+    SequenceReader* source = reader.get();
+    slam.SetPerceptionSource([source](size_t index) { return source->ReadPerceptionOf(index); });
+  }
   ProgressBar bar("run", reader->size(), context.Err(), context.stderr_is_terminal);
   size_t processed = 0;
   // Decoding the next multi-frame's images overlaps tracking the current one
@@ -141,6 +146,7 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
   if (!flags.no_objects && !reader->perception_dir().empty()) {
     const auto object_start = std::chrono::steady_clock::now();
     for (const auto& [keyframe, index] : slam.keyframe_indices()) {
+      if (slam.HasKeyframePerception(keyframe)) continue;  // read by object-aided mapping
       if (std::optional<FramePerception> perception = reader->ReadPerceptionOf(index)) {
         slam.SetKeyframePerception(keyframe, std::move(*perception));
       }
@@ -186,6 +192,9 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
                   {"frames_per_second", seconds > 0.0 ? processed / seconds : 0.0},
                   {"mapping", options.mapping.async ? "async" : "sync"}};
   if (!config_path.empty()) summary["config"] = config_path;
+  if (options.mapping.object_aided_matching) {
+    summary["object_aided_matching"] = {{"keyframes_tagged", slam.object_tagged_keyframes()}};
+  }
   if (object_map) {
     summary["objects"] = {{"landmarks", object_map->objects().size()},
                           {"keyframes_with_detections", slam.keyframes_with_perception()},

@@ -19,6 +19,7 @@ add_library(mcoo_slam
   matching/keypoint_grid.cc
   matching/descriptor_matching.cc
   matching/projection_matching.cc
+  matching/object_tags.cc
   sequence/perception.cc
   sequence/mask_codec.cc
   sequence/grounded_sam.cc

@@ -117,6 +117,34 @@ TEST(RunCommand, MapsObjectsFromTheKeyframesDetections) {
   EXPECT_FALSE(nlohmann::json::parse(none.out).contains("objects"));
 }
 
+// Object-aided matching reads the keyframes' detections in the mapping
+// thread (async here, beside the frame reader) and tags their keypoints;
+// the object landmarks then reuse those detections.
+TEST(RunCommand, ObjectAidedMatchingTagsKeyframesFromTheMappingThread) {
+  const std::filesystem::path sequence = ::mcoo::testing::Surround4PerceptionSequence(40);
+  TempDir dir;
+  WriteFile(dir / "slam.yaml", "mapping:\n  object_aided_matching: true\n");
+  const CliResult result =
+      RunCli({"run", "--sequence", sequence.string(), "--map", (dir / "map").string(), "--config",
+              (dir / "slam.yaml").string(), "--no-eval", "--json"});
+  ASSERT_EQ(result.code, 0) << result.err;
+  const nlohmann::json summary = nlohmann::json::parse(result.out);
+  EXPECT_TRUE(summary["lost_intervals"].empty()) << result.out;
+  ASSERT_TRUE(summary.contains("object_aided_matching")) << result.out;
+  const int keyframes = summary["keyframes"].get<int>();
+  const int tagged = summary["object_aided_matching"]["keyframes_tagged"].get<int>();
+  // Every keyframe mapped after initialization is tagged.
+  EXPECT_GE(tagged, keyframes - 2);
+  EXPECT_LE(tagged, keyframes);
+  EXPECT_EQ(summary["objects"]["keyframes_with_detections"], summary["keyframes"]);
+  EXPECT_GE(summary["objects"]["landmarks"].get<int>(), 10);
+  // Off by default: no such block.
+  const CliResult plain = RunCli({"run", "--sequence", sequence.string(), "--max-frames", "10",
+                                  "--sync", "--no-eval", "--no-objects", "--json"});
+  ASSERT_EQ(plain.code, 0) << plain.err;
+  EXPECT_FALSE(nlohmann::json::parse(plain.out).contains("object_aided_matching"));
+}
+
 TEST(RunCommand, HumanSummaryAndProfile) {
   const std::filesystem::path sequence = ::mcoo::testing::Surround4Sequence(40);
   const CliResult result = RunCli(

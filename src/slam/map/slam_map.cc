@@ -38,6 +38,18 @@ const Keyframe& SlamMap::keyframe(KeyframeId id) const {
   return it->second;
 }
 
+void SlamMap::SetObjectKeys(KeyframeId id, std::vector<std::vector<int32_t>> keys) {
+  const auto it = keyframes_.find(id);
+  if (it == keyframes_.end()) ThrowInputError(KeyframeName(id), "not in the map");
+  const MultiFrameFeatures& features = it->second.features;
+  bool fits = keys.size() == features.num_cameras();
+  for (size_t c = 0; fits && c < keys.size(); ++c) {
+    fits = keys[c].size() == features.cameras[c].size();
+  }
+  if (!fits) ThrowInputError(KeyframeName(id), "object keys do not match its keypoints");
+  it->second.object_keys = std::move(keys);
+}
+
 const SlamPoint& SlamMap::point(MapPointId id) const {
   const auto it = points_.find(id);
   if (it == points_.end()) ThrowInputError(PointName(id), "not in the map");

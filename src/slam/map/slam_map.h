@@ -30,6 +30,10 @@ struct Keyframe {
   MultiFrameFeatures features;
   // point_ids[camera][keypoint]: the observed map point or kNoMapPoint.
   std::vector<std::vector<MapPointId>> point_ids;
+  // object_keys[camera][keypoint]: ObjectTagger key of the detection the
+  // keypoint lies in (-1: none); empty unless object-aided matching tagged
+  // this keyframe.
+  std::vector<std::vector<int32_t>> object_keys;
 };
 
 // One observation of a map point: keypoint `keypoint` of camera `camera` in a keyframe.
@@ -90,6 +94,9 @@ class SlamMap {
   bool HasPoint(MapPointId id) const { return points_.count(id) > 0; }
   const Keyframe& keyframe(KeyframeId id) const;
   const SlamPoint& point(MapPointId id) const;
+  // Sets a keyframe's object keys (one vector per camera, one entry per
+  // keypoint; see Keyframe::object_keys). Throws on a size mismatch.
+  void SetObjectKeys(KeyframeId id, std::vector<std::vector<int32_t>> keys);
 
   // Adds a keyframe with no associations. `features` must have one entry per
   // rig camera, each with one descriptor row and bearing per keypoint.

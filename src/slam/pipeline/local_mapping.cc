@@ -22,18 +22,44 @@ Rigid3d WorldFromCam(const SlamMap& map, const Keyframe& keyframe, int camera) {
 }
 
 
+// Best and second-best Hamming distance among a keypoint's candidates.
+struct Best {
+  int best = std::numeric_limits<int>::max();
+  int second = std::numeric_limits<int>::max();
+  int index = -1;
+
+  void Offer(int distance, int candidate) {
+    if (distance < best) {
+      second = best;
+      best = distance;
+      index = candidate;
+    } else if (distance < second) {
+      second = distance;
+    }
+  }
+  // Distance and ratio tests.
+  bool Passes(const DescriptorMatchOptions& options) const {
+    if (index < 0 || best > options.max_distance) return false;
+    return second == std::numeric_limits<int>::max() ||
+           static_cast<double>(best) < options.max_ratio * static_cast<double>(second);
+  }
+};
+
 }  // namespace
 
 std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& world_from_cam_a,
                                         const std::vector<bool>& a_free,
                                         const CameraFeatures& b, const Rigid3d& world_from_cam_b,
                                         const std::vector<bool>& b_free, double max_epipolar_deg,
-                                        const DescriptorMatchOptions& options) {
+                                        const DescriptorMatchOptions& options,
+                                        const std::vector<int32_t>& tags_a,
+                                        const std::vector<int32_t>& tags_b) {
   std::vector<FeatureMatch> matches;
   const Eigen::Vector3d centre_a = world_from_cam_a.translation;
   const Eigen::Vector3d baseline = world_from_cam_b.translation - centre_a;
   if (baseline.norm() < 1e-9 || a.size() == 0 || b.size() == 0) return matches;
   const double max_sine = std::sin(max_epipolar_deg * kDegToRad);
+  const bool tagged = tags_a.size() == a.size() && tags_b.size() == b.size();
 
   std::vector<Eigen::Vector3d> directions_b(b.size());
   for (size_t j = 0; j < b.size(); ++j) {
@@ -50,11 +76,16 @@ std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& 
     if (normal_norm < 1e-12) continue;
     normal /= normal_norm;
     const uint8_t* descriptor_a = a.descriptors.ptr<uint8_t>(static_cast<int>(i));
-    int best = std::numeric_limits<int>::max();
-    int second = std::numeric_limits<int>::max();
-    int best_index = -1;
+    // Object-aided: a keypoint on an object never matches one on another
+    // object, and partners on the same object are ranked among themselves
+    // first (similar texture elsewhere does not fail their ratio test).
+    const int32_t tag = tagged ? tags_a[i] : kNoObjectKey;
+    Best any;
+    Best same;
     for (size_t j = 0; j < b.size(); ++j) {
       if (!b_free.empty() && !b_free[j]) continue;
+      const int32_t tag_b = tagged ? tags_b[j] : kNoObjectKey;
+      if (tag != kNoObjectKey && tag_b != kNoObjectKey && tag_b != tag) continue;
       const Eigen::Vector3d& direction_b = directions_b[j];
       if (std::abs(normal.dot(direction_b)) > max_sine) continue;
       // The rays must meet in front of both cameras: solve
@@ -69,19 +100,13 @@ std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& 
       if (s <= 0.0 || t <= 0.0) continue;
       const int distance =
           HammingDistance(descriptor_a, b.descriptors.ptr<uint8_t>(static_cast<int>(j)));
-      if (distance < best) {
-        second = best;
-        best = distance;
-        best_index = static_cast<int>(j);
-      } else if (distance < second) {
-        second = distance;
-      }
+      any.Offer(distance, static_cast<int>(j));
+      if (tag != kNoObjectKey && tag_b == tag) same.Offer(distance, static_cast<int>(j));
     }
-    if (best_index < 0 || best > options.max_distance) continue;
-    if (second != std::numeric_limits<int>::max() &&
-        static_cast<double>(best) >= options.max_ratio * static_cast<double>(second)) {
-      continue;
-    }
+    const Best& chosen = same.Passes(options) ? same : any;
+    if (!chosen.Passes(options)) continue;
+    const int best = chosen.best;
+    const int best_index = chosen.index;
     std::pair<int, int>& slot = best_for_b[static_cast<size_t>(best_index)];
     if (best < slot.first) slot = {best, static_cast<int>(i)};
     candidates.push_back({static_cast<int>(i), best_index, best});
@@ -122,7 +147,7 @@ std::vector<bool> FreeKeypoints(const Keyframe& keyframe, int camera) {
 std::vector<ViewPairTask> PlanTriangulation(const MappingOptions& options,
                                             const std::vector<std::pair<int, int>>& pairs,
                                             KeyframeId keyframe, bool within, bool across,
-                                            const SlamMap& map) {
+                                            const SlamMap& map, const ObjectTagger* tagger) {
   std::vector<ViewPairTask> tasks;
   const auto add = [&](KeyframeId keyframe_a, int camera_a, KeyframeId keyframe_b, int camera_b) {
     const Keyframe& a = map.keyframe(keyframe_a);
@@ -137,6 +162,10 @@ std::vector<ViewPairTask> PlanTriangulation(const MappingOptions& options,
     task.world_from_body_b = b.world_from_body;
     task.free_a = FreeKeypoints(a, camera_a);
     task.free_b = FreeKeypoints(b, camera_b);
+    if (tagger != nullptr && !a.object_keys.empty() && !b.object_keys.empty()) {
+      task.tags_a = tagger->Resolve(a.object_keys[static_cast<size_t>(camera_a)]);
+      task.tags_b = tagger->Resolve(b.object_keys[static_cast<size_t>(camera_b)]);
+    }
     tasks.push_back(std::move(task));
   };
   if (within) {
@@ -180,7 +209,7 @@ std::vector<PointCandidate> MatchAndTriangulate(const MappingOptions& options,
     const std::vector<FeatureMatch> matches = MatchEpipolar(
         *task.features_a, task.world_from_body_a * cam_a, task.free_a, *task.features_b,
         task.world_from_body_b * cam_b, task.free_b, 2.0 * options.triangulation.max_error_deg,
-        options.match);
+        options.match, task.tags_a, task.tags_b);
     for (const FeatureMatch& match : matches) {
       std::vector<BearingRay> rays(2);
       rays[0].world_from_body = task.world_from_body_a;

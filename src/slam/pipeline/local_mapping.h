@@ -10,6 +10,7 @@
 #include "slam/geometry/bundle_adjustment.h"
 #include "slam/map/slam_map.h"
 #include "slam/matching/descriptor_matching.h"
+#include "slam/matching/object_tags.h"
 #include "slam/pipeline/slam_options.h"
 #include "slam/rig/rig.h"
 
@@ -22,11 +23,17 @@ namespace mcoo {
 // and whose ray meets a's ray in front of both cameras are compared by
 // Hamming distance; the best passes the distance and ratio tests of
 // `options`, and each keypoint of `b` keeps only its best partner.
+// With object tags (one per keypoint of each view, see ObjectTagger), a
+// keypoint on an object skips candidates on other objects and takes the
+// best candidate on its own object when that passes the tests among the
+// own-object candidates alone; else the best of the rest.
 std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& world_from_cam_a,
                                         const std::vector<bool>& a_free,
                                         const CameraFeatures& b, const Rigid3d& world_from_cam_b,
                                         const std::vector<bool>& b_free, double max_epipolar_deg,
-                                        const DescriptorMatchOptions& options);
+                                        const DescriptorMatchOptions& options,
+                                        const std::vector<int32_t>& tags_a = {},
+                                        const std::vector<int32_t>& tags_b = {});
 
 // Camera pairs of a rig whose fields of view overlap enough for points to be
 // triangulated inside one multi-frame (the sampled overlap exceeds
@@ -54,6 +61,9 @@ struct ViewPairTask {
   Rigid3d world_from_body_b;
   std::vector<bool> free_a;
   std::vector<bool> free_b;
+  // Resolved object keys per keypoint (empty: not object-aided).
+  std::vector<int32_t> tags_a;
+  std::vector<int32_t> tags_b;
 };
 struct PointCandidate {
   PointObservation a;
@@ -63,11 +73,13 @@ struct PointCandidate {
 // Views of `keyframe` to match: its overlapping camera pairs (when
 // `within`), and each camera against the same camera of the most covisible
 // keyframes and the previous keyframe, plus overlapping pairs against the
-// previous keyframe (when `across`).
+// previous keyframe (when `across`). With a tagger, views of keyframes
+// that carry object keys are matched object-aided.
 std::vector<ViewPairTask> PlanTriangulation(const MappingOptions& options,
                                             const std::vector<std::pair<int, int>>& pairs,
                                             KeyframeId keyframe, bool within, bool across,
-                                            const SlamMap& map);
+                                            const SlamMap& map,
+                                            const ObjectTagger* tagger = nullptr);
 std::vector<PointCandidate> MatchAndTriangulate(const MappingOptions& options,
                                                 const std::vector<Rigid3d>& body_from_cam,
                                                 const std::vector<ViewPairTask>& tasks);

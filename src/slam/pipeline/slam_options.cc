@@ -70,6 +70,7 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"mapping.max_ratio", &m.match.max_ratio},
       {"mapping.triangulation_keyframes", &m.triangulation_keyframes},
       {"mapping.intra_frame_triangulation", &m.intra_frame_triangulation},
+      {"mapping.object_aided_matching", &m.object_aided_matching},
       {"mapping.fusion_radius_px", &m.fusion_radius_px},
       {"mapping.local_ba_keyframes", &m.local_ba_keyframes},
       {"mapping.bundle_adjustment.loss", &m.bundle_adjustment.loss},

@@ -69,6 +69,12 @@ struct MappingOptions {
   int triangulation_keyframes = 4;
   // Triangulate across overlapping cameras of one multi-frame.
   bool intra_frame_triangulation = true;
+  // Object-aided matching for triangulation: keypoints inside a detection
+  // prefer partners inside detections of the same tracked object and never
+  // match keypoints on another object (see ObjectTagger). Needs perception
+  // (SlamSystem::SetPerceptionSource, or frames read with perception);
+  // without it, matching is plain.
+  bool object_aided_matching = false;
   // New keyframe's points projected into its neighbours to merge duplicates.
   double fusion_radius_px = 4.0;
   // Local bundle adjustment: keyframes optimized (the newest and its most

@@ -648,6 +648,10 @@ void SlamSystem::ProcessKeyframe(KeyframeId id, bool more_pending) {
   int created = 0;
   int outliers = 0;
   size_t culled = 0;
+  if (options.object_aided_matching) {
+    ScopedStage stage(&timer_, "object_tags");
+    TagKeyframeObjects(id);
+  }
   {
     ScopedStage stage(&timer_, "map_points");
     std::vector<ViewPairTask> tasks;
@@ -664,7 +668,7 @@ void SlamSystem::ProcessKeyframe(KeyframeId id, bool more_pending) {
       }
       fused = FuseNeighbourPoints(options, rig_, id, &map_);
       tasks = PlanTriangulation(options, overlapping_pairs_, id, options.intra_frame_triangulation,
-                                true, map_);
+                                true, map_, options.object_aided_matching ? &tagger_ : nullptr);
     }
     // Matching and triangulation read only keyframe features (immutable)
     // and the copies in the tasks: tracking goes on meanwhile.
@@ -768,14 +772,65 @@ std::vector<LostInterval> SlamSystem::LostIntervals() const {
 }
 
 void SlamSystem::RecordKeyframeSource(KeyframeId id, const MultiFrame& frame) {
+  std::lock_guard<std::mutex> lock(source_mutex_);
   keyframe_frames_[id] = frame.frame;
   keyframe_indices_[id] = frame.index;
   if (frame.perception) keyframe_perception_[id] = *frame.perception;
 }
 
 void SlamSystem::SetKeyframePerception(KeyframeId id, FramePerception perception) {
+  std::lock_guard<std::mutex> lock(source_mutex_);
   if (keyframe_frames_.count(id) == 0) return;
   keyframe_perception_[id] = std::move(perception);
+}
+
+size_t SlamSystem::keyframes_with_perception() const {
+  std::lock_guard<std::mutex> lock(source_mutex_);
+  return keyframe_perception_.size();
+}
+
+bool SlamSystem::HasKeyframePerception(KeyframeId id) const {
+  std::lock_guard<std::mutex> lock(source_mutex_);
+  return keyframe_perception_.count(id) != 0;
+}
+
+void SlamSystem::TagKeyframeObjects(KeyframeId id) {
+  std::optional<FramePerception> perception;
+  std::optional<size_t> index;
+  {
+    std::lock_guard<std::mutex> lock(source_mutex_);
+    if (const auto found = keyframe_perception_.find(id); found != keyframe_perception_.end()) {
+      perception = found->second;
+    } else if (const auto listed = keyframe_indices_.find(id); listed != keyframe_indices_.end()) {
+      index = listed->second;
+    }
+  }
+  if (!perception && index && perception_source_) {
+    try {
+      perception = perception_source_(*index);
+    } catch (const std::exception& error) {
+      spdlog::warn("keyframe {}: perception not read for object-aided matching: {}", id,
+                   error.what());
+    }
+    if (perception) {
+      std::lock_guard<std::mutex> lock(source_mutex_);
+      keyframe_perception_.emplace(id, *perception);
+    }
+  }
+  if (!perception) return;
+  // Keyframe features never change once the keyframe exists: tag them
+  // without the map lock, then store the tags under it.
+  const MultiFrameFeatures* features = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(map_mutex_);
+    if (!map_.HasKeyframe(id)) return;
+    features = &map_.keyframe(id).features;
+  }
+  std::vector<std::vector<int32_t>> keys = tagger_.TagKeypoints(*perception, *features);
+  std::lock_guard<std::mutex> lock(map_mutex_);
+  if (!map_.HasKeyframe(id)) return;
+  map_.SetObjectKeys(id, std::move(keys));
+  ++object_tagged_keyframes_;
 }
 
 objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions& options) const {

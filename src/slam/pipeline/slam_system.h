@@ -21,8 +21,10 @@
 // are fused, a local bundle adjustment refines the window, weak points are
 // culled.
 
+#include <atomic>
 #include <condition_variable>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -31,6 +33,7 @@
 
 #include "graph/trajectory/trajectory_io.h"
 #include "slam/map/slam_map.h"
+#include "slam/matching/object_tags.h"
 #include "slam/objects/object_mapper.h"
 #include "slam/pipeline/slam_options.h"
 #include "slam/pipeline/stage_timer.h"
@@ -110,7 +113,17 @@ class SlamSystem {
   // Listing index (MultiFrame::index) of each keyframe.
   const std::map<KeyframeId, size_t>& keyframe_indices() const { return keyframe_indices_; }
   // Keyframes whose multi-frame came with perception (detections).
-  size_t keyframes_with_perception() const { return keyframe_perception_.size(); }
+  size_t keyframes_with_perception() const;
+  bool HasKeyframePerception(KeyframeId id) const;
+  // Where the mapping stage reads a new keyframe's perception (by listing
+  // index, MultiFrame::index) when `mapping.object_aided_matching` is on and
+  // the frame came without it; called from the mapping thread, so it must
+  // be safe to call while the tracking thread reads frames. Errors it
+  // throws are logged and the keyframe is matched without objects.
+  using PerceptionSource = std::function<std::optional<FramePerception>(size_t index)>;
+  void SetPerceptionSource(PerceptionSource source) { perception_source_ = std::move(source); }
+  // Keyframes the mapping stage tagged for object-aided matching.
+  size_t object_tagged_keyframes() const { return object_tagged_keyframes_; }
   // Gives a keyframe its perception after the fact (frames read without
   // perception, detections read for the keyframes only). Ignores unknown
   // keyframes.
@@ -137,6 +150,9 @@ class SlamSystem {
   KeyframeId InsertKeyframe(const MultiFrame& frame, const Rigid3d& pose, MultiFrameFeatures features,
                             const std::vector<std::vector<MapPointId>>& associations);
   void ProcessKeyframe(KeyframeId id, bool more_pending);
+  // Object-aided matching: tags the keyframe's keypoints with object keys
+  // from its perception (mapping thread).
+  void TagKeyframeObjects(KeyframeId id);
   void MappingLoop();
   // Remembers which multi-frame a new keyframe came from (and its perception).
   void RecordKeyframeSource(KeyframeId id, const MultiFrame& frame);
@@ -182,6 +198,12 @@ class SlamSystem {
   std::map<KeyframeId, int64_t> keyframe_frames_;
   std::map<KeyframeId, size_t> keyframe_indices_;
   std::map<KeyframeId, FramePerception> keyframe_perception_;
+  // Guards the three maps above (tracking thread writes, mapping reads).
+  mutable std::mutex source_mutex_;
+  PerceptionSource perception_source_;
+  // Mapping thread only.
+  ObjectTagger tagger_;
+  std::atomic<size_t> object_tagged_keyframes_{0};
 
   StageTimer timer_;
 

@@ -206,6 +206,7 @@ void SequenceReader::Report(SequenceIssue issue) { Record(std::move(issue), true
 
 void SequenceReader::Record(SequenceIssue issue, bool log) {
   std::string key = issue.ToString();
+  std::lock_guard<std::mutex> lock(issues_mutex_);
   if (!issue_keys_.insert(key).second) return;
   if (!log) {
     issues_.push_back(std::move(issue));

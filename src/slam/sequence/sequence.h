@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -143,6 +144,7 @@ class SequenceReader {
   // MissingImagePolicy::kFail). For readers opened with read_perception =
   // false whose consumer needs only some frames' detections (`mcoo run`
   // reads them for keyframes only). Throws std::out_of_range beyond size().
+  // Safe to call from another thread while one thread calls Next().
   std::optional<FramePerception> ReadPerceptionOf(size_t index);
 
   // Problems reported so far (opening and reading), without repeats.
@@ -190,6 +192,8 @@ class SequenceReader {
   SequenceOptions options_;
   std::vector<FrameEntry> entries_;
   size_t position_ = 0;
+  // Guards issues_ and issue_keys_ (ReadPerceptionOf may run beside Next).
+  std::mutex issues_mutex_;
   std::vector<SequenceIssue> issues_;
   std::unordered_set<std::string> issue_keys_;
 };
