@@ -45,6 +45,98 @@ struct Best {
   }
 };
 
+// The keypoints of one view indexed by the angle of their direction about
+// the baseline, so that each keypoint of the other view compares only those
+// that can lie near its epipolar plane instead of all of them. A direction
+// d at distance r = |d - (d.u)u| from the baseline axis u and angle theta
+// about it lies within max_sine of the plane at angle phi exactly when
+// r |sin(theta - phi)| <= max_sine; keypoints are kept in bands of r, and
+// band [t, ...) is searched within asin(max_sine / t) of phi and of
+// phi + pi (a superset: the exact test follows). Directions too close to
+// the axis for any bound are always compared.
+class EpipolarIndex {
+ public:
+  EpipolarIndex(const std::vector<Eigen::Vector3d>& directions, const std::vector<bool>& free,
+                const Eigen::Vector3d& baseline, double max_sine) {
+    axis_ = baseline.normalized();
+    // Any unit vector not parallel to the axis spans the angle's origin.
+    const Eigen::Vector3d helper =
+        std::abs(axis_.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+    e1_ = axis_.cross(helper).normalized();
+    e2_ = axis_.cross(e1_);
+    static constexpr double kBandStarts[] = {0.02, 0.05, 0.1, 0.2, 0.4, 0.7};
+    for (const double start : kBandStarts) {
+      if (start <= max_sine) continue;  // no angular bound: compared always
+      // A margin for rounding: the index must never miss a candidate.
+      bands_.push_back({start, std::asin(max_sine / start) + 1e-6, {}});
+    }
+    for (size_t j = 0; j < directions.size(); ++j) {
+      if (!free.empty() && !free[j]) continue;
+      const Eigen::Vector3d& d = directions[j];
+      const double x = d.dot(e1_);
+      const double y = d.dot(e2_);
+      const double r = std::hypot(x, y);
+      Band* band = nullptr;
+      for (Band& candidate : bands_) {
+        if (r >= candidate.start) band = &candidate;
+      }
+      if (band == nullptr) {
+        always_.push_back(static_cast<int>(j));
+      } else {
+        band->sorted.emplace_back(std::atan2(y, x), static_cast<int>(j));
+      }
+    }
+    for (Band& band : bands_) std::sort(band.sorted.begin(), band.sorted.end());
+  }
+
+  // Indices, ascending, of the keypoints that may lie within max_sine of
+  // the epipolar plane of `direction`.
+  void Candidates(const Eigen::Vector3d& direction, std::vector<int>* out) const {
+    out->assign(always_.begin(), always_.end());
+    const double phi = std::atan2(direction.dot(e2_), direction.dot(e1_));
+    for (const Band& band : bands_) {
+      AppendWindow(band, phi, out);
+      AppendWindow(band, phi + M_PI, out);
+    }
+    std::sort(out->begin(), out->end());
+  }
+
+ private:
+  struct Band {
+    double start;  // smallest distance from the axis in the band
+    double alpha;  // angular half-window
+    std::vector<std::pair<double, int>> sorted;  // (angle, index) by angle
+  };
+
+  // Entries of `band` within band.alpha of `centre`, wrapping around +-pi.
+  static void AppendWindow(const Band& band, double centre, std::vector<int>* out) {
+    double lo = centre - band.alpha;
+    double hi = centre + band.alpha;
+    // Bring lo into [-pi, pi).
+    while (lo < -M_PI) {
+      lo += 2.0 * M_PI;
+      hi += 2.0 * M_PI;
+    }
+    while (lo >= M_PI) {
+      lo -= 2.0 * M_PI;
+      hi -= 2.0 * M_PI;
+    }
+    AppendRange(band.sorted, lo, std::min(hi, M_PI), out);
+    if (hi > M_PI) AppendRange(band.sorted, -M_PI, hi - 2.0 * M_PI, out);
+  }
+  static void AppendRange(const std::vector<std::pair<double, int>>& sorted, double lo, double hi,
+                          std::vector<int>* out) {
+    auto it = std::lower_bound(sorted.begin(), sorted.end(), std::make_pair(lo, -1));
+    for (; it != sorted.end() && it->first <= hi; ++it) out->push_back(it->second);
+  }
+
+  Eigen::Vector3d axis_;
+  Eigen::Vector3d e1_;
+  Eigen::Vector3d e2_;
+  std::vector<int> always_;
+  std::vector<Band> bands_;
+};
+
 }  // namespace
 
 std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& world_from_cam_a,
@@ -67,6 +159,8 @@ std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& 
   }
   // best_for_b[j]: (distance, index in a) of b's best partner so far.
   std::vector<std::pair<int, int>> best_for_b(b.size(), {std::numeric_limits<int>::max(), -1});
+  const EpipolarIndex index(directions_b, b_free, baseline, max_sine);
+  std::vector<int> nearby;
   std::vector<FeatureMatch> candidates;
   for (size_t i = 0; i < a.size(); ++i) {
     if (!a_free.empty() && !a_free[i]) continue;
@@ -82,8 +176,9 @@ std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& 
     const int32_t tag = tagged ? tags_a[i] : kNoObjectKey;
     Best any;
     Best same;
-    for (size_t j = 0; j < b.size(); ++j) {
-      if (!b_free.empty() && !b_free[j]) continue;
+    index.Candidates(direction_a, &nearby);
+    for (const int candidate : nearby) {
+      const auto j = static_cast<size_t>(candidate);
       const int32_t tag_b = tagged ? tags_b[j] : kNoObjectKey;
       if (tag != kNoObjectKey && tag_b != kNoObjectKey && tag_b != tag) continue;
       const Eigen::Vector3d& direction_b = directions_b[j];
