@@ -35,7 +35,7 @@ print(f"{name:10s} frames {s['frames']:4d} tracked {s['tracked_frames']:4d} keyf
       f"{a.get('path_length_m', float('nan')):.0f} m, {a.get('alignment', '-')}) scale err "
       f"{100 * a.get('scale_error', float('nan')):.2f}% | {s['frames_per_second']:.1f} frames/s, "
       f"{float(user) + float(sys_s):.0f} s CPU, {int(kb) // 1024} MB | median ms: features {med('features'):.1f} "
-      f"track {med('track_total'):.1f} map_points {med('map_points'):.1f} local_ba {med('local_ba'):.1f} "
+      f"pose {med('track_pose'):.1f} track {med('track_total'):.1f} map_points {med('map_points'):.1f} local_ba {med('local_ba'):.1f} "
       f"lost intervals {len(s['lost_intervals'])}")
 PY
 }

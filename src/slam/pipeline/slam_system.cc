@@ -173,6 +173,9 @@ FrameResult SlamSystem::Track(const MultiFrame& frame) {
                         std::to_string(rig_.size()) + " cameras");
   }
   ScopedStage total(&timer_, "track_total");
+  // Until the pose is known (what a consumer waits for); track_total adds
+  // the keyframe insertion, and with async mapping any wait for it.
+  ScopedStage pose_latency(&timer_, "track_pose");
   FrameResult result;
   result.index = frame.index;
   result.frame = frame.frame;
@@ -258,6 +261,7 @@ FrameResult SlamSystem::Track(const MultiFrame& frame) {
   last_pose_ = pose;
   last_timestamp_ns_ = frame.timestamp_ns;
 
+  pose_latency.Stop();
   const int tracked_points = result.inliers;
   reference_tracked_points_ = std::max(reference_tracked_points_, tracked_points);
   if (NeedKeyframe(pose, tracked_points, static_cast<int64_t>(frame.index))) {
