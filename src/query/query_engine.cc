@@ -108,6 +108,8 @@ struct QueryEngine::LayerTable {
   // label; each list in answer order (label confidence descending, then id),
   // so that a text search reads only the first k rows of each label.
   std::map<std::string, std::vector<size_t>> rows_by_label;
+  // Raw label -> its LabelTokenSet, computed once per engine.
+  std::map<std::string, std::vector<std::string>> label_tokens;
   // Road segments / intersections each row stands on (object_on_road edges;
   // for segments, those of their parent object).
   std::vector<std::vector<NodeId>> roads;
@@ -151,6 +153,7 @@ QueryEngine::QueryEngine(std::shared_ptr<const SceneGraph> graph, uint64_t versi
       table->roads.push_back(std::move(roads));
     }
     for (auto& [label, rows] : table->rows_by_label) {
+      table->label_tokens.emplace(label, LabelTokenSet(label));
       std::sort(rows.begin(), rows.end(), [&](size_t a, size_t b) {
         const double ca = LabelConfidence(*table->nodes[a]);
         const double cb = LabelConfidence(*table->nodes[b]);
@@ -463,9 +466,10 @@ SearchResponse QueryEngine::SearchLabel(const SearchRequest& request, const Reso
   // (confidence, id); each label's rows are stored in that order, so the
   // first `need` passing rows of each label of a group hold the group's top.
   std::vector<std::pair<double, const std::vector<size_t>*>> matching;
+  const LabelMatcher matcher(request.text);
   for (const auto& [label, rows] : table.rows_by_label) {
     tick();
-    const double score = LabelMatchScore(request.text, label);
+    const double score = matcher.Score(table.label_tokens.at(label));
     if (score > 0.0 && score >= request.min_score) matching.emplace_back(score, &rows);
   }
   std::stable_sort(matching.begin(), matching.end(),

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cctype>
 #include <map>
-#include <set>
 #include <utility>
 
 namespace mcoo::query {
@@ -80,13 +79,6 @@ std::string Join(const std::vector<std::string>& tokens) {
   return joined;
 }
 
-double Jaccard(const std::set<std::string>& a, const std::set<std::string>& b) {
-  if (a.empty() || b.empty()) return 0.0;
-  size_t common = 0;
-  for (const std::string& token : a) common += b.count(token);
-  return static_cast<double>(common) / static_cast<double>(a.size() + b.size() - common);
-}
-
 // True when `phrase` occurs in `tokens` as consecutive tokens.
 bool ContainsPhrase(const std::vector<std::string>& tokens,
                     const std::vector<std::string>& phrase) {
@@ -157,18 +149,48 @@ std::vector<std::string> SynonymExpansions(std::string_view query) {
   return expansions;
 }
 
-double LabelMatchScore(std::string_view query, std::string_view label) {
-  const std::vector<std::string> label_tokens = LabelTokens(label);
-  const std::set<std::string> label_set(label_tokens.begin(), label_tokens.end());
-  const std::vector<std::string> query_tokens = LabelTokens(query);
-  double best = Jaccard(std::set<std::string>(query_tokens.begin(), query_tokens.end()), label_set);
+std::vector<std::string> LabelTokenSet(std::string_view label) {
+  std::vector<std::string> tokens = LabelTokens(label);
+  std::sort(tokens.begin(), tokens.end());
+  tokens.erase(std::unique(tokens.begin(), tokens.end()), tokens.end());
+  return tokens;
+}
+
+LabelMatcher::LabelMatcher(std::string_view query) {
+  alternatives_.emplace_back(1.0, LabelTokenSet(query));
   for (const std::string& expansion : SynonymExpansions(query)) {
-    const std::vector<std::string> tokens = LabelTokens(expansion);
-    best =
-        std::max(best, kSynonymWeight *
-                           Jaccard(std::set<std::string>(tokens.begin(), tokens.end()), label_set));
+    alternatives_.emplace_back(kSynonymWeight, LabelTokenSet(expansion));
+  }
+}
+
+double LabelMatcher::Score(const std::vector<std::string>& label_token_set) const {
+  double best = 0.0;
+  for (const auto& [weight, tokens] : alternatives_) {
+    if (tokens.empty() || label_token_set.empty()) continue;
+    // Jaccard overlap of two sorted sets.
+    size_t common = 0;
+    auto a = tokens.begin();
+    auto b = label_token_set.begin();
+    while (a != tokens.end() && b != label_token_set.end()) {
+      if (*a < *b) {
+        ++a;
+      } else if (*b < *a) {
+        ++b;
+      } else {
+        ++common;
+        ++a;
+        ++b;
+      }
+    }
+    const double jaccard = static_cast<double>(common) /
+                           static_cast<double>(tokens.size() + label_token_set.size() - common);
+    best = std::max(best, weight * jaccard);
   }
   return best;
+}
+
+double LabelMatchScore(std::string_view query, std::string_view label) {
+  return LabelMatcher(query).Score(LabelTokenSet(label));
 }
 
 }  // namespace mcoo::query

@@ -8,6 +8,7 @@
 
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace mcoo::query {
@@ -25,6 +26,23 @@ std::string Singular(std::string_view token);
 // where J is the Jaccard overlap of the token sets and a synonym expansion
 // weighs kSynonymWeight. 0 when nothing overlaps.
 double LabelMatchScore(std::string_view query, std::string_view label);
+
+// Sorted, unique LabelTokens of a label: the form LabelMatcher scores.
+std::vector<std::string> LabelTokenSet(std::string_view label);
+
+// A query prepared once (its tokens and synonym expansions) and scored
+// against many labels: Score(LabelTokenSet(label)) equals
+// LabelMatchScore(query, label), without re-tokenizing the query and
+// re-reading the synonym table for every label.
+class LabelMatcher {
+ public:
+  explicit LabelMatcher(std::string_view query);
+  double Score(const std::vector<std::string>& label_token_set) const;
+
+ private:
+  // (weight, sorted unique tokens) of the query and of each expansion.
+  std::vector<std::pair<double, std::vector<std::string>>> alternatives_;
+};
 
 // Weight of a match that comes through the synonym table instead of the
 // query's own words.

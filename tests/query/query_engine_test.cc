@@ -95,6 +95,19 @@ TEST(TextMatchTest, SingularAndScores) {
   EXPECT_DOUBLE_EQ(LabelMatchScore("traffic", "traffic light"), 0.5);
   EXPECT_DOUBLE_EQ(LabelMatchScore("banana", "car"), 0.0);
   EXPECT_DOUBLE_EQ(LabelMatchScore("", "car"), 0.0);
+  // Token sets: repeats count once; overlap over union.
+  EXPECT_DOUBLE_EQ(LabelMatchScore("car car", "Car"), 1.0);
+  EXPECT_DOUBLE_EQ(LabelMatchScore("red zorb ball", "zorb ball"), 2.0 / 3.0);
+  // ... unless a synonym phrase inside the query matches better.
+  EXPECT_DOUBLE_EQ(LabelMatchScore("red fire hydrant", "fire hydrant"), kSynonymWeight);
+  EXPECT_DOUBLE_EQ(LabelMatchScore("traffic light pole", "traffic sign"), 1.0 / 4.0);
+  EXPECT_EQ(LabelTokenSet("sign Traffic signs"), (std::vector<std::string>{"sign", "traffic"}));
+  // One prepared query scores many labels, each as a fresh comparison.
+  const LabelMatcher matcher("Fire Hydrants");
+  EXPECT_DOUBLE_EQ(matcher.Score(LabelTokenSet("fire hydrant")), 1.0);
+  EXPECT_DOUBLE_EQ(matcher.Score(LabelTokenSet("hydrant")), 0.5);
+  EXPECT_DOUBLE_EQ(matcher.Score(LabelTokenSet("car")), 0.0);
+  EXPECT_DOUBLE_EQ(matcher.Score({}), 0.0);
 }
 
 TEST_F(QueryEngineTest, NearestMatchesBruteForce) {
