@@ -24,3 +24,9 @@ add_executable(object_bench object_bench.cc)
 target_include_directories(object_bench PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(object_bench PRIVATE mcoo_slam)
 target_compile_options(object_bench PRIVATE ${MCOO_WARNINGS})
+
+# The ORB front end per camera image (thread CPU time).
+add_executable(feature_bench feature_bench.cc)
+target_include_directories(feature_bench PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(feature_bench PRIVATE mcoo_slam)
+target_compile_options(feature_bench PRIVATE ${MCOO_WARNINGS})
