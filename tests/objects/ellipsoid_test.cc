@@ -174,6 +174,7 @@ TEST(EllipsoidTest, FisheyeDetectionBeyondNinetyDegreesOffAxis) {
     // default extent model is for upright objects' masks).
     ObservationOptions options;
     options.ellipse_model = EllipseModel::kOutlineFit;
+    options.outline_offset_px = 0.0;  // the outline is the silhouette, not a mask's pixel centres
     const std::optional<ObjectObservation> observation =
         MakeObservation(detection, camera, Rigid3d::Identity(), world_from_cam, options);
     ASSERT_TRUE(observation) << off_axis_deg;
@@ -234,6 +235,7 @@ TEST(EllipsoidTest, ObservationEllipseModels) {
   }
   ObservationOptions options;
   options.contour_samples = 200;
+  options.outline_offset_px = 0.0;  // an exact outline, not a mask's boundary pixel centres
   for (const EllipseModel model : {EllipseModel::kMoments, EllipseModel::kOutlineFit}) {
     options.ellipse_model = model;
     const std::optional<ObjectObservation> o =

@@ -33,6 +33,10 @@ using testing::StreamOptions;
 ObjectMapperOptions ExactOutlineOptions() {
   ObjectMapperOptions options;
   options.observation.ellipse_model = EllipseModel::kOutlineFit;
+  options.observation.outline_offset_px = 0.0;  // exact outlines, not traced masks
+  // Exact outlines observe the shape: the weak anisotropy prior of the
+  // exact model, not the strong one made for masks seen from one side.
+  options.refine.shape_prior_weight = 0.02;
   return options;
 }
 

@@ -24,7 +24,9 @@ TEST(KittiRun, MonocularSequence07WithinOneMetre) {
     ++frames;
     initialized |= result.initialized;
     // Once the map exists, no frame is lost.
-    if (initialized) EXPECT_EQ(result.state, TrackingState::kTracking) << "frame " << frame->frame;
+    if (initialized) {
+      EXPECT_EQ(result.state, TrackingState::kTracking) << "frame " << frame->frame;
+    }
   }
   slam.Finish();
   EXPECT_EQ(frames, 160u);

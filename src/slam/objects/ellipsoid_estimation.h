@@ -64,7 +64,9 @@ struct EllipsoidRefineOptions {
   // Weak prior against needle/pancake collapse: sqrt(w * n) (log a_k - mean log a)
   // per axis. Views from one side leave the depth extent free, and outlines
   // of partly occluded objects push it to the bound without it.
-  double shape_prior_weight = 0.02;
+  // 0.5 since the full-run measurements (docs/objects.md): most objects are
+  // seen from one side, and a weaker prior lets the depth extent run off.
+  double shape_prior_weight = 0.5;
   // Keep the ellipsoid upright (yaw only about world z), for gravity-aligned maps.
   bool gravity_aligned = false;
   int max_iterations = 15;

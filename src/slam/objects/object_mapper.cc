@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <tuple>
 
 #include "graph/util/error.h"
 #include "slam/objects/hungarian.h"
@@ -52,6 +53,19 @@ void ObjectMapperOptions::Check() const {
   if (!(max_relative_rms > 0.0)) ThrowInputError("max_relative_rms", "must be > 0");
   if (!(merge_iou > 0.0 && merge_iou <= 1.0)) ThrowInputError("merge_iou", "must be in (0, 1]");
   if (!(merge_centre_factor >= 0.0)) ThrowInputError("merge_centre_factor", "must be >= 0");
+  if (box_passes < 0) ThrowInputError("box_passes", "must be >= 0");
+  if (!(box_silhouette_weight >= 0.0 && box_silhouette_weight <= 1.0)) {
+    ThrowInputError("box_silhouette_weight", "must be in [0, 1]");
+  }
+  if (!(min_parallax_span_deg >= 0.0 && min_parallax_span_deg < 180.0)) {
+    ThrowInputError("min_parallax_span_deg", "must be in [0, 180)");
+  }
+  if (!(merge_score >= 0.0 && merge_score <= 1.0)) {
+    ThrowInputError("merge_score", "must be in [0, 1]");
+  }
+  if (merge_score_observations < 1) {
+    ThrowInputError("merge_score_observations", "must be at least 1");
+  }
 }
 
 std::string AssociationScoreName(AssociationScore score) {
@@ -132,6 +146,59 @@ std::optional<Eigen::Vector3d> Centroid(const std::vector<Eigen::Vector3d>& poin
   return Eigen::Vector3d(sum / static_cast<double>(points.size()));
 }
 
+// The axis-aligned ellipse inscribed in the extent, on `plane`, of the
+// ellipsoid's bounding box (its 8 corners): what the extent model observes
+// of a box-shaped object. nullopt when a corner is not in front of the plane.
+std::optional<Ellipse2d> ProjectBoxExtent(const Ellipsoid& ellipsoid, const LocalPlane& plane) {
+  Eigen::Vector2d low = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector2d high = -low;
+  for (int corner = 0; corner < 8; ++corner) {
+    const Eigen::Vector3d local((corner & 1) ? 1.0 : -1.0, (corner & 2) ? 1.0 : -1.0,
+                                (corner & 4) ? 1.0 : -1.0);
+    const Eigen::Vector3d world =
+        ellipsoid.center + ellipsoid.rotation * local.cwiseProduct(ellipsoid.semi_axes);
+    const Eigen::Vector3d p = plane.plane_from_world * world;
+    if (!(p.z() > 1e-3)) return std::nullopt;
+    const Eigen::Vector2d q = p.head<2>() / p.z();
+    low = low.cwiseMin(q);
+    high = high.cwiseMax(q);
+  }
+  Ellipse2d ellipse;
+  ellipse.center = 0.5 * (low + high);
+  ellipse.semi_axes = 0.5 * (high - low);
+  ellipse.angle = 0.0;
+  return ellipse;
+}
+
+// An extent observation of a box-shaped object turned into one of its
+// inscribed ellipsoid, as seen through the current `estimate`: the observed
+// extent scaled, per plane axis, by the ellipsoid's over the box's projected
+// extent, and moved by the difference of their centres. nullopt for
+// observations of another ellipse model (angle != 0) or no prediction.
+std::optional<ObjectObservation> BoxToEllipsoidObservation(const ObjectObservation& observation,
+                                                           const Ellipsoid& estimate,
+                                                           double weight) {
+  if (observation.ellipse.angle != 0.0) return std::nullopt;
+  const std::optional<Ellipse2d> box = ProjectBoxExtent(estimate, observation.plane);
+  const std::optional<Ellipse2d> outline = ProjectEllipsoid(estimate, observation.plane);
+  if (!box || !outline) return std::nullopt;
+  const Gaussian2d gaussian = EllipseToGaussian(*outline);
+  const Eigen::Vector2d outline_extent(std::sqrt(gaussian.covariance(0, 0)),
+                                       std::sqrt(gaussian.covariance(1, 1)));
+  if (!(box->semi_axes.minCoeff() > 0.0) || !outline_extent.allFinite()) return std::nullopt;
+  ObjectObservation corrected;
+  corrected.keyframe_id = observation.keyframe_id;
+  corrected.camera = observation.camera;
+  corrected.plane = observation.plane;
+  corrected.ellipse = observation.ellipse;
+  const Eigen::Vector2d ratio = outline_extent.cwiseQuotient(box->semi_axes);
+  corrected.ellipse.semi_axes = observation.ellipse.semi_axes.cwiseProduct(
+      Eigen::Vector2d(std::pow(ratio.x(), weight), std::pow(ratio.y(), weight)));
+  corrected.ellipse.center = observation.ellipse.center - weight * (box->center - gaussian.mean);
+  corrected.gaussian = EllipseToGaussian(corrected.ellipse);
+  return corrected;
+}
+
 }  // namespace
 
 ObjectMapper::ObjectMapper(const ObjectMapperOptions& options) : options_(options) {
@@ -146,7 +213,61 @@ const ObjectLandmark* ObjectMapper::FindObject(ObjectId id) const {
 std::optional<Ellipse2d> ObjectMapper::PredictEllipse(const ObjectLandmark& object,
                                                       const ObjectObservation& observation) const {
   if (!object.initialized) return std::nullopt;
-  return ProjectEllipsoid(object.ellipsoid, observation.plane);
+  std::optional<Ellipse2d> outline = ProjectEllipsoid(object.ellipsoid, observation.plane);
+  if (outline && IsBoxLike(object) && observation.ellipse.angle == 0.0) {
+    const std::optional<Ellipse2d> box = ProjectBoxExtent(object.ellipsoid, observation.plane);
+    if (!box) return std::nullopt;
+    // The extent between the ellipsoid's outline and the box's, as the
+    // refinement models it (box_silhouette_weight).
+    const Gaussian2d gaussian = EllipseToGaussian(*outline);
+    const Eigen::Vector2d extent(std::sqrt(gaussian.covariance(0, 0)),
+                                 std::sqrt(gaussian.covariance(1, 1)));
+    const double w = options_.box_silhouette_weight;
+    Ellipse2d predicted;
+    predicted.center = gaussian.mean + w * (box->center - gaussian.mean);
+    for (int k = 0; k < 2; ++k) {
+      predicted.semi_axes[k] = std::pow(extent[k], 1.0 - w) * std::pow(box->semi_axes[k], w);
+    }
+    predicted.angle = 0.0;
+    return predicted;
+  }
+  return outline;
+}
+
+bool ObjectMapper::IsBoxLike(const ObjectLandmark& object) const {
+  return options_.box_passes > 0 && options_.box_labels.count(object.label) != 0;
+}
+
+void ObjectMapper::RefineBoxSilhouette(ObjectLandmark* object,
+                                       const std::vector<const ObjectObservation*>& observations,
+                                       const std::optional<Eigen::Vector3d>& centroid,
+                                       int max_iterations) {
+  if (!IsBoxLike(*object)) return;
+  Ellipsoid ellipsoid = object->ellipsoid;
+  EllipsoidRefineOptions refine = options_.refine;
+  refine.max_iterations = max_iterations;
+  EllipsoidRefineSummary summary;
+  // Fixed point: the correction depends on the estimate (its orientation
+  // relative to each view), the estimate on the corrected outlines.
+  for (int pass = 0; pass < options_.box_passes; ++pass) {
+    std::vector<ObjectObservation> corrected;
+    corrected.reserve(observations.size());
+    for (const ObjectObservation* o : observations) {
+      if (std::optional<ObjectObservation> c =
+              BoxToEllipsoidObservation(*o, ellipsoid, options_.box_silhouette_weight)) {
+        corrected.push_back(std::move(*c));
+      }
+    }
+    if (corrected.size() < 3) return;
+    std::vector<const ObjectObservation*> pointers;
+    pointers.reserve(corrected.size());
+    for (const ObjectObservation& c : corrected) pointers.push_back(&c);
+    summary = RefineEllipsoid(pointers, centroid, refine, &ellipsoid);
+    if (summary.residuals == 0) return;
+  }
+  object->ellipsoid = ellipsoid;
+  object->rms_wasserstein = summary.rms_wasserstein;
+  object->relative_rms = summary.relative_rms;
 }
 
 double ObjectMapper::Score(const ObjectLandmark& object,
@@ -187,6 +308,21 @@ double ObjectMapper::GroupScore(const ObjectLandmark& object,
   double sum = 0.0;
   for (const size_t member : group.members) sum += Score(object, observations[member]);
   return sum / static_cast<double>(std::max<size_t>(1, group.members.size()));
+}
+
+int ObjectMapper::TrackHistory(const ObjectLandmark& object,
+                               const std::vector<ObjectObservation>& observations,
+                               const Group& group) const {
+  std::set<std::pair<int, int64_t>> tracks;
+  for (const size_t m : group.members) {
+    if (observations[m].track_id)
+      tracks.insert({observations[m].camera, *observations[m].track_id});
+  }
+  int count = 0;
+  for (const ObjectObservation& o : object.observations) {
+    if (o.track_id && tracks.count({o.camera, *o.track_id}) != 0) ++count;
+  }
+  return count;
 }
 
 ObjectId ObjectMapper::NewObject() {
@@ -341,12 +477,19 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
         continue;
       }
     }
-    // Two groups following links to one object: the better one keeps it.
+    // Two groups following links to one object: the one whose tracks hold
+    // more of the object's history keeps it (see prefer_track_history),
+    // else the better score.
     const auto previous = claimed.find(candidate);
     if (previous != claimed.end()) {
       Group& other = groups[previous->second];
-      const bool better = score > other.score ||
-                          (score == other.score && group.members.size() > other.members.size());
+      bool better = score > other.score ||
+                    (score == other.score && group.members.size() > other.members.size());
+      if (association.prefer_track_history) {
+        const int mine = TrackHistory(object, observations, group);
+        const int theirs = TrackHistory(object, observations, other);
+        if (mine != theirs) better = mine > theirs;
+      }
       if (!better) continue;
       other.object = kNoObject;
       other.stage = AssociationStage::kIgnored;
@@ -486,6 +629,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
     object->relative_rms = best_cost;
     object->initialized = true;
     object->observations_at_refine = count;
+    RefineBoxSilhouette(object, subset, centroid, options_.incremental_iterations);
     return;
   }
   const int grown = count - object->observations_at_refine;
@@ -498,14 +642,15 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
   if (!force) {
     refine.max_iterations = std::min(refine.max_iterations, options_.incremental_iterations);
   }
-  const EllipsoidRefineSummary summary =
-      RefineEllipsoid(SpreadSubset(usable, (force ? 2 : 1) * options_.max_refine_observations),
-                      centroid, refine, &ellipsoid);
+  const std::vector<const ObjectObservation*> subset =
+      SpreadSubset(usable, (force ? 2 : 1) * options_.max_refine_observations);
+  const EllipsoidRefineSummary summary = RefineEllipsoid(subset, centroid, refine, &ellipsoid);
   if (summary.residuals == 0) return;
   object->ellipsoid = ellipsoid;
   object->rms_wasserstein = summary.rms_wasserstein;
   object->relative_rms = summary.relative_rms;
   object->observations_at_refine = count;
+  RefineBoxSilhouette(object, subset, centroid, refine.max_iterations);
 }
 
 void ObjectMapper::UpdateKeyframePoses(const std::map<int64_t, Rigid3d>& world_from_body) {
@@ -547,6 +692,23 @@ bool ObjectMapper::IsDegenerate(const ObjectLandmark& object) const {
   return object.relative_rms > options_.max_relative_rms;
 }
 
+double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {
+  std::vector<const ObjectObservation*> all;
+  all.reserve(object.observations.size());
+  for (const ObjectObservation& o : object.observations) all.push_back(&o);
+  std::vector<Eigen::Vector3d> rays;
+  for (const ObjectObservation* o : SpreadSubset(all, 2 * options_.max_refine_observations)) {
+    const Eigen::Vector3d camera = o->plane.plane_from_world.Inverse().translation;
+    const Eigen::Vector3d ray = object.ellipsoid.center - camera;
+    if (ray.norm() > 1e-9) rays.push_back(ray.normalized());
+  }
+  double min_cos = 1.0;
+  for (size_t i = 0; i < rays.size(); ++i) {
+    for (size_t j = i + 1; j < rays.size(); ++j) min_cos = std::min(min_cos, rays[i].dot(rays[j]));
+  }
+  return std::acos(std::clamp(min_cos, -1.0, 1.0)) * 180.0 / 3.14159265358979323846;
+}
+
 void ObjectMapper::RemoveObject(ObjectId id) {
   objects_.erase(id);
   for (auto it = track_memory_.begin(); it != track_memory_.end();) {
@@ -575,6 +737,10 @@ std::vector<ObjectId> ObjectMapper::Prune(bool final) {
       remove = final || unseen >= options_.prune_after_keyframes;
     }
     if (!remove && final && !object.initialized) remove = true;
+    if (!remove && final && options_.min_parallax_span_deg > 0.0 &&
+        ParallaxSpanDeg(object) < options_.min_parallax_span_deg) {
+      remove = true;
+    }
     if (remove) removed.push_back(id);
   }
   for (const ObjectId id : removed) RemoveObject(id);
@@ -596,50 +762,111 @@ void ObjectMapper::MergeInto(ObjectLandmark* kept, ObjectLandmark* merged) {
   kept->first_keyframe = std::min(kept->first_keyframe, merged->first_keyframe);
 }
 
+double ObjectMapper::ExplainScore(const ObjectLandmark& explainer, const ObjectLandmark& explained,
+                                  double threshold) const {
+  std::vector<const ObjectObservation*> all;
+  all.reserve(explained.observations.size());
+  for (const ObjectObservation& o : explained.observations) all.push_back(&o);
+  const std::vector<const ObjectObservation*> subset =
+      SpreadSubset(all, options_.merge_score_observations);
+  if (subset.empty()) return 0.0;
+  // Most pairs are far apart: one observation in the middle tells.
+  const double first = Score(explainer, *subset[subset.size() / 2]);
+  if (first < 0.25 * threshold) return first;
+  double sum = 0.0;
+  for (const ObjectObservation* o : subset) sum += Score(explainer, *o);
+  return sum / static_cast<double>(subset.size());
+}
+
 std::vector<std::pair<ObjectId, ObjectId>> ObjectMapper::MergeDuplicates() {
   std::vector<std::pair<ObjectId, ObjectId>> merges;
-  bool changed = true;
-  while (changed) {
-    changed = false;
-    for (auto a = objects_.begin(); a != objects_.end() && !changed; ++a) {
+  // Pairs already found distinct, with both objects' observation counts
+  // then: re-tested only once either has changed. The explain scores of the
+  // pairs still open are kept the same way.
+  using PairKey = std::tuple<ObjectId, ObjectId, int64_t, int64_t>;
+  std::set<PairKey> distinct;
+  std::map<PairKey, std::pair<double, double>> explain;
+  while (true) {
+    // Overlapping or nested pairs merge at once; among pairs merged only by
+    // the explain test the best-explained goes first (a piece whose
+    // outlines two neighbours explain joins the one explaining it best).
+    ObjectLandmark* kept = nullptr;  // an overlapping pair
+    ObjectLandmark* merged = nullptr;
+    ObjectLandmark* explainer = nullptr;  // the best-explained pair
+    ObjectLandmark* explained = nullptr;
+    double best_explain = -1.0;
+    for (auto a = objects_.begin(); a != objects_.end() && merged == nullptr; ++a) {
       if (!a->second.initialized) continue;
+      std::set<std::pair<int64_t, int>> views;
+      for (const ObjectObservation& o : a->second.observations) {
+        views.insert({o.keyframe_id, o.camera});
+      }
       for (auto b = std::next(a); b != objects_.end(); ++b) {
         if (!b->second.initialized || a->second.label != b->second.label) continue;
-        // Seen together in one image: two objects, however close.
-        bool together = false;
-        std::set<std::pair<int64_t, int>> views;
-        for (const ObjectObservation& o : a->second.observations) {
-          views.insert({o.keyframe_id, o.camera});
-        }
-        for (const ObjectObservation& o : b->second.observations) {
-          if (views.count({o.keyframe_id, o.camera}) != 0) {
-            together = true;
+        const PairKey key(a->first, b->first, a->second.observation_count(),
+                          b->second.observation_count());
+        if (distinct.count(key) != 0) continue;
+        auto cached = explain.find(key);
+        if (cached == explain.end()) {
+          // Seen together in one image: two objects, however close.
+          bool together = false;
+          for (const ObjectObservation& o : b->second.observations) {
+            if (views.count({o.keyframe_id, o.camera}) != 0) {
+              together = true;
+              break;
+            }
+          }
+          if (together) {
+            distinct.insert(key);
+            continue;
+          }
+          // Either the ellipsoids overlap, or one's centre lies well inside
+          // the other (a piece of a split object often overlaps little with
+          // the whole, but sits in it).
+          const Ellipsoid& ea = a->second.ellipsoid;
+          const Ellipsoid& eb = b->second.ellipsoid;
+          const double distance = (ea.center - eb.center).norm();
+          if (distance < options_.merge_centre_factor *
+                             std::max(ea.semi_axes.minCoeff(), eb.semi_axes.minCoeff()) ||
+              EllipsoidIoU(ea, eb, 4000) >= options_.merge_iou) {
+            kept = &a->second;
+            merged = &b->second;
+            if (merged->observation_count() > kept->observation_count()) std::swap(kept, merged);
             break;
           }
+          // ... or one explains the other's outlines.
+          const double threshold = options_.merge_score;
+          if (threshold <= 0.0) {
+            distinct.insert(key);
+            continue;
+          }
+          const std::pair<double, double> scores(ExplainScore(a->second, b->second, threshold),
+                                                 ExplainScore(b->second, a->second, threshold));
+          if (std::max(scores.first, scores.second) < threshold) {
+            distinct.insert(key);
+            continue;
+          }
+          cached = explain.emplace(key, scores).first;
         }
-        if (together) continue;
-        // Either the ellipsoids overlap, or one's centre lies well inside the
-        // other (a piece of a split object often overlaps little with the
-        // whole, but sits in it).
-        const Ellipsoid& ea = a->second.ellipsoid;
-        const Ellipsoid& eb = b->second.ellipsoid;
-        const double distance = (ea.center - eb.center).norm();
-        const bool nested =
-            distance < options_.merge_centre_factor *
-                           std::max(ea.semi_axes.minCoeff(), eb.semi_axes.minCoeff());
-        if (!nested && EllipsoidIoU(ea, eb, 4000) < options_.merge_iou) continue;
-        ObjectLandmark* kept = &a->second;
-        ObjectLandmark* merged = &b->second;
-        if (merged->observation_count() > kept->observation_count()) std::swap(kept, merged);
-        const ObjectId merged_id = merged->id;
-        MergeInto(kept, merged);
-        Estimate(kept, true);
-        merges.emplace_back(kept->id, merged_id);
-        objects_.erase(merged_id);
-        changed = true;
-        break;
+        const auto [a_explains_b, b_explains_a] = cached->second;
+        if (std::max(a_explains_b, b_explains_a) > best_explain) {
+          best_explain = std::max(a_explains_b, b_explains_a);
+          // The explaining ellipsoid is the better placed one: keep it.
+          explainer = a_explains_b >= b_explains_a ? &a->second : &b->second;
+          explained = explainer == &a->second ? &b->second : &a->second;
+        }
       }
     }
+    if (merged == nullptr) {
+      kept = explainer;
+      merged = explained;
+    }
+    if (merged == nullptr) break;
+    const ObjectId merged_id = merged->id;
+    MergeInto(kept, merged);
+    Estimate(kept, true);
+    merges.emplace_back(kept->id, merged_id);
+    objects_.erase(merged_id);
   }
   return merges;
 }

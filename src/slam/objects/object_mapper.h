@@ -41,11 +41,22 @@ struct AssociationOptions {
   double relative_wasserstein_scale = 0.3;
   // A tracker link (memory) is kept when the group's mean score reaches this.
   double accept_score = 0.01;
-  // The Hungarian re-assignment takes pairs scoring at least this.
-  double assign_score = 0.15;
+  // The Hungarian re-assignment takes pairs scoring at least this. High
+  // since the full-run measurements (0.15 before): a fresh track id near
+  // two same-class objects (re-entry, a loop back) was often handed to the
+  // wrong one and the temporal memory carried the whole track there; below
+  // this it starts an object, which merging by explanation (merge_score)
+  // joins at the end to the object explaining it best, over all its views.
+  double assign_score = 0.5;
   // Score factor for a candidate whose majority label differs from the
   // detection's; 0 = same-label candidates only.
   double cross_label_factor = 0.0;
+  // When two groups follow links to one object, the one whose tracks made
+  // more of its observations keeps it (else the better score): a track
+  // re-assigned to a neighbour (a detection of the neighbour missed in that
+  // frame) then cannot take the object over from its own track and swap
+  // the pair's identities from there on.
+  bool prefer_track_history = true;
   // Detections scoring lower are ignored.
   double min_detection_score = 0.0;
   // Objects farther than this from the body are not candidates.
@@ -91,16 +102,48 @@ struct ObjectMapperOptions {
   // RelativeWassersteinRms); above it the ellipsoid explains its
   // observations poorly.
   double max_relative_rms = 5.0;
+  // The final prune drops objects whose observation rays (from each
+  // observing camera to the estimated centre) span less than this angle:
+  // their depth rests on little parallax, and the outlines' biases (far
+  // outlines lose their thin parts or their occluded lower part, so they
+  // shrink faster than 1/depth) place them metres off along the rays. 0 =
+  // off: on the full run 10 degrees trades 3% of the recall for 4% of precision.
+  double min_parallax_span_deg = 0.0;
   // Map points count for an object (centre term, point initialization)
   // when seen from at least `point_min_views` of its observations and
   // inside the outline in this share of them.
   int point_min_views = 3;
   double point_min_inside_share = 0.8;
+  // Labels of box-like objects (vehicles, benches, bins, mailboxes): their
+  // masks are a box's silhouette, whose extent exceeds that of the inscribed
+  // ellipsoid (the ground-truth convention) by 20-40% in oblique views, and
+  // more so near (the looming then places them too near). For them the
+  // predicted observation is the ellipse inscribed in the extent of the
+  // projected bounding box of the ellipsoid, and the refinement fits the
+  // ellipsoid to outlines corrected by the box/ellipsoid extent ratio of
+  // the current estimate (`box_passes` fixed-point passes; 0 = off).
+  std::set<std::string> box_labels = {"car",   "truck",   "bus",      "van",
+                                      "bench", "mailbox", "trash bin"};
+  int box_passes = 2;
+  // Real objects are rounded boxes: the modelled extent is the ellipsoid's
+  // outline extent^(1-w) times the box's^w (and the centre in between).
+  double box_silhouette_weight = 0.5;
   // Merge same-label objects whose ellipsoids overlap this much (3D IoU).
   double merge_iou = 0.25;
   // ... or whose centres are closer than this times the larger of the two
   // smallest semi-axes (0 = IoU only).
   double merge_centre_factor = 3.0;
+  // ... or when one object's ellipsoid explains the other's observations:
+  // their mean association score against it reaches this (0 = off). Far
+  // objects seen along nearly one direction are placed metres off along the
+  // rays; a piece split off such an object (a rejected tracker link, a new
+  // track id) then sits far from the whole and overlaps nothing, but the
+  // whole, seen from more directions, still projects onto the piece's
+  // outlines.
+  double merge_score = 0.1;
+  // Observations of the explained object the merge score is taken over
+  // (evenly spread over its history).
+  int merge_score_observations = 12;
 
   // Throws InputError naming the field that is out of range.
   void Check() const;
@@ -190,7 +233,9 @@ class ObjectMapper {
   // objects go regardless of when they were seen. Returns the removed ids.
   std::vector<ObjectId> Prune(bool final = false);
 
-  // Merges same-label objects whose ellipsoids overlap (merge_iou); returns
+  // Merges same-label objects never seen in one image whose ellipsoids
+  // overlap (merge_iou), nest (merge_centre_factor) or when one explains the
+  // other's observations (merge_score); returns
   // (kept, merged-away) pairs.
   std::vector<std::pair<ObjectId, ObjectId>> MergeDuplicates();
 
@@ -216,6 +261,9 @@ class ObjectMapper {
     bool rejected_link = false;
   };
 
+  // Observations of `object` made by the tracks (camera, track id) of the group's members.
+  int TrackHistory(const ObjectLandmark& object, const std::vector<ObjectObservation>& observations,
+                   const Group& group) const;
   double GroupScore(const ObjectLandmark& object,
                     const std::vector<ObjectObservation>& observations, const Group& group) const;
   ObjectId NewObject();
@@ -224,8 +272,21 @@ class ObjectMapper {
   // Initializes or refines the object's ellipsoid; `force` refines regardless of the interval.
   void Estimate(ObjectLandmark* object, bool force);
   bool IsDegenerate(const ObjectLandmark& object) const;
+  bool IsBoxLike(const ObjectLandmark& object) const;
+  // The box-silhouette passes of the refinement (see box_labels).
+  void RefineBoxSilhouette(ObjectLandmark* object,
+                           const std::vector<const ObjectObservation*>& observations,
+                           const std::optional<Eigen::Vector3d>& centroid, int max_iterations);
+  // Largest angle (degrees) between the rays from the observing cameras to
+  // the object's centre (over a spread subset of its observations).
+  double ParallaxSpanDeg(const ObjectLandmark& object) const;
   void RemoveObject(ObjectId id);
   void MergeInto(ObjectLandmark* kept, ObjectLandmark* merged);
+  // Mean score of `explained`'s observations (a spread subset) against
+  // `explainer`'s ellipsoid; stops early when the first one scores far
+  // below `threshold`.
+  double ExplainScore(const ObjectLandmark& explainer, const ObjectLandmark& explained,
+                      double threshold) const;
 
   ObjectMapperOptions options_;
   std::map<ObjectId, ObjectLandmark> objects_;

@@ -24,6 +24,32 @@ Polygon2d InscribedBoxEllipse(const std::array<double, 4>& bbox, int count) {
   return outline;
 }
 
+// The closed outline moved `offset` outward along its normals (the
+// orientation comes from the signed area, so either winding works).
+std::vector<Eigen::Vector2d> OffsetOutline(const std::vector<Eigen::Vector2d>& points,
+                                           double offset) {
+  const size_t n = points.size();
+  if (n < 3) return points;
+  double twice_area = 0.0;
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d& p = points[i];
+    const Eigen::Vector2d& q = points[(i + 1) % n];
+    twice_area += p.x() * q.y() - q.x() * p.y();
+  }
+  if (twice_area == 0.0) return points;
+  const double side = twice_area > 0.0 ? 1.0 : -1.0;
+  std::vector<Eigen::Vector2d> moved(n);
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d tangent = points[(i + 1) % n] - points[(i + n - 1) % n];
+    const double length = tangent.norm();
+    moved[i] = points[i];
+    if (length > 1e-12) {
+      moved[i] += side * offset * Eigen::Vector2d(tangent.y(), -tangent.x()) / length;
+    }
+  }
+  return moved;
+}
+
 // The axis-aligned ellipse inscribed in the points' extent.
 std::optional<EllipseFitResult> ExtentEllipse(const std::vector<Eigen::Vector2d>& points) {
   if (points.size() < 3) return std::nullopt;
@@ -82,6 +108,9 @@ void ObservationOptions::Check() const {
     ThrowInputError("observation.contour_samples", "must be in [12, 4096]");
   }
   if (!(border_margin_px >= 0.0)) ThrowInputError("observation.border_margin_px", "must be >= 0");
+  if (!(outline_offset_px >= 0.0 && outline_offset_px <= 10.0)) {
+    ThrowInputError("observation.outline_offset_px", "must be in [0, 10]");
+  }
   if (!(max_dropped_fraction >= 0.0 && max_dropped_fraction < 1.0)) {
     ThrowInputError("observation.max_dropped_fraction", "must be in [0, 1)");
   }
@@ -129,9 +158,14 @@ std::optional<ObjectObservation> MakeObservation(const Detection& detection,
     outline = MaskToContour(DecodeRleMask(*detection.mask));
   }
   if (outline.size() < 3) outline = detection.contour;
-  if (outline.size() < 3) outline = InscribedBoxEllipse(detection.bbox, options.contour_samples);
-  const std::vector<Eigen::Vector2d> pixels = ResamplePolygon(outline, options.contour_samples);
+  // The box's edges already are the silhouette's (pixel edges, not centres).
+  const bool from_box = outline.size() < 3;
+  if (from_box) outline = InscribedBoxEllipse(detection.bbox, options.contour_samples);
+  std::vector<Eigen::Vector2d> pixels = ResamplePolygon(outline, options.contour_samples);
   if (pixels.empty()) return std::nullopt;
+  if (!from_box && options.outline_offset_px > 0.0) {
+    pixels = OffsetOutline(pixels, options.outline_offset_px);
+  }
 
   // Back-project; points on the image border are where the mask was cut, not
   // the object's outline.

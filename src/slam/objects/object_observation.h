@@ -56,7 +56,15 @@ enum class EllipseModel {
 
 struct ObservationOptions {
   EllipseModel ellipse_model = EllipseModel::kExtent;
-  int contour_samples = 72;            // outline points after uniform resampling along the polygon
+  int contour_samples = 72;  // outline points after uniform resampling along the polygon
+  // Outline points move this far outward (along the outline's normal)
+  // before back-projection: contours traced on a mask (cv::findContours,
+  // SAM2 polygons) run through the centres of its boundary pixels, half a
+  // pixel inside the silhouette. Left uncorrected, far objects (10-20 px)
+  // look 5-10% smaller, and since the pixel shortfall does not shrink with
+  // distance the looming is overestimated: their ellipsoids come out too
+  // near and too small. 0 for outlines that already are the silhouette.
+  double outline_offset_px = 0.5;
   double border_margin_px = 2.0;       // outline points this close to the image edge are dropped
   double max_dropped_fraction = 0.15;  // more dropped outline points than this = truncated
   double min_plane_z = 0.1;     // bearings at or beyond ~84 deg off the plane axis are dropped

@@ -1,0 +1,289 @@
+// The accuracy measures of the object layer taken against the full SLAM run
+// (docs/objects.md, "Known limits"): outlines traced through mask pixel
+// centres moved out to the silhouette, split objects merged when one
+// explains the other's outlines, and the final prune of objects whose
+// depth rests on too little parallax.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <optional>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <opencv2/imgproc.hpp>
+
+#include "graph/util/error.h"
+#include "objects/object_test_util.h"
+#include "slam/objects/object_mapper.h"
+#include "slam/objects/object_observation.h"
+#include "slam/rig/rig_presets.h"
+
+namespace mcoo::objects {
+namespace {
+
+Rig MonoPinhole() {
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  preset.model = "pinhole";
+  return MakeRigPreset(preset);
+}
+
+// A mask of W x H pixels traced the way cv::findContours traces it: through
+// the centres of its boundary pixels. Its silhouette is one pixel wider and
+// taller than that polygon; the offset outline recovers it.
+TEST(ObjectAccuracyTest, OutlineOffsetRecoversTheMaskSilhouette) {
+  const Rig rig = MonoPinhole();
+  const CameraModel& camera = *rig.camera(0).model;
+  const double cx = 0.5 * (camera.width() - 1);
+  const double cy = 0.5 * (camera.height() - 1);
+  const int width_px = 12;
+  const int height_px = 8;
+  const double x0 = std::round(cx) - width_px / 2;
+  const double y0 = std::round(cy) - height_px / 2;
+  const double x1 = x0 + width_px - 1;  // last pixel centre
+  const double y1 = y0 + height_px - 1;
+  Detection detection;
+  detection.label = "trash bin";
+  detection.score = 0.9;
+  // Both windings: the offset must point outward either way.
+  for (const bool clockwise : {false, true}) {
+    detection.contour = {Eigen::Vector2d(x0, y0), Eigen::Vector2d(x1, y0), Eigen::Vector2d(x1, y1),
+                         Eigen::Vector2d(x0, y1)};
+    if (clockwise) std::reverse(detection.contour.begin(), detection.contour.end());
+    // Plane units per pixel at the image centre, from the camera itself.
+    const Eigen::Vector3d left = *camera.Unproject(Eigen::Vector2d(cx - 0.5, cy));
+    const Eigen::Vector3d right = *camera.Unproject(Eigen::Vector2d(cx + 0.5, cy));
+    const double per_px = right.x() / right.z() - left.x() / left.z();
+    for (const double offset : {0.0, 0.5}) {
+      ObservationOptions options;
+      options.outline_offset_px = offset;
+      const std::optional<ObjectObservation> o =
+          MakeObservation(detection, camera, Rigid3d::Identity(), Rigid3d::Identity(), options);
+      ASSERT_TRUE(o);
+      // Extent model: the half extents are the outline's (+ the offset).
+      EXPECT_NEAR(o->ellipse.semi_axes.x(), (0.5 * (width_px - 1) + offset) * per_px, 0.02 * per_px)
+          << offset << " " << clockwise;
+      EXPECT_NEAR(o->ellipse.semi_axes.y(), (0.5 * (height_px - 1) + offset) * per_px,
+                  0.02 * per_px)
+          << offset << " " << clockwise;
+    }
+  }
+  // A detection with only a box keeps the box: its edges are pixel edges.
+  Detection boxed;
+  boxed.label = "trash bin";
+  boxed.score = 0.9;
+  boxed.bbox = {x0 - 0.5, y0 - 0.5, x1 + 0.5, y1 + 0.5};
+  ObservationOptions with_offset;
+  ObservationOptions without_offset;
+  without_offset.outline_offset_px = 0.0;
+  const std::optional<ObjectObservation> a =
+      MakeObservation(boxed, camera, Rigid3d::Identity(), Rigid3d::Identity(), with_offset);
+  const std::optional<ObjectObservation> b =
+      MakeObservation(boxed, camera, Rigid3d::Identity(), Rigid3d::Identity(), without_offset);
+  ASSERT_TRUE(a && b);
+  EXPECT_DOUBLE_EQ(a->ellipse.semi_axes.x(), b->ellipse.semi_axes.x());
+  ObservationOptions bad;
+  bad.outline_offset_px = -1.0;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
+// One object seen by a forward camera while the body drives along x; the
+// tracker id switches at `switch_keyframe` (no re-assignment: a split).
+struct Drive {
+  Rig rig = MonoPinhole();
+  std::vector<Rigid3d> world_from_body;
+};
+
+Drive StraightDrive(int keyframes, double step_m) {
+  Drive drive;
+  for (int k = 0; k < keyframes; ++k) {
+    drive.world_from_body.emplace_back(Eigen::Quaterniond::Identity(),
+                                       Eigen::Vector3d(step_m * k, 0.0, 0.0));
+  }
+  return drive;
+}
+
+// The camera's forward axis in the body frame, to place objects in view.
+Eigen::Vector3d Forward(const Rig& rig) {
+  return rig.camera(0).body_from_cam.rotation * Eigen::Vector3d::UnitZ();
+}
+
+Ellipsoid Box(const Eigen::Vector3d& center) {
+  Ellipsoid e;
+  e.center = center;
+  e.semi_axes = Eigen::Vector3d(0.6, 0.4, 0.5);
+  return e;
+}
+
+// Adds the exact outline of every (ellipsoid, track id, first, last
+// keyframe) to the keyframes that see it.
+struct Sighting {
+  Ellipsoid ellipsoid;
+  int64_t track_id = 0;
+  int first = 0;
+  int last = 0;
+};
+
+void Feed(const Drive& drive, const std::vector<Sighting>& sightings, ObjectMapper* mapper) {
+  const RigCamera& rig_camera = drive.rig.camera(0);
+  for (size_t k = 0; k < drive.world_from_body.size(); ++k) {
+    const Rigid3d world_from_cam = drive.world_from_body[k] * rig_camera.body_from_cam;
+    std::vector<CameraPerception> cameras(1);
+    cameras[0].camera_index = 0;
+    for (const Sighting& s : sightings) {
+      if (static_cast<int>(k) < s.first || static_cast<int>(k) > s.last) continue;
+      const std::optional<std::vector<Eigen::Vector2d>> outline =
+          testing::PixelOutline(s.ellipsoid, *rig_camera.model, world_from_cam, 64);
+      ASSERT_TRUE(outline) << k;
+      Detection detection;
+      detection.label = "car";
+      detection.score = 0.9;
+      detection.contour = *outline;
+      detection.track_id = s.track_id;
+      cameras[0].detections.push_back(detection);
+    }
+    mapper->AddKeyframe(static_cast<int64_t>(k), static_cast<int64_t>(k) * 100000000,
+                        drive.world_from_body[k], drive.rig, cameras);
+  }
+}
+
+ObjectMapperOptions SplitOptions(double merge_score) {
+  ObjectMapperOptions options;
+  options.observation.ellipse_model = EllipseModel::kOutlineFit;
+  options.observation.outline_offset_px = 0.0;  // exact outlines
+  options.association.assign_score = 1.0;       // no re-assignment: a new track id splits
+  options.merge_iou = 1.0;                      // only the explain test may merge
+  options.merge_centre_factor = 0.0;
+  options.merge_score = merge_score;
+  options.min_parallax_span_deg = 0.0;
+  return options;
+}
+
+TEST(ObjectAccuracyTest, MergesAPieceTheWholeExplains) {
+  const Drive drive = StraightDrive(12, 0.8);
+  const Eigen::Vector3d forward = Forward(drive.rig);
+  const Eigen::Vector3d centre = 14.0 * forward + Eigen::Vector3d(0.0, 3.0, 0.0);
+  const std::vector<Sighting> split = {{Box(centre), 1, 0, 5}, {Box(centre), 2, 6, 11}};
+  for (const double merge_score : {0.0, 0.1}) {
+    ObjectMapper mapper(SplitOptions(merge_score));
+    Feed(drive, split, &mapper);
+    ASSERT_EQ(mapper.objects().size(), 2u) << "the id switch splits the object";
+    mapper.Optimize();
+    mapper.Prune(true);
+    if (merge_score == 0.0) {
+      EXPECT_EQ(mapper.objects().size(), 2u);
+      continue;
+    }
+    ASSERT_EQ(mapper.objects().size(), 1u);
+    const ObjectLandmark& object = mapper.objects().begin()->second;
+    EXPECT_EQ(object.observation_count(), 12);
+    EXPECT_LT((object.ellipsoid.center - centre).norm(), 0.1);
+  }
+  // Two objects of one label, each seen alone and far apart: not merged.
+  const std::vector<Sighting> apart = {{Box(centre), 1, 0, 5},
+                                       {Box(centre + Eigen::Vector3d(0.0, -6.0, 0.0)), 2, 6, 11}};
+  ObjectMapper mapper(SplitOptions(0.1));
+  Feed(drive, apart, &mapper);
+  mapper.Optimize();
+  mapper.Prune(true);
+  EXPECT_EQ(mapper.objects().size(), 2u);
+}
+
+TEST(ObjectAccuracyTest, FinalPruneNeedsParallax) {
+  // Driving 8.8 m past an object 3 m to the side and 14 m ahead: the rays
+  // to it turn by atan(3/5.2) - atan(3/14) = 18 degrees.
+  const Drive drive = StraightDrive(12, 0.8);
+  const Eigen::Vector3d centre = 14.0 * Forward(drive.rig) + Eigen::Vector3d(0.0, 3.0, 0.0);
+  const double span_deg =
+      (std::atan2(3.0, 14.0 - 8.8) - std::atan2(3.0, 14.0)) * 180.0 / 3.14159265358979323846;
+  ASSERT_NEAR(span_deg, 18.0, 1.0);
+  for (const double threshold : {0.0, span_deg - 3.0, span_deg + 3.0}) {
+    ObjectMapperOptions options = SplitOptions(0.0);
+    options.min_parallax_span_deg = threshold;
+    ObjectMapper mapper(options);
+    Feed(drive, {{Box(centre), 1, 0, 11}}, &mapper);
+    mapper.Optimize();
+    ASSERT_EQ(mapper.objects().size(), 1u);
+    mapper.Prune(true);
+    EXPECT_EQ(mapper.objects().size(), threshold > span_deg ? 0u : 1u) << threshold;
+  }
+  ObjectMapperOptions bad;
+  bad.min_parallax_span_deg = 180.0;
+  EXPECT_THROW(bad.Check(), InputError);
+  bad = ObjectMapperOptions{};
+  bad.merge_score = 1.5;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
+// A box-shaped object: its detections are the silhouettes of a box (the
+// convex hull of its projected corners), seen obliquely while driving past.
+// The ground truth is the ellipsoid inscribed in the box. The ellipsoid's
+// own outline model fits a too large ellipsoid; the box-silhouette passes
+// recover the inscribed one.
+TEST(ObjectAccuracyTest, BoxSilhouettesGiveTheInscribedEllipsoid) {
+  const Drive drive = StraightDrive(12, 0.8);
+  const RigCamera& rig_camera = drive.rig.camera(0);
+  Ellipsoid truth = Box(14.0 * Forward(drive.rig) + Eigen::Vector3d(0.0, 3.5, 0.0));
+  truth.semi_axes = Eigen::Vector3d(1.0, 0.5, 0.4);
+  truth.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitZ()));
+  auto run = [&](int box_passes) {
+    ObjectMapperOptions options;
+    options.observation.outline_offset_px = 0.0;  // exact silhouettes
+    options.box_passes = box_passes;
+    options.box_silhouette_weight = 1.0;       // a true box
+    options.refine.shape_prior_weight = 0.02;  // exact silhouettes observe the shape
+    options.min_parallax_span_deg = 0.0;
+    ObjectMapper mapper(options);
+    for (size_t k = 0; k < drive.world_from_body.size(); ++k) {
+      const Rigid3d cam_from_world =
+          (drive.world_from_body[k] * rig_camera.body_from_cam).Inverse();
+      std::vector<cv::Point2f> corners;
+      for (int c = 0; c < 8; ++c) {
+        const Eigen::Vector3d local((c & 1) ? 1.0 : -1.0, (c & 2) ? 1.0 : -1.0,
+                                    (c & 4) ? 1.0 : -1.0);
+        const Eigen::Vector3d world =
+            truth.center + truth.rotation * local.cwiseProduct(truth.semi_axes);
+        const std::optional<Eigen::Vector2d> pixel =
+            rig_camera.model->Project(cam_from_world * world);
+        EXPECT_TRUE(pixel) << k;
+        if (pixel) corners.emplace_back(pixel->x(), pixel->y());
+      }
+      std::vector<cv::Point2f> hull;
+      cv::convexHull(corners, hull);
+      std::vector<CameraPerception> cameras(1);
+      cameras[0].camera_index = 0;
+      Detection detection;
+      detection.label = "car";
+      detection.score = 0.9;
+      detection.track_id = 1;
+      for (const cv::Point2f& p : hull) detection.contour.emplace_back(p.x, p.y);
+      cameras[0].detections.push_back(detection);
+      mapper.AddKeyframe(static_cast<int64_t>(k), static_cast<int64_t>(k) * 100000000,
+                         drive.world_from_body[k], drive.rig, cameras);
+    }
+    mapper.Optimize();
+    mapper.Prune(true);
+    EXPECT_EQ(mapper.objects().size(), 1u);
+    return mapper.objects().empty() ? Ellipsoid{} : mapper.objects().begin()->second.ellipsoid;
+  };
+  const Ellipsoid outline_model = run(0);
+  const Ellipsoid box_model = run(2);
+  const double iou_outline = EllipsoidIoU(outline_model, truth, 20000);
+  const double iou_box = EllipsoidIoU(box_model, truth, 20000);
+  std::printf(
+      "box silhouettes: IoU with the inscribed ellipsoid %.3f (outline model), %.3f (box)\n",
+      iou_outline, iou_box);
+  EXPECT_GT(outline_model.Volume(), 1.3 * truth.Volume());
+  EXPECT_GT(iou_box, iou_outline + 0.1);
+  EXPECT_GT(iou_box, 0.7);
+  EXPECT_LT((box_model.center - truth.center).norm(), 0.2);
+  ObjectMapperOptions bad;
+  bad.box_silhouette_weight = 1.5;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
+}  // namespace
+}  // namespace mcoo::objects
