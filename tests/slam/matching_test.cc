@@ -154,6 +154,7 @@ TEST(KeypointGridTest, QueryMatchesBruteForce) {
   std::vector<cv::KeyPoint> keypoints;
   for (int i = 0; i < 2000; ++i) keypoints.emplace_back(x(rng), y(rng), 7.0f);
   const KeypointGrid grid(keypoints, kWidth, kHeight, 13.0);
+  std::vector<int> reused = {7, 7, 7};  // cleared by each query
   for (int query = 0; query < 200; ++query) {
     const Eigen::Vector2d pixel(x(rng), y(rng));
     const double radius = 1.0 + query % 40;
@@ -164,6 +165,8 @@ TEST(KeypointGridTest, QueryMatchesBruteForce) {
       }
     }
     EXPECT_EQ(grid.Query(pixel, radius), expected);
+    grid.Query(pixel, radius, &reused);
+    EXPECT_EQ(reused, expected);
   }
   EXPECT_THROW(KeypointGrid(keypoints, 0, kHeight), InputError);
   EXPECT_THROW(KeypointGrid(keypoints, kWidth, kHeight, 0.0), InputError);
@@ -327,6 +330,20 @@ TEST(ProjectionMatchingTest, RecoversCorrespondencesAndPose) {
     EXPECT_GE(correct, 0.95 * expected) << cameras << " cameras";
     EXPECT_LT(wrong, 0.02 * static_cast<double>(matches.size())) << cameras << " cameras";
 
+    // Cameras matched in parallel give the same matches, in the same order.
+    for (const int threads : {2, 3, 8}) {
+      ProjectionMatchOptions parallel = options;
+      parallel.threads = threads;
+      const std::vector<ProjectionMatch> again =
+          MatchByProjection(parallel, scene.rig, predicted, scene.frame, scene.queries);
+      ASSERT_EQ(again.size(), matches.size()) << threads << " threads";
+      for (size_t m = 0; m < matches.size(); ++m) {
+        EXPECT_EQ(again[m].query_index, matches[m].query_index);
+        EXPECT_EQ(again[m].camera, matches[m].camera);
+        EXPECT_EQ(again[m].keypoint, matches[m].keypoint);
+      }
+    }
+
     const std::vector<BearingPointCorrespondence> correspondences =
         ToCorrespondences(matches, scene.frame, scene.queries);
     ASSERT_EQ(correspondences.size(), matches.size());
@@ -346,6 +363,11 @@ TEST(ProjectionMatchingTest, RejectsCameraCountMismatch) {
   RigScene scene = MakeRigScene(5, 2);
   scene.frame.cameras.pop_back();
   EXPECT_THROW(MatchByProjection({}, scene.rig, scene.world_from_body, scene.frame, scene.queries),
+               InputError);
+  RigScene full = MakeRigScene(5, 2);
+  ProjectionMatchOptions options;
+  options.threads = 0;
+  EXPECT_THROW(MatchByProjection(options, full.rig, full.world_from_body, full.frame, full.queries),
                InputError);
 }
 

@@ -39,7 +39,14 @@ int KeypointGrid::CellRow(double y) const {
 
 std::vector<int> KeypointGrid::Query(const Eigen::Vector2d& pixel, double radius_px) const {
   std::vector<int> found;
-  if (!(radius_px >= 0.0) || !pixel.allFinite()) return found;
+  Query(pixel, radius_px, &found);
+  return found;
+}
+
+void KeypointGrid::Query(const Eigen::Vector2d& pixel, double radius_px,
+                         std::vector<int>* found) const {
+  found->clear();
+  if (!(radius_px >= 0.0) || !pixel.allFinite()) return;
   const int col_min = CellCol(pixel.x() - radius_px);
   const int col_max = CellCol(pixel.x() + radius_px);
   const int row_min = CellRow(pixel.y() - radius_px);
@@ -49,13 +56,12 @@ std::vector<int> KeypointGrid::Query(const Eigen::Vector2d& pixel, double radius
     for (int col = col_min; col <= col_max; ++col) {
       for (int index : cells_[CellIndex(col, row)]) {
         if ((pixels_[static_cast<size_t>(index)] - pixel).squaredNorm() <= radius_sq) {
-          found.push_back(index);
+          found->push_back(index);
         }
       }
     }
   }
-  std::sort(found.begin(), found.end());
-  return found;
+  std::sort(found->begin(), found->end());
 }
 
 }  // namespace mcoo

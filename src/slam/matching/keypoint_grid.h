@@ -18,6 +18,8 @@ class KeypointGrid {
 
   // Indices of the keypoints within `radius_px` of `pixel`, ascending.
   std::vector<int> Query(const Eigen::Vector2d& pixel, double radius_px) const;
+  // The same into `found` (cleared first), reusing its storage.
+  void Query(const Eigen::Vector2d& pixel, double radius_px, std::vector<int>* found) const;
 
   int cols() const { return cols_; }
   int rows() const { return rows_; }

@@ -1,9 +1,11 @@
 #include "slam/matching/projection_matching.h"
 
 #include <algorithm>
+#include <atomic>
 #include <limits>
 #include <optional>
 #include <string>
+#include <thread>
 #include <tuple>
 
 #include "graph/util/error.h"
@@ -19,6 +21,7 @@ void ProjectionMatchOptions::Check() const {
   }
   if (!(max_ratio > 0.0 && max_ratio <= 1.0)) ThrowInputError("max_ratio", "must be in (0, 1]");
   if (!(border_px >= 0.0)) ThrowInputError("border_px", "must be non-negative");
+  if (threads < 1 || threads > 64) ThrowInputError("threads", "must be in [1, 64]");
   if (!(grid_cell_px > 0.0)) ThrowInputError("grid_cell_px", "must be positive");
 }
 
@@ -34,12 +37,17 @@ std::vector<ProjectionMatch> MatchByProjection(const ProjectionMatchOptions& opt
   for (size_t q = 0; q < queries.size(); ++q) {
     CheckOrbDescriptors(queries[q].descriptor, 1, "projection query");
   }
-  const Rigid3d body_from_world = world_from_body.Inverse();
-  std::vector<ProjectionMatch> matches;
   for (size_t camera = 0; camera < rig.size(); ++camera) {
     const CameraFeatures& features = frame.cameras[camera];
     CheckOrbDescriptors(features.descriptors, static_cast<int>(features.size()), "camera features");
-    if (features.size() == 0) continue;
+  }
+  const Rigid3d body_from_world = world_from_body.Inverse();
+  // Each camera is matched on its own (its keypoints keep their best
+  // query), so cameras run in parallel and concatenate in camera order.
+  std::vector<std::vector<ProjectionMatch>> per_camera(rig.size());
+  const auto match_camera = [&](size_t camera) {
+    const CameraFeatures& features = frame.cameras[camera];
+    if (features.size() == 0) return;
     const CameraModel& model = *rig.camera(camera).model;
     const Rigid3d cam_from_world = rig.camera(camera).body_from_cam.Inverse() * body_from_world;
     const KeypointGrid grid(features.keypoints, model.width(), model.height(),
@@ -47,7 +55,8 @@ std::vector<ProjectionMatch> MatchByProjection(const ProjectionMatchOptions& opt
 
     // Per keypoint, the best query so far (index into camera_matches).
     std::vector<int> owner(features.size(), -1);
-    std::vector<ProjectionMatch> camera_matches;
+    std::vector<ProjectionMatch>& camera_matches = per_camera[camera];
+    std::vector<int> nearby;
     for (size_t q = 0; q < queries.size(); ++q) {
       const std::optional<Eigen::Vector2d> pixel =
           model.Project(cam_from_world * queries[q].point_in_world);
@@ -56,7 +65,8 @@ std::vector<ProjectionMatch> MatchByProjection(const ProjectionMatchOptions& opt
       int best_keypoint = -1;
       int best = std::numeric_limits<int>::max();
       int second = std::numeric_limits<int>::max();
-      for (int keypoint : grid.Query(*pixel, options.search_radius_px)) {
+      grid.Query(*pixel, options.search_radius_px, &nearby);
+      for (const int keypoint : nearby) {
         const int distance =
             HammingDistance(query_descriptor, features.descriptors.ptr<uint8_t>(keypoint));
         if (distance < best) {
@@ -95,6 +105,18 @@ std::vector<ProjectionMatch> MatchByProjection(const ProjectionMatchOptions& opt
               [](const ProjectionMatch& lhs, const ProjectionMatch& rhs) {
                 return lhs.keypoint < rhs.keypoint;
               });
+  };
+  std::atomic<size_t> next{0};
+  const auto work = [&] {
+    for (size_t camera = next++; camera < rig.size(); camera = next++) match_camera(camera);
+  };
+  const size_t threads = std::min(rig.size(), static_cast<size_t>(options.threads));
+  std::vector<std::thread> workers;
+  for (size_t t = 1; t < threads; ++t) workers.emplace_back(work);
+  work();
+  for (std::thread& worker : workers) worker.join();
+  std::vector<ProjectionMatch> matches;
+  for (const std::vector<ProjectionMatch>& camera_matches : per_camera) {
     matches.insert(matches.end(), camera_matches.begin(), camera_matches.end());
   }
   return matches;

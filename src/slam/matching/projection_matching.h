@@ -20,6 +20,7 @@ struct ProjectionMatchOptions {
   double max_ratio = 0.8;          // best must be below max_ratio * second best in the window
   double border_px = 0.0;          // projections closer than this to the image edge are skipped
   double grid_cell_px = 16.0;      // cell size of the per-camera keypoint grid
+  int threads = 1;                 // cameras matched in parallel (1..64); same result
 
   // Throws InputError naming the field that is out of range.
   void Check() const;

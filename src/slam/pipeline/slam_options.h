@@ -133,7 +133,8 @@ struct SlamOptions {
   KeyframeOptions keyframes;
   MappingOptions mapping;
   InitializationOptions initialization;
-  // Threads for feature extraction (0 = one per core).
+  // Threads for feature extraction and the cameras of tracking's
+  // projection matching (0 = one per core).
   int threads = 0;
   // The angular thresholds above (the *_deg fields of tracking, mapping and
   // initialization) are tuned for cameras whose central pixel subtends this

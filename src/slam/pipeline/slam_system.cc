@@ -11,6 +11,7 @@
 
 #include "graph/util/error.h"
 #include "slam/geometry/triangulation.h"
+#include "slam/matching/hamming.h"
 #include "slam/pipeline/local_mapping.h"
 
 namespace mcoo {
@@ -113,6 +114,9 @@ SlamSystem::SlamSystem(Rig rig, SlamOptions options)
     }
   }
   body_from_cam_ = map_.body_from_cam();
+  tracking_threads_ = options_.threads > 0
+                          ? options_.threads
+                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   for (const RigCamera& camera : rig_.cameras()) {
     cv::Mat mask;
     if (!camera.mask_path.empty()) {
@@ -156,9 +160,7 @@ std::vector<CameraFeatures> SlamSystem::ExtractAll(const MultiFrame& frame) {
       }
     }
   };
-  const unsigned hardware = std::max(1u, std::thread::hardware_concurrency());
-  const size_t threads = std::min<size_t>(
-      cameras, options_.threads > 0 ? static_cast<size_t>(options_.threads) : hardware);
+  const size_t threads = std::min<size_t>(cameras, static_cast<size_t>(tracking_threads_));
   std::vector<std::thread> workers;
   for (size_t t = 1; t < threads; ++t) workers.emplace_back(work);
   work();
@@ -472,25 +474,34 @@ bool SlamSystem::TrackLocalMap(const MultiFrameFeatures& features, const Rigid3d
          ++it, ++recent) {
       local.push_back(it->first);
     }
-    std::set<MapPointId> ids;
+    std::vector<MapPointId> ids;
     for (const KeyframeId id : local) {
       if (!map_.HasKeyframe(id)) continue;
       for (const auto& camera_ids : map_.keyframe(id).point_ids) {
         for (const MapPointId point : camera_ids) {
-          if (point != kNoMapPoint) ids.insert(point);
+          if (point != kNoMapPoint) ids.push_back(point);
         }
       }
     }
+    std::sort(ids.begin(), ids.end());
+    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+    // The descriptors are copied (mapping may update them meanwhile) into
+    // one block; each query holds a row of it.
+    cv::Mat descriptors(static_cast<int>(ids.size()), kOrbDescriptorBytes, CV_8U);
     queries.reserve(ids.size());
+    query_ids.reserve(ids.size());
     for (const MapPointId id : ids) {
       const SlamPoint& point = map_.point(id);
-      queries.push_back({point.position_world, point.descriptor.clone()});
+      const int row = static_cast<int>(queries.size());
+      point.descriptor.copyTo(descriptors.row(row));
+      queries.push_back({point.position_world, descriptors.row(row)});
       query_ids.push_back(id);
     }
   }
   if (queries.empty()) return false;
 
   ProjectionMatchOptions match = options.match;
+  match.threads = std::min(tracking_threads_, 64);
   if (wide_first) match.search_radius_px = options.wide_search_radius_px;
   std::vector<ProjectionMatch> matches = MatchByProjection(match, rig_, prior, features, queries);
   if (!wide_first && static_cast<int>(matches.size()) < 2 * options.min_inliers) {

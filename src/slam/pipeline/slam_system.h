@@ -165,6 +165,8 @@ class SlamSystem {
   Rig rig_;
   SlamOptions options_;
   std::vector<Rigid3d> body_from_cam_;
+  // Threads of feature extraction and projection matching (>= 1).
+  int tracking_threads_ = 1;
   std::vector<cv::Mat> masks_;
   // Camera pairs whose views overlap (for triangulation inside a multi-frame).
   std::vector<std::pair<int, int>> overlapping_pairs_;
