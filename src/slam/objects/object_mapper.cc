@@ -172,9 +172,10 @@ std::optional<Ellipse2d> ProjectBoxExtent(const Ellipsoid& ellipsoid, const Loca
 
 // An extent observation of a box-shaped object turned into one of its
 // inscribed ellipsoid, as seen through the current `estimate`: the observed
-// extent scaled, per plane axis, by the ellipsoid's over the box's projected
-// extent, and moved by the difference of their centres. nullopt for
-// observations of another ellipse model (angle != 0) or no prediction.
+// extent scaled, per plane axis, by (the ellipsoid's over the box's
+// projected extent)^weight, and moved by weight times the difference of
+// their centres (weight 1: a true box; see box_silhouette_weight). nullopt
+// for observations of another ellipse model (angle != 0) or no prediction.
 std::optional<ObjectObservation> BoxToEllipsoidObservation(const ObjectObservation& observation,
                                                            const Ellipsoid& estimate,
                                                            double weight) {
@@ -308,21 +309,6 @@ double ObjectMapper::GroupScore(const ObjectLandmark& object,
   double sum = 0.0;
   for (const size_t member : group.members) sum += Score(object, observations[member]);
   return sum / static_cast<double>(std::max<size_t>(1, group.members.size()));
-}
-
-int ObjectMapper::TrackHistory(const ObjectLandmark& object,
-                               const std::vector<ObjectObservation>& observations,
-                               const Group& group) const {
-  std::set<std::pair<int, int64_t>> tracks;
-  for (const size_t m : group.members) {
-    if (observations[m].track_id)
-      tracks.insert({observations[m].camera, *observations[m].track_id});
-  }
-  int count = 0;
-  for (const ObjectObservation& o : object.observations) {
-    if (o.track_id && tracks.count({o.camera, *o.track_id}) != 0) ++count;
-  }
-  return count;
 }
 
 ObjectId ObjectMapper::NewObject() {
@@ -477,19 +463,12 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
         continue;
       }
     }
-    // Two groups following links to one object: the one whose tracks hold
-    // more of the object's history keeps it (see prefer_track_history),
-    // else the better score.
+    // Two groups following links to one object: the better one keeps it.
     const auto previous = claimed.find(candidate);
     if (previous != claimed.end()) {
       Group& other = groups[previous->second];
-      bool better = score > other.score ||
-                    (score == other.score && group.members.size() > other.members.size());
-      if (association.prefer_track_history) {
-        const int mine = TrackHistory(object, observations, group);
-        const int theirs = TrackHistory(object, observations, other);
-        if (mine != theirs) better = mine > theirs;
-      }
+      const bool better = score > other.score ||
+                          (score == other.score && group.members.size() > other.members.size());
       if (!better) continue;
       other.object = kNoObject;
       other.stage = AssociationStage::kIgnored;

@@ -51,12 +51,6 @@ struct AssociationOptions {
   // Score factor for a candidate whose majority label differs from the
   // detection's; 0 = same-label candidates only.
   double cross_label_factor = 0.0;
-  // When two groups follow links to one object, the one whose tracks made
-  // more of its observations keeps it (else the better score): a track
-  // re-assigned to a neighbour (a detection of the neighbour missed in that
-  // frame) then cannot take the object over from its own track and swap
-  // the pair's identities from there on.
-  bool prefer_track_history = true;
   // Detections scoring lower are ignored.
   double min_detection_score = 0.0;
   // Objects farther than this from the body are not candidates.
@@ -107,7 +101,8 @@ struct ObjectMapperOptions {
   // their depth rests on little parallax, and the outlines' biases (far
   // outlines lose their thin parts or their occluded lower part, so they
   // shrink faster than 1/depth) place them metres off along the rays. 0 =
-  // off: on the full run 10 degrees trades 3% of the recall for 4% of precision.
+  // off: on the full run 10 degrees trades 0.025 of the visible recall for
+  // 0.033 of precision (docs/objects.md).
   double min_parallax_span_deg = 0.0;
   // Map points count for an object (centre term, point initialization)
   // when seen from at least `point_min_views` of its observations and
@@ -118,10 +113,11 @@ struct ObjectMapperOptions {
   // masks are a box's silhouette, whose extent exceeds that of the inscribed
   // ellipsoid (the ground-truth convention) by 20-40% in oblique views, and
   // more so near (the looming then places them too near). For them the
-  // predicted observation is the ellipse inscribed in the extent of the
-  // projected bounding box of the ellipsoid, and the refinement fits the
-  // ellipsoid to outlines corrected by the box/ellipsoid extent ratio of
-  // the current estimate (`box_passes` fixed-point passes; 0 = off).
+  // predicted observation blends the extent of the projected bounding box
+  // of the ellipsoid with that of its outline (box_silhouette_weight), and
+  // the refinement fits the ellipsoid to outlines corrected by that
+  // blend's ratio to the outline extent at the current estimate
+  // (`box_passes` fixed-point passes; 0 = off).
   std::set<std::string> box_labels = {"car",   "truck",   "bus",      "van",
                                       "bench", "mailbox", "trash bin"};
   int box_passes = 2;
@@ -140,7 +136,7 @@ struct ObjectMapperOptions {
   // track id) then sits far from the whole and overlaps nothing, but the
   // whole, seen from more directions, still projects onto the piece's
   // outlines.
-  double merge_score = 0.1;
+  double merge_score = 0.05;
   // Observations of the explained object the merge score is taken over
   // (evenly spread over its history).
   int merge_score_observations = 12;
@@ -261,9 +257,6 @@ class ObjectMapper {
     bool rejected_link = false;
   };
 
-  // Observations of `object` made by the tracks (camera, track id) of the group's members.
-  int TrackHistory(const ObjectLandmark& object, const std::vector<ObjectObservation>& observations,
-                   const Group& group) const;
   double GroupScore(const ObjectLandmark& object,
                     const std::vector<ObjectObservation>& observations, const Group& group) const;
   ObjectId NewObject();
