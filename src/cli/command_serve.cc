@@ -110,7 +110,7 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
       ->capture_default_str();
   command
       ->add_option("--max-running", flags->max_running,
-                   "Queries computing at once, the rest wait in arrival order (0: --threads)")
+                   "Embedding searches and relational queries computing at once, the rest wait in arrival order (0: one per core)")
       ->capture_default_str();
   command
       ->add_option("--backlog", flags->backlog,

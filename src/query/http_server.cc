@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <random>
 #include <set>
 #include <system_error>
@@ -274,9 +275,11 @@ void HttpServer::Impl::Install() {
   // pointer); the pool bounds how many requests run at once.
   const auto threads = static_cast<size_t>(options.threads);
   server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
-  const int running = options.max_running_queries;
-  gate = std::make_unique<AdmissionGate>(running == 0 ? options.threads
-                                                      : std::min(running, options.threads));
+  const int running =
+      options.max_running_queries > 0
+          ? options.max_running_queries
+          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  gate = std::make_unique<AdmissionGate>(std::min(running, options.threads));
   server.set_payload_max_length(options.max_body_bytes);
   server.set_read_timeout(options.read_timeout_s, 0);
   server.set_write_timeout(options.write_timeout_s, 0);
@@ -370,7 +373,6 @@ void HttpServer::Impl::Install() {
 
   server.Get("/api/v1/nodes", [this](const httplib::Request& req, httplib::Response& res) {
     const Deadline deadline = RequestDeadline();
-    const AdmissionGate::Pass pass(*gate, deadline, "nodes");
     const auto engine = EngineFor(req, nullptr);
     json answer = RunList(*engine, req.params, deadline);
     answer["took_ms"] = MillisecondsSince(request_start);
@@ -395,7 +397,10 @@ void HttpServer::Impl::Install() {
   const auto search = [this](const httplib::Request& req, httplib::Response& res,
                              const json& body) {
     const Deadline deadline = RequestDeadline();
-    const AdmissionGate::Pass pass(*gate, deadline, "search");
+    // Embedding searches scan an index (~1 ms each); text searches read k
+    // rows and are not worth the hand-over.
+    std::optional<AdmissionGate::Pass> pass;
+    if (body.contains("embedding")) pass.emplace(*gate, deadline, "search");
     const auto engine = EngineFor(req, &body);
     json answer = RunSearch(*engine, body, deadline);
     answer["took_ms"] = MillisecondsSince(request_start);

@@ -54,11 +54,10 @@ struct HttpServerOptions {
   // a burst of new connections beyond it has SYNs dropped, and each drop
   // costs the client a 1-3 s retransmission.
   int listen_backlog = 1024;
-  // Searches, relational queries and listings computing at once (0: no
-  // bound but `threads`); the rest wait in arrival order until their
-  // deadline (see query/admission.h). On a machine shared by many busy
-  // connections a bound near the core count trades throughput for a
-  // shorter latency tail.
+  // Embedding searches and relational queries (the requests that scan)
+  // computing at once (0: one per hardware thread); the rest wait in
+  // arrival order until their deadline (see query/admission.h). Text
+  // searches, listings and lookups read O(k) rows and are not gated.
   int max_running_queries = 0;
   // One access-log line (spdlog, info) per request.
   bool access_log = true;
