@@ -10,26 +10,6 @@ namespace {
 
 constexpr int kMaxHamming = 8 * kOrbDescriptorBytes;
 
-struct Nearest {
-  int index = -1;
-  int best = std::numeric_limits<int>::max();
-  int second = std::numeric_limits<int>::max();
-
-  void Offer(int candidate, int distance) {
-    if (distance < best) {
-      second = best;
-      best = distance;
-      index = candidate;
-    } else if (distance < second) {
-      second = distance;
-    }
-  }
-  bool Passes(const DescriptorMatchOptions& options) const {
-    if (index < 0 || best > options.max_distance) return false;
-    return second == std::numeric_limits<int>::max() ||
-           static_cast<double>(best) < options.max_ratio * static_cast<double>(second);
-  }
-};
 
 }  // namespace
 
@@ -50,8 +30,8 @@ std::vector<FeatureMatch> MatchDescriptors(const DescriptorMatchOptions& options
   std::vector<FeatureMatch> matches;
   if (count_a == 0 || count_b == 0) return matches;
 
-  std::vector<Nearest> nearest_in_b(static_cast<size_t>(count_a));
-  std::vector<Nearest> nearest_in_a(static_cast<size_t>(count_b));
+  std::vector<NearestTwo> nearest_in_b(static_cast<size_t>(count_a));
+  std::vector<NearestTwo> nearest_in_a(static_cast<size_t>(count_b));
   for (int i = 0; i < count_a; ++i) {
     const uint8_t* descriptor_a = a.descriptors.ptr<uint8_t>(i);
     for (int j = 0; j < count_b; ++j) {
@@ -61,7 +41,7 @@ std::vector<FeatureMatch> MatchDescriptors(const DescriptorMatchOptions& options
     }
   }
   for (int i = 0; i < count_a; ++i) {
-    const Nearest& nearest = nearest_in_b[static_cast<size_t>(i)];
+    const NearestTwo& nearest = nearest_in_b[static_cast<size_t>(i)];
     if (!nearest.Passes(options)) continue;
     if (options.mutual_check && nearest_in_a[static_cast<size_t>(nearest.index)].index != i) {
       continue;

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <limits>
 #include <vector>
 
 #include "slam/features/feature_extractor.h"
@@ -14,6 +15,30 @@ struct DescriptorMatchOptions {
 
   // Throws InputError naming the field that is out of range.
   void Check() const;
+};
+
+// The nearest and second-nearest Hamming distance among the candidates
+// offered for one descriptor, for the distance and ratio tests.
+struct NearestTwo {
+  int index = -1;
+  int best = std::numeric_limits<int>::max();
+  int second = std::numeric_limits<int>::max();
+
+  void Offer(int candidate, int distance) {
+    if (distance < best) {
+      second = best;
+      best = distance;
+      index = candidate;
+    } else if (distance < second) {
+      second = distance;
+    }
+  }
+  // best <= max_distance and best < max_ratio * second (when there is one).
+  bool Passes(const DescriptorMatchOptions& options) const {
+    if (index < 0 || best > options.max_distance) return false;
+    return second == std::numeric_limits<int>::max() ||
+           static_cast<double>(best) < options.max_ratio * static_cast<double>(second);
+  }
 };
 
 // A match between keypoint `index_a` of one image and `index_b` of another.

@@ -21,30 +21,6 @@ Rigid3d WorldFromCam(const SlamMap& map, const Keyframe& keyframe, int camera) {
   return keyframe.world_from_body * map.body_from_cam()[static_cast<size_t>(camera)];
 }
 
-
-// Best and second-best Hamming distance among a keypoint's candidates.
-struct Best {
-  int best = std::numeric_limits<int>::max();
-  int second = std::numeric_limits<int>::max();
-  int index = -1;
-
-  void Offer(int distance, int candidate) {
-    if (distance < best) {
-      second = best;
-      best = distance;
-      index = candidate;
-    } else if (distance < second) {
-      second = distance;
-    }
-  }
-  // Distance and ratio tests.
-  bool Passes(const DescriptorMatchOptions& options) const {
-    if (index < 0 || best > options.max_distance) return false;
-    return second == std::numeric_limits<int>::max() ||
-           static_cast<double>(best) < options.max_ratio * static_cast<double>(second);
-  }
-};
-
 // The keypoints of one view indexed by the angle of their direction about
 // the baseline, so that each keypoint of the other view compares only those
 // that can lie near its epipolar plane instead of all of them. A direction
@@ -174,8 +150,8 @@ std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& 
     // object, and partners on the same object are ranked among themselves
     // first (similar texture elsewhere does not fail their ratio test).
     const int32_t tag = tagged ? tags_a[i] : kNoObjectKey;
-    Best any;
-    Best same;
+    NearestTwo any;
+    NearestTwo same;
     index.Candidates(direction_a, &nearby);
     for (const int candidate : nearby) {
       const auto j = static_cast<size_t>(candidate);
@@ -195,10 +171,10 @@ std::vector<FeatureMatch> MatchEpipolar(const CameraFeatures& a, const Rigid3d& 
       if (s <= 0.0 || t <= 0.0) continue;
       const int distance =
           HammingDistance(descriptor_a, b.descriptors.ptr<uint8_t>(static_cast<int>(j)));
-      any.Offer(distance, static_cast<int>(j));
-      if (tag != kNoObjectKey && tag_b == tag) same.Offer(distance, static_cast<int>(j));
+      any.Offer(static_cast<int>(j), distance);
+      if (tag != kNoObjectKey && tag_b == tag) same.Offer(static_cast<int>(j), distance);
     }
-    const Best& chosen = same.Passes(options) ? same : any;
+    const NearestTwo& chosen = same.Passes(options) ? same : any;
     if (!chosen.Passes(options)) continue;
     const int best = chosen.best;
     const int best_index = chosen.index;
