@@ -372,9 +372,8 @@ void HttpServer::Impl::Install() {
   });
 
   server.Get("/api/v1/nodes", [this](const httplib::Request& req, httplib::Response& res) {
-    const Deadline deadline = RequestDeadline();
     const auto engine = EngineFor(req, nullptr);
-    json answer = RunList(*engine, req.params, deadline);
+    json answer = RunList(*engine, req.params, RequestDeadline());
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
   });

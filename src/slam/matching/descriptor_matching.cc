@@ -10,7 +10,6 @@ namespace {
 
 constexpr int kMaxHamming = 8 * kOrbDescriptorBytes;
 
-
 }  // namespace
 
 void DescriptorMatchOptions::Check() const {

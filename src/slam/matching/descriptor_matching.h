@@ -34,10 +34,13 @@ struct NearestTwo {
     }
   }
   // best <= max_distance and best < max_ratio * second (when there is one).
-  bool Passes(const DescriptorMatchOptions& options) const {
-    if (index < 0 || best > options.max_distance) return false;
+  bool Passes(int max_distance, double max_ratio) const {
+    if (index < 0 || best > max_distance) return false;
     return second == std::numeric_limits<int>::max() ||
-           static_cast<double>(best) < options.max_ratio * static_cast<double>(second);
+           static_cast<double>(best) < max_ratio * static_cast<double>(second);
+  }
+  bool Passes(const DescriptorMatchOptions& options) const {
+    return Passes(options.max_distance, options.max_ratio);
   }
 };
 

@@ -4,6 +4,21 @@
 
 namespace mcoo {
 
+DetectionRegion::DetectionRegion(const Detection& detection) : bbox_(detection.bbox) {
+  if (detection.contour.size() < 3) return;
+  outline_.reserve(detection.contour.size());
+  for (const Eigen::Vector2d& p : detection.contour) {
+    outline_.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()));
+  }
+}
+
+bool DetectionRegion::Contains(const cv::Point2f& pixel) const {
+  if (pixel.x < bbox_[0] || pixel.x > bbox_[2] || pixel.y < bbox_[1] || pixel.y > bbox_[3]) {
+    return false;
+  }
+  return outline_.empty() || cv::pointPolygonTest(outline_, pixel, false) >= 0;
+}
+
 int32_t ObjectTagger::KeyOf(int camera, int64_t track_id) {
   const auto [it, inserted] =
       keys_.emplace(std::make_pair(camera, track_id), static_cast<int32_t>(parent_.size()));
@@ -58,18 +73,9 @@ std::vector<std::vector<int32_t>> ObjectTagger::TagKeypoints(const FramePercepti
         const auto [group, inserted] = groups.emplace(*detection.view_group, key);
         if (!inserted) Join(group->second, key);
       }
-      std::vector<cv::Point2f> outline;
-      outline.reserve(detection.contour.size());
-      for (const Eigen::Vector2d& p : detection.contour) {
-        outline.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()));
-      }
+      const DetectionRegion region(detection);
       for (size_t k = 0; k < camera_features.size(); ++k) {
-        const cv::Point2f& pixel = camera_features.keypoints[k].pt;
-        if (pixel.x < detection.bbox[0] || pixel.x > detection.bbox[2] ||
-            pixel.y < detection.bbox[1] || pixel.y > detection.bbox[3]) {
-          continue;
-        }
-        if (outline.size() >= 3 && cv::pointPolygonTest(outline, pixel, false) < 0) continue;
+        if (!region.Contains(camera_features.keypoints[k].pt)) continue;
         int32_t& tag = tags[c][k];
         if (tag == kNoObjectKey && !contested[k]) {
           tag = key;

@@ -16,10 +16,13 @@
 // association); a tracker's identity switch splits one object into two
 // keys, which only costs matches between those two tracks.
 
+#include <array>
 #include <cstdint>
 #include <map>
 #include <utility>
 #include <vector>
+
+#include <opencv2/core/types.hpp>
 
 #include "slam/map/multi_frame_features.h"
 #include "slam/sequence/perception.h"
@@ -29,6 +32,18 @@ namespace mcoo {
 // No object (outside every detection, inside several, or in a detection
 // without a track id).
 constexpr int32_t kNoObjectKey = -1;
+
+// The image region of a detection: inside its outline when it has one (a
+// box also holds background behind the object), else inside its box.
+class DetectionRegion {
+ public:
+  explicit DetectionRegion(const Detection& detection);
+  bool Contains(const cv::Point2f& pixel) const;
+
+ private:
+  std::array<double, 4> bbox_;
+  std::vector<cv::Point2f> outline_;  // empty: the box alone
+};
 
 class ObjectTagger {
  public:

@@ -1,14 +1,14 @@
 #include "slam/matching/projection_matching.h"
 
 #include <algorithm>
-#include <atomic>
 #include <limits>
 #include <optional>
 #include <string>
-#include <thread>
 #include <tuple>
 
 #include "graph/util/error.h"
+#include "graph/util/parallel.h"
+#include "slam/matching/descriptor_matching.h"
 #include "slam/matching/hamming.h"
 #include "slam/matching/keypoint_grid.h"
 
@@ -62,26 +62,15 @@ std::vector<ProjectionMatch> MatchByProjection(const ProjectionMatchOptions& opt
           model.Project(cam_from_world * queries[q].point_in_world);
       if (!pixel || !model.InImage(*pixel, options.border_px)) continue;
       const uint8_t* query_descriptor = queries[q].descriptor.ptr<uint8_t>(0);
-      int best_keypoint = -1;
-      int best = std::numeric_limits<int>::max();
-      int second = std::numeric_limits<int>::max();
+      NearestTwo nearest;
       grid.Query(*pixel, options.search_radius_px, &nearby);
       for (const int keypoint : nearby) {
-        const int distance =
-            HammingDistance(query_descriptor, features.descriptors.ptr<uint8_t>(keypoint));
-        if (distance < best) {
-          second = best;
-          best = distance;
-          best_keypoint = keypoint;
-        } else if (distance < second) {
-          second = distance;
-        }
+        nearest.Offer(keypoint,
+                      HammingDistance(query_descriptor, features.descriptors.ptr<uint8_t>(keypoint)));
       }
-      if (best_keypoint < 0 || best > options.max_distance) continue;
-      if (second != std::numeric_limits<int>::max() &&
-          !(static_cast<double>(best) < options.max_ratio * static_cast<double>(second))) {
-        continue;
-      }
+      if (!nearest.Passes(options.max_distance, options.max_ratio)) continue;
+      const int best_keypoint = nearest.index;
+      const int best = nearest.best;
       const cv::Point2f& point = features.keypoints[static_cast<size_t>(best_keypoint)].pt;
       ProjectionMatch match;
       match.query_index = static_cast<int>(q);
@@ -106,15 +95,7 @@ std::vector<ProjectionMatch> MatchByProjection(const ProjectionMatchOptions& opt
                 return lhs.keypoint < rhs.keypoint;
               });
   };
-  std::atomic<size_t> next{0};
-  const auto work = [&] {
-    for (size_t camera = next++; camera < rig.size(); camera = next++) match_camera(camera);
-  };
-  const size_t threads = std::min(rig.size(), static_cast<size_t>(options.threads));
-  std::vector<std::thread> workers;
-  for (size_t t = 1; t < threads; ++t) workers.emplace_back(work);
-  work();
-  for (std::thread& worker : workers) worker.join();
+  ParallelFor(rig.size(), static_cast<size_t>(options.threads), match_camera);
   std::vector<ProjectionMatch> matches;
   for (const std::vector<ProjectionMatch>& camera_matches : per_camera) {
     matches.insert(matches.end(), camera_matches.begin(), camera_matches.end());

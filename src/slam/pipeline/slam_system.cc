@@ -1,7 +1,6 @@
 #include "slam/pipeline/slam_system.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <set>
 
@@ -10,6 +9,7 @@
 #include <spdlog/spdlog.h>
 
 #include "graph/util/error.h"
+#include "graph/util/parallel.h"
 #include "slam/geometry/triangulation.h"
 #include "slam/matching/hamming.h"
 #include "slam/pipeline/local_mapping.h"
@@ -144,27 +144,19 @@ SlamSystem::~SlamSystem() {
 std::vector<CameraFeatures> SlamSystem::ExtractAll(const MultiFrame& frame) {
   const size_t cameras = rig_.size();
   std::vector<CameraFeatures> features(cameras);
-  std::atomic<size_t> next{0};
-  const auto work = [&] {
-    for (size_t c = next++; c < cameras; c = next++) {
-      const cv::Mat gray = ToGray(frame.images[c]);
-      if (gray.empty()) continue;
-      cv::Mat mask = masks_[c];
-      if (!mask.empty() && mask.size() != gray.size()) mask = cv::Mat();
-      try {
-        features[c] = ExtractFeatures(gray, mask, *rig_.camera(c).model,
-                                      cameras >= 3 ? options_.features
-                                                   : options_.features_narrow_rig);
-      } catch (const InputError& error) {
-        spdlog::warn("frame {}: camera {}: {}", frame.frame, rig_.camera(c).name, error.what());
-      }
+  ParallelFor(cameras, static_cast<size_t>(tracking_threads_), [&](size_t c) {
+    const cv::Mat gray = ToGray(frame.images[c]);
+    if (gray.empty()) return;
+    cv::Mat mask = masks_[c];
+    if (!mask.empty() && mask.size() != gray.size()) mask = cv::Mat();
+    try {
+      features[c] = ExtractFeatures(gray, mask, *rig_.camera(c).model,
+                                    cameras >= 3 ? options_.features
+                                                 : options_.features_narrow_rig);
+    } catch (const InputError& error) {
+      spdlog::warn("frame {}: camera {}: {}", frame.frame, rig_.camera(c).name, error.what());
     }
-  };
-  const size_t threads = std::min<size_t>(cameras, static_cast<size_t>(tracking_threads_));
-  std::vector<std::thread> workers;
-  for (size_t t = 1; t < threads; ++t) workers.emplace_back(work);
-  work();
-  for (std::thread& worker : workers) worker.join();
+  });
   return features;
 }
 
@@ -870,22 +862,12 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
       }
       const CameraFeatures& features = keyframe->features.cameras[c];
       for (const Detection& detection : cameras[c].detections) {
-        // Inside the outline when there is one (a box also holds background
-        // behind the object), else inside the box.
-        std::vector<cv::Point2f> outline;
-        for (const Eigen::Vector2d& p : detection.contour) {
-          outline.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()));
-        }
+        const DetectionRegion region(detection);
         objects::DetectionPoints inside;
         for (size_t k = 0; k < features.size(); ++k) {
           const MapPointId point = keyframe->point_ids[c][k];
           if (point == kNoMapPoint || !map_.HasPoint(point)) continue;
-          const cv::Point2f& pixel = features.keypoints[k].pt;
-          if (pixel.x < detection.bbox[0] || pixel.x > detection.bbox[2] ||
-              pixel.y < detection.bbox[1] || pixel.y > detection.bbox[3]) {
-            continue;
-          }
-          if (outline.size() >= 3 && cv::pointPolygonTest(outline, pixel, false) < 0) continue;
+          if (!region.Contains(features.keypoints[k].pt)) continue;
           inside.ids.push_back(static_cast<int64_t>(point));
           inside.positions.push_back(map_.point(point).position_world);
         }
