@@ -35,6 +35,8 @@ struct ServeFlags {
   std::optional<std::string> web;
   bool no_web = false;
   std::string threads = "8";
+  std::string io_threads = "0";
+  std::string max_connections = "4096";
   std::string max_body = "1048576";
   std::string refresh = "1";
   std::string deadline_ms = "2000";
@@ -96,7 +98,17 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
   command->add_option("--web", flags->web,
                       "Static files at / (default: the repository's web/ when present)");
   command->add_flag("--no-web", flags->no_web, "Serve the API only");
-  command->add_option("--threads", flags->threads, "Worker threads (concurrent requests)")
+  command
+      ->add_option("--threads", flags->threads,
+                   "Worker threads for embedding searches, relational queries and exports")
+      ->capture_default_str();
+  command
+      ->add_option("--io-threads", flags->io_threads,
+                   "Event-loop threads reading and answering requests (0: one per core)")
+      ->capture_default_str();
+  command
+      ->add_option("--max-connections", flags->max_connections,
+                   "Open connections at most; more are answered 503")
       ->capture_default_str();
   command->add_option("--max-body", flags->max_body, "Largest request body in bytes")
       ->capture_default_str();
@@ -124,6 +136,9 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
     options.port = static_cast<int>(IntegerFlag(flags->port, "--port", 0, 65535));
     options.token = flags->token;
     options.threads = static_cast<int>(IntegerFlag(flags->threads, "--threads", 1, 256));
+    options.io_threads = static_cast<int>(IntegerFlag(flags->io_threads, "--io-threads", 0, 256));
+    options.max_connections =
+        static_cast<int>(IntegerFlag(flags->max_connections, "--max-connections", 1, 1000000));
     options.max_body_bytes =
         static_cast<size_t>(IntegerFlag(flags->max_body, "--max-body", 1, 1LL << 32));
     options.request_deadline_ms =

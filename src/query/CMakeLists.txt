@@ -12,6 +12,7 @@ add_library(mcoo_query
   query_engine.cc
   query_api.cc
   map_service.cc
+  event_server.cc
   http_server.cc
   openapi.cc
   query_client.cc

@@ -17,6 +17,7 @@
 #include <set>
 #include <system_error>
 #include <thread>
+#include <unordered_map>
 #include <utility>
 
 #include <httplib.h>
@@ -27,6 +28,7 @@
 #include "graph/util/error.h"
 #include "graph/util/string_util.h"
 #include "query/admission.h"
+#include "query/event_server.h"
 #include "query/query_api.h"
 
 namespace mcoo::query {
@@ -43,8 +45,8 @@ using Clock = std::chrono::steady_clock;
 // its list, so JSON and scripts go out uncompressed (and fast).
 constexpr const char* kJsonType = "application/json; charset=utf-8";
 
-// Start of the request this worker thread handles: set by the pre-routing
-// handler, read by handlers (took_ms) and the access log.
+// Arrival of the request this thread handles: set by Handle, read by the
+// handlers (took_ms, deadlines) and the access log.
 thread_local Clock::time_point request_start;
 
 double MillisecondsSince(Clock::time_point start) {
@@ -65,35 +67,28 @@ std::string ErrorCode(int status) {
       return "method_not_allowed";
     case 408:
       return "request_timeout";
+    case 411:
+      return "length_required";
     case 413:
       return "payload_too_large";
     case 414:
       return "uri_too_long";
     case 416:
       return "range_not_satisfiable";
+    case 417:
+      return "expectation_failed";
+    case 431:
+      return "header_too_large";
     case 500:
       return "internal";
+    case 501:
+      return "not_implemented";
     case 503:
       return "unavailable";
+    case 505:
+      return "http_version_not_supported";
     default:
       return status >= 500 ? "internal" : "error";
-  }
-}
-
-std::string DefaultMessage(int status) {
-  switch (status) {
-    case 400:
-      return "malformed request";
-    case 401:
-      return "missing or wrong bearer token";
-    case 404:
-      return "unknown endpoint";
-    case 413:
-      return "request body too large";
-    case 414:
-      return "request URI too long";
-    default:
-      return "request failed with HTTP status " + std::to_string(status);
   }
 }
 
@@ -199,6 +194,10 @@ void HttpServerOptions::Check() const {
   require(port >= 0 && port <= 65535, "port", "must be in [0, 65535]");
   require(max_body_bytes >= 1, "max_body_bytes", "must be >= 1");
   require(threads >= 1 && threads <= 256, "threads", "must be in [1, 256]");
+  require(io_threads >= 0 && io_threads <= 256, "io_threads",
+          "must be in [0, 256] (0: one per hardware thread)");
+  require(max_connections >= 1 && max_connections <= 1000000, "max_connections",
+          "must be in [1, 1000000]");
   require(read_timeout_s >= 1, "read_timeout_s", "must be >= 1");
   require(write_timeout_s >= 1, "write_timeout_s", "must be >= 1");
   require(keep_alive_timeout_s >= 1, "keep_alive_timeout_s", "must be >= 1");
@@ -237,24 +236,34 @@ bool IsLoopbackHost(const std::string& host) {
 }
 
 struct HttpServer::Impl {
+  using Route = std::function<void(const httplib::Request&, httplib::Response&)>;
+
   std::unique_ptr<MapService> service;
   HttpServerOptions options;
-  httplib::Server server;
+  std::unique_ptr<EventServer> server;
   // Canonical web root ("" when none).
   fs::path web_root;
   std::atomic<int> port{0};
-  // The socket cpp-httplib last created for listening (-1 before Bind).
-  std::atomic<int> listen_socket{-1};
   std::unique_ptr<AdmissionGate> gate;
+  // Routes by exact path; /api/v1/nodes/{id} is matched by prefix.
+  std::unordered_map<std::string, Route> get_routes;
+  std::unordered_map<std::string, Route> post_routes;
+  Route node_route;
   bool bound = false;
   std::thread thread;
   Clock::time_point started = Clock::now();
 
   void Install();
+  // Answers one request (EventServer's handler): authorization, routing,
+  // errors as JSON, the access log.
+  void Handle(const httplib::Request& req, httplib::Response& res, Clock::time_point arrival);
+  void Route_(const httplib::Request& req, httplib::Response& res);
+  // Whether a request may compute long (and so runs on a worker thread).
+  bool IsSlow(const httplib::Request& req) const;
   void ServeStatic(const httplib::Request& req, httplib::Response& res) const;
   void ServeExport(const httplib::Request& req, httplib::Response& res) const;
   std::shared_ptr<const QueryEngine> EngineFor(const httplib::Request& req, const json* body) const;
-  // This request's compute deadline (set by the pre-routing handler).
+  // This request's compute deadline, counted from its arrival.
   Deadline RequestDeadline() const {
     return Deadline::After(std::chrono::milliseconds(options.request_deadline_ms), request_start);
   }
@@ -270,134 +279,168 @@ std::shared_ptr<const QueryEngine> HttpServer::Impl::EngineFor(const httplib::Re
   return service->Engine(from_params != 0 ? from_params : from_body);
 }
 
+bool HttpServer::Impl::IsSlow(const httplib::Request& req) const {
+  const std::string& path = req.path;
+  if (!StartsWith(path, "/api/v1/")) return false;
+  if (path == "/api/v1/export") return true;
+  if (path == "/api/v1/query" && req.method == "POST") return true;
+  if (path == "/api/v1/search") {
+    // Embedding searches scan an index (~1 ms at 1e5 objects, longer while
+    // it is first built); text searches read k rows. A body that merely
+    // mentions the word only costs a hand-over.
+    if (req.has_param("embedding") || req.body.find("\"embedding\"") != std::string::npos) {
+      return true;
+    }
+    // A version named in the body may have to be loaded.
+    if (req.body.find("\"version\"") != std::string::npos) return true;
+  }
+  if (path == "/api/v1/health" || path == "/api/v1/openapi.json") return false;
+  // Everything else reads an engine: slow when that version is not loaded
+  // yet (seconds for a large map).
+  try {
+    return !service->Ready(ParseVersionParam(req.params));
+  } catch (...) {
+    return false;  // a bad ?version is refused quickly
+  }
+}
+
+void HttpServer::Impl::Handle(const httplib::Request& req, httplib::Response& res,
+                              Clock::time_point arrival) {
+  request_start = arrival;
+  try {
+    Route_(req, res);
+  } catch (const NotFoundError& e) {
+    SetError(res, 404, e.what());
+  } catch (const DeadlineExceededError& e) {
+    SetError(res, 503, e.what(), "deadline_exceeded");
+    res.set_header("Retry-After", "1");
+  } catch (const InputError& e) {
+    SetError(res, 400, e.what());
+  } catch (const json::exception& e) {
+    SetError(res, 400, std::string("bad JSON value: ") + e.what());
+  } catch (const std::exception& e) {
+    spdlog::error("{} {}: internal error: {}", req.method, req.path, e.what());
+    SetError(res, 500, std::string("internal error: ") + e.what());
+  } catch (...) {
+    spdlog::error("{} {}: internal error (unknown exception)", req.method, req.path);
+    SetError(res, 500, "internal error");
+  }
+  if (options.access_log) {
+    spdlog::info("{}:{} \"{} {}\" {} {}B {:.2f}ms", req.remote_addr, req.remote_port, req.method,
+                 req.target.empty() ? req.path : req.target, res.status,
+                 res.content_provider_ ? res.content_length_ : res.body.size(),
+                 MillisecondsSince(request_start));
+  }
+}
+
+void HttpServer::Impl::Route_(const httplib::Request& req, httplib::Response& res) {
+  const bool api = req.path == "/api" || StartsWith(req.path, "/api/");
+  if (api && !options.token.empty()) {
+    const std::string header = req.get_header_value("Authorization");
+    if (!SameSecret(header, "Bearer " + options.token)) {
+      SetError(res, 401,
+               header.empty() ? "this server needs 'Authorization: Bearer <token>'"
+                              : "wrong bearer token");
+      res.set_header("WWW-Authenticate", "Bearer");
+      return;
+    }
+  }
+  static const std::string kNodePrefix = "/api/v1/nodes/";
+  const bool node_path = StartsWith(req.path, kNodePrefix) &&
+                         req.path.size() > kNodePrefix.size() &&
+                         req.path.find('/', kNodePrefix.size()) == std::string::npos;
+  const auto get = get_routes.find(req.path);
+  const auto post = post_routes.find(req.path);
+  if (req.method == "GET") {
+    if (get != get_routes.end()) return get->second(req, res);
+    if (node_path) return node_route(req, res);
+    if (!api) return ServeStatic(req, res);
+  } else if (req.method == "POST") {
+    if (post != post_routes.end()) return post->second(req, res);
+  }
+  const bool known_get = get != get_routes.end() || node_path || !api;
+  const bool known_post = post != post_routes.end();
+  if (known_get || known_post) {
+    const std::string allow = known_get && known_post ? "GET, HEAD, POST"
+                              : known_get             ? "GET, HEAD"
+                                                      : "POST";
+    SetError(res, 405, req.method + " is not allowed on " + req.path + " (allowed: " + allow + ")");
+    res.set_header("Allow", allow);
+    return;
+  }
+  SetError(res, 404, "unknown endpoint " + req.method + " " + req.path);
+}
+
 void HttpServer::Impl::Install() {
-  // cpp-httplib owns the task queue it is given (its API takes a raw
-  // pointer); the pool bounds how many requests run at once.
-  const auto threads = static_cast<size_t>(options.threads);
-  server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
   const int running =
       options.max_running_queries > 0
           ? options.max_running_queries
           : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   gate = std::make_unique<AdmissionGate>(std::min(running, options.threads));
-  server.set_payload_max_length(options.max_body_bytes);
-  server.set_read_timeout(options.read_timeout_s, 0);
-  server.set_write_timeout(options.write_timeout_s, 0);
-  server.set_keep_alive_timeout(options.keep_alive_timeout_s);
-  // cpp-httplib gives each connection a worker until it closes (after 5 s
-  // idle): size --threads to the expected keep-alive connections. The
-  // server does not close busy connections itself: reconnecting costs the
-  // client a handshake and, in a burst, a full listen queue.
-  server.set_keep_alive_max_count(std::numeric_limits<int>::max() / 2);
-  // Small JSON answers: without TCP_NODELAY, Nagle's algorithm and delayed
-  // ACKs add ~40 ms to every keep-alive request.
-  server.set_tcp_nodelay(true);
-  // Remember the listening socket: Bind() widens its backlog.
-  server.set_socket_options([this](socket_t sock) {
-    httplib::default_socket_options(sock);
-    listen_socket = static_cast<int>(sock);
-  });
 
-  server.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
-    request_start = Clock::now();
-    if (options.token.empty() || !StartsWith(req.path, "/api/")) {
-      return httplib::Server::HandlerResponse::Unhandled;
-    }
-    const std::string header = req.get_header_value("Authorization");
-    const std::string expected = "Bearer " + options.token;
-    if (SameSecret(header, expected)) return httplib::Server::HandlerResponse::Unhandled;
-    SetError(res, 401,
-             header.empty() ? "this server needs 'Authorization: Bearer <token>'"
-                            : "wrong bearer token");
-    res.set_header("WWW-Authenticate", "Bearer");
-    // The body (if any) was not read: the connection cannot carry another
-    // request.
-    res.set_header("Connection", "close");
-    return httplib::Server::HandlerResponse::Handled;
-  });
-
-  server.set_error_handler(
-      httplib::Server::HandlerWithResponse([](const httplib::Request& req, httplib::Response& res) {
-        if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
-        std::string message = DefaultMessage(res.status);
-        if (res.status == 404) message = "unknown endpoint " + req.method + " " + req.path;
-        if (res.status == 413) res.set_header("Connection", "close");
-        SetError(res, res.status, message);
-        return httplib::Server::HandlerResponse::Handled;
-      }));
-
-  server.set_exception_handler(
-      [](const httplib::Request& req, httplib::Response& res, std::exception_ptr error) {
-        try {
-          std::rethrow_exception(error);
-        } catch (const NotFoundError& e) {
-          SetError(res, 404, e.what());
-        } catch (const DeadlineExceededError& e) {
-          SetError(res, 503, e.what(), "deadline_exceeded");
-          res.set_header("Retry-After", "1");
-        } catch (const InputError& e) {
-          SetError(res, 400, e.what());
-        } catch (const json::exception& e) {
-          SetError(res, 400, std::string("bad JSON value: ") + e.what());
-        } catch (const std::exception& e) {
-          spdlog::error("{} {}: internal error: {}", req.method, req.path, e.what());
-          SetError(res, 500, std::string("internal error: ") + e.what());
-        } catch (...) {
-          spdlog::error("{} {}: internal error (unknown exception)", req.method, req.path);
-          SetError(res, 500, "internal error");
-        }
+  EventServerOptions front;
+  front.io_threads = options.io_threads > 0
+                         ? options.io_threads
+                         : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  front.worker_threads = options.threads;
+  front.max_body_bytes = options.max_body_bytes;
+  front.read_timeout_s = options.read_timeout_s;
+  front.write_timeout_s = options.write_timeout_s;
+  front.keep_alive_timeout_s = options.keep_alive_timeout_s;
+  front.max_connections = options.max_connections;
+  front.listen_backlog = options.listen_backlog;
+  server = std::make_unique<EventServer>(
+      front,
+      [this](const httplib::Request& req, httplib::Response& res, Clock::time_point arrival) {
+        Handle(req, res, arrival);
+      },
+      [this](const httplib::Request& req) { return IsSlow(req); },
+      [](int status, const std::string& message, httplib::Response& res) {
+        SetError(res, status, message);
       });
 
-  if (options.access_log) {
-    server.set_logger([](const httplib::Request& req, const httplib::Response& res) {
-      spdlog::info("{}:{} \"{} {}\" {} {}B {:.2f}ms", req.remote_addr, req.remote_port, req.method,
-                   req.target.empty() ? req.path : req.target, res.status, res.body.size(),
-                   MillisecondsSince(request_start));
-    });
-  }
-
-  server.Get("/api/v1/health", [this](const httplib::Request&, httplib::Response& res) {
+  get_routes["/api/v1/health"] = [this](const httplib::Request&, httplib::Response& res) {
     SetJson(res, {{"status", "ok"},
                   {"latest_version", service->Latest()},
                   {"uptime_s", std::chrono::duration<double>(Clock::now() - started).count()}});
-  });
+  };
 
-  server.Get("/api/v1/map", [this](const httplib::Request& req, httplib::Response& res) {
+  get_routes["/api/v1/map"] = [this](const httplib::Request& req, httplib::Response& res) {
     const auto engine = EngineFor(req, nullptr);
     SetJson(res, MapInfoJson(service->store(), *engine));
-  });
+  };
 
-  server.Get("/api/v1/openapi.json", [](const httplib::Request&, httplib::Response& res) {
+  get_routes["/api/v1/openapi.json"] = [](const httplib::Request&, httplib::Response& res) {
     SetJson(res, OpenApiDocument());
-  });
+  };
 
-  server.Get("/api/v1/nodes", [this](const httplib::Request& req, httplib::Response& res) {
+  get_routes["/api/v1/nodes"] = [this](const httplib::Request& req, httplib::Response& res) {
     const auto engine = EngineFor(req, nullptr);
     json answer = RunList(*engine, req.params, RequestDeadline());
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
-  });
+  };
 
-  server.Get(R"(/api/v1/nodes/([^/]+))",
-             [this](const httplib::Request& req, httplib::Response& res) {
-               const NodeId id = ParseNodeId(req.matches[1].str(), "node id");
-               bool embedding = false;
-               for (const auto& [name, value] : req.params) {
-                 if (name == "embedding") {
-                   embedding = value.empty() || value == "1" || value == "true";
-                 } else if (name != "version") {
-                   ThrowInputError(name, "unknown parameter (expected version, embedding)");
-                 }
-               }
-               const auto engine = EngineFor(req, nullptr);
-               SetJson(res, RunLookup(*engine, id, embedding));
-             });
+  node_route = [this](const httplib::Request& req, httplib::Response& res) {
+    static const size_t kPrefix = std::string("/api/v1/nodes/").size();
+    const NodeId id = ParseNodeId(req.path.substr(kPrefix), "node id");
+    bool embedding = false;
+    for (const auto& [name, value] : req.params) {
+      if (name == "embedding") {
+        embedding = value.empty() || value == "1" || value == "true";
+      } else if (name != "version") {
+        ThrowInputError(name, "unknown parameter (expected version, embedding)");
+      }
+    }
+    const auto engine = EngineFor(req, nullptr);
+    SetJson(res, RunLookup(*engine, id, embedding));
+  };
 
   const auto search = [this](const httplib::Request& req, httplib::Response& res,
                              const json& body) {
     const Deadline deadline = RequestDeadline();
-    // Embedding searches scan an index (~1 ms each); text searches read k
-    // rows and are not worth the hand-over.
+    // Embedding searches run on worker threads (IsSlow), in arrival order
+    // through the gate.
     std::optional<AdmissionGate::Pass> pass;
     if (body.contains("embedding")) pass.emplace(*gate, deadline, "search");
     const auto engine = EngineFor(req, &body);
@@ -405,14 +448,14 @@ void HttpServer::Impl::Install() {
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
   };
-  server.Get("/api/v1/search", [search](const httplib::Request& req, httplib::Response& res) {
+  get_routes["/api/v1/search"] = [search](const httplib::Request& req, httplib::Response& res) {
     search(req, res, SearchParamsToJson(req.params));
-  });
-  server.Post("/api/v1/search", [search](const httplib::Request& req, httplib::Response& res) {
+  };
+  post_routes["/api/v1/search"] = [search](const httplib::Request& req, httplib::Response& res) {
     search(req, res, ParseBody(req));
-  });
+  };
 
-  server.Post("/api/v1/query", [this](const httplib::Request& req, httplib::Response& res) {
+  post_routes["/api/v1/query"] = [this](const httplib::Request& req, httplib::Response& res) {
     const json body = ParseBody(req);
     const Deadline deadline = RequestDeadline();
     const AdmissionGate::Pass pass(*gate, deadline, "query");
@@ -420,24 +463,11 @@ void HttpServer::Impl::Install() {
     json answer = RunRelation(*engine, body, deadline);
     answer["took_ms"] = MillisecondsSince(request_start);
     SetJson(res, answer);
-  });
-  server.Get("/api/v1/query", [](const httplib::Request&, httplib::Response& res) {
-    SetError(res, 405, "POST a JSON body to /api/v1/query (see /api/v1/openapi.json)");
-    res.set_header("Allow", "POST");
-  });
+  };
 
-  server.Get("/api/v1/export", [this](const httplib::Request& req, httplib::Response& res) {
+  get_routes["/api/v1/export"] = [this](const httplib::Request& req, httplib::Response& res) {
     ServeExport(req, res);
-  });
-
-  // Everything else: /api paths are unknown endpoints, the rest static files.
-  server.Get(R"(/.*)", [this](const httplib::Request& req, httplib::Response& res) {
-    if (req.path == "/api" || StartsWith(req.path, "/api/")) {
-      SetError(res, 404, "unknown endpoint " + req.method + " " + req.path);
-      return;
-    }
-    ServeStatic(req, res);
-  });
+  };
 }
 
 void HttpServer::Impl::ServeStatic(const httplib::Request& req, httplib::Response& res) const {
@@ -587,43 +617,28 @@ int HttpServer::Bind() {
                                   "' is not a loopback address: serving beyond this machine "
                                   "needs a bearer token (--token)");
   }
-  int port = options.port;
-  if (port == 0) {
-    port = impl_->server.bind_to_any_port(options.host);
-    if (port < 0) ThrowInputError("--host", "cannot bind " + options.host + " (any port)");
-  } else if (!impl_->server.bind_to_port(options.host, port)) {
-    ThrowInputError("--port", "cannot bind " + options.host + ":" + std::to_string(port) +
-                                  " (in use, or not an address of this machine)");
-  }
-  // listen() on a listening socket only resizes its queue (POSIX allows
-  // it, Linux applies it), replacing the library's backlog of 5.
-  const int sock = impl_->listen_socket;
-  if (sock >= 0 && ::listen(sock, options.listen_backlog) != 0) {
-    spdlog::warn("serve: cannot widen the listen backlog to {}: {}", options.listen_backlog,
-                 std::strerror(errno));
-  }
-  impl_->port = port;
+  impl_->port = impl_->server->Bind(options.host, options.port);
   impl_->bound = true;
-  return port;
+  return impl_->port;
 }
 
 void HttpServer::Serve() {
   Bind();
-  impl_->server.listen_after_bind();
+  impl_->server->Serve();
 }
 
 int HttpServer::Start() {
   const int port = Bind();
-  impl_->thread = std::thread([this] { impl_->server.listen_after_bind(); });
+  impl_->thread = std::thread([this] { impl_->server->Serve(); });
   const auto deadline = Clock::now() + std::chrono::seconds(10);
-  while (!impl_->server.is_running() && Clock::now() < deadline) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  while (!impl_->server->running() && Clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   return port;
 }
 
 void HttpServer::Stop() {
-  impl_->server.stop();
+  impl_->server->Stop();
   if (impl_->thread.joinable() && impl_->thread.get_id() != std::this_thread::get_id()) {
     impl_->thread.join();
   }

@@ -11,8 +11,10 @@
 // Safe by default: binds loopback; refuses a non-loopback host without a
 // bearer token; bounds bodies, k, page sizes, timeouts and threads; every
 // failure is answered as {"error": {"code", "message", "status"}} with a
-// 4xx/5xx status; static files never leave the web root. cpp-httplib stays
-// behind the pimpl so that including this header does not pull it in.
+// 4xx/5xx status; static files never leave the web root. Requests are
+// read and answered by an event-driven front end (query/event_server.h) on
+// cpp-httplib's request and response types, which stay behind the pimpl so
+// that including this header does not pull them in.
 
 #include <cstddef>
 #include <functional>
@@ -37,8 +39,16 @@ struct HttpServerOptions {
   std::string web_root;
   // Largest request body in bytes (>= 1); larger requests get 413.
   size_t max_body_bytes = 1 << 20;
-  // Worker threads (1..256): at most this many requests run at once.
+  // Event-loop threads (0: one per hardware thread) that read requests,
+  // answer the quick ones (text searches, listings, lookups, static files)
+  // and write every answer; connections cost no thread.
+  int io_threads = 0;
+  // Worker threads (1..256) for the requests that may compute long:
+  // embedding searches, relational queries, exports and versions still to
+  // be loaded.
   int threads = 8;
+  // Open connections at most (1..1e6); more are answered 503.
+  int max_connections = 4096;
   // Socket read and write timeouts in seconds (>= 1).
   int read_timeout_s = 5;
   int write_timeout_s = 5;
@@ -50,9 +60,8 @@ struct HttpServerOptions {
   // a worker thread for long.
   int request_deadline_ms = 2000;
   // Pending-connection queue of the listening socket (1..65535; the kernel
-  // caps it at net.core.somaxconn). cpp-httplib's compiled-in backlog is 5:
-  // a burst of new connections beyond it has SYNs dropped, and each drop
-  // costs the client a 1-3 s retransmission.
+  // caps it at net.core.somaxconn). A burst of new connections beyond it has
+  // SYNs dropped, and each drop costs the client a 1-3 s retransmission.
   int listen_backlog = 1024;
   // Embedding searches and relational queries (the requests that scan)
   // computing at once (0: one per hardware thread); the rest wait in

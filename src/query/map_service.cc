@@ -50,6 +50,21 @@ MapVersion MapService::Latest() {
   return store_->latest_version();
 }
 
+bool MapService::Ready(MapVersion version) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (version == 0) {
+    RefreshIfDue();
+    version = store_->latest_version();
+    if (version == 0) return true;
+  } else if (version > store_->latest_version()) {
+    return false;  // Engine() refreshes the store first
+  }
+  for (const auto& [cached, engine] : cache_) {
+    if (cached == version) return true;
+  }
+  return false;
+}
+
 std::shared_ptr<const QueryEngine> MapService::Engine(MapVersion version) {
   std::unique_lock<std::mutex> lock(mutex_);
   if (version == 0) {

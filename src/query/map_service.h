@@ -60,6 +60,10 @@ class MapService {
   // the service's lock, so requests for cached versions are answered
   // meanwhile; concurrent requests for the same version share one load.
   std::shared_ptr<const QueryEngine> Engine(MapVersion version = 0);
+  // Whether Engine(version) would answer at once: the version (0: the
+  // latest, refreshed when due) is loaded, or does not exist (an error is
+  // quick too). False while it still has to be loaded.
+  bool Ready(MapVersion version = 0);
   // The latest version, refreshed when due.
   MapVersion Latest();
   const MapStore& store() const { return *store_; }

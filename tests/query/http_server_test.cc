@@ -375,6 +375,53 @@ TEST_F(HttpServerTest, BearerTokenIsCheckedOnEveryApiRequest) {
   EXPECT_EQ(index->status, 200);
 }
 
+TEST_F(HttpServerTest, WrongMethodsAreAnswered405WithAllow) {
+  struct Case {
+    const char* method;
+    const char* path;
+    const char* allow;
+  };
+  for (const Case& item : {Case{"DELETE", "/api/v1/search", "GET, HEAD, POST"},
+                           Case{"PUT", "/api/v1/nodes", "GET, HEAD"},
+                           Case{"POST", "/api/v1/health", "GET, HEAD"},
+                           Case{"GET", "/api/v1/query", "POST"},
+                           Case{"POST", "/index.html", "GET, HEAD"}}) {
+    httplib::Request request;
+    request.method = item.method;
+    request.path = item.path;
+    const httplib::Result result = client_->send(request);
+    ASSERT_TRUE(result) << item.method << " " << item.path;
+    EXPECT_EQ(result->status, 405) << item.method << " " << item.path;
+    EXPECT_EQ(result->get_header_value("Allow"), item.allow) << item.path;
+    ExpectError(json::parse(result->body), 405);
+  }
+  // HEAD is GET without the body.
+  const httplib::Result head = client_->Head("/api/v1/health");
+  ASSERT_TRUE(head);
+  EXPECT_EQ(head->status, 200);
+  EXPECT_TRUE(head->body.empty());
+  EXPECT_GT(std::stoul(head->get_header_value("Content-Length")), 10u);
+}
+
+// More keep-alive clients than worker threads are all served (connections
+// cost no thread; with a thread per connection, the fifth client here
+// would wait for a keep-alive timeout).
+TEST_F(HttpServerTest, ManyKeepAliveClientsAreServedAtOnce) {
+  std::vector<std::unique_ptr<httplib::Client>> clients;
+  for (int i = 0; i < 40; ++i) {
+    clients.push_back(std::make_unique<httplib::Client>("127.0.0.1", port_));
+    clients.back()->set_keep_alive(true);
+    clients.back()->set_read_timeout(10, 0);
+  }
+  for (int round = 0; round < 3; ++round) {
+    for (auto& client : clients) {
+      const httplib::Result result = client->Get("/api/v1/search?q=car&k=3");
+      ASSERT_TRUE(result);
+      EXPECT_EQ(result->status, 200);
+    }
+  }
+}
+
 TEST_F(HttpServerTest, NonLoopbackBindNeedsAToken) {
   HttpServerOptions options;
   options.host = "0.0.0.0";
