@@ -1,6 +1,7 @@
 #include "graph/index/embedding_index.h"
 
 #include <algorithm>
+#include <type_traits>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -15,7 +16,46 @@ namespace {
 
 namespace fs = std::filesystem;
 
-using FlannIndex = flann::Index<flann::L2<float>>;
+// Squared L2 distance of n floats. FLANN's own L2 sums into one float
+// accumulator, which the compiler may not reorder without -ffast-math: it
+// runs scalar, ~1 us per 512-d pair, and is most of a search's time. Eight
+// independent accumulators vectorize; the AVX2 clone (picked at load time
+// on CPUs that have it) takes 8 floats per step.
+__attribute__((target_clones("avx2", "default"))) float SquaredDistance(const float* a,
+                                                                         const float* b,
+                                                                         size_t n) {
+  float sum[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    for (size_t j = 0; j < 8; ++j) {
+      const float d = a[i + j] - b[i + j];
+      sum[j] += d * d;
+    }
+  }
+  float tail = 0;
+  for (; i < n; ++i) {
+    const float d = a[i] - b[i];
+    tail += d * d;
+  }
+  return ((sum[0] + sum[1]) + (sum[2] + sum[3])) + ((sum[4] + sum[5]) + (sum[6] + sum[7])) + tail;
+}
+
+// flann::L2 with the vectorized distance (same metric, same saved trees).
+struct FastL2 : flann::L2<float> {
+  template <typename Iterator1, typename Iterator2>
+  ResultType operator()(Iterator1 a, Iterator2 b, size_t size, ResultType worst = -1) const {
+    using A = std::remove_cv_t<std::remove_reference_t<decltype(*a)>>;
+    using B = std::remove_cv_t<std::remove_reference_t<decltype(*b)>>;
+    if constexpr (std::is_same_v<A, float> && std::is_same_v<B, float>) {
+      return SquaredDistance(&*a, &*b, size);
+    } else {
+      // k-means centres in double while the tree is built.
+      return flann::L2<float>::operator()(a, b, size, worst);
+    }
+  }
+};
+
+using FlannIndex = flann::Index<FastL2>;
 
 constexpr char kMagic[8] = {'M', 'C', 'O', 'O', 'E', 'I', 'X', '1'};
 
