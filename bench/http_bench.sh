@@ -8,20 +8,20 @@
 # timeouts) and the server's resident memory sampled over each run.
 #
 # Usage: [BUILD=build] [SIZES="10000 100000"] [DURATION=60] [CONNECTIONS=64]
-#        [SERVER_THREADS=64] [WRK_THREADS=2] [WRK_NICE=-10] [ENDPOINTS="text embedding nodes"]
+#        [SERVER_THREADS=8] [WRK_THREADS=2] [WRK_NICE=-10] [ENDPOINTS="text embedding nodes"]
 #        [SERVE_ARGS="--refresh 100000"]
 #        bench/http_bench.sh
 # Needs wrk (Debian package `wrk`) and a build with -DMCOO_BUILD_BENCH=ON.
-# wrk shares the machine with the server: on 2 cores, 64 busy server threads
-# starve a normal-priority wrk, which then reports its own stalls as
-# latency and timeouts; WRK_NICE=-10 (root) keeps the load generator fed.
+# wrk shares the machine with the server (one event loop per core, plus
+# SERVER_THREADS workers for embedding searches); WRK_NICE=-10 (root) gives
+# the load generator priority when other jobs load the machine.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 build="${BUILD:-build}"
 sizes="${SIZES:-10000 100000}"
 duration="${DURATION:-60}"
 connections="${CONNECTIONS:-64}"
-server_threads="${SERVER_THREADS:-64}"
+server_threads="${SERVER_THREADS:-8}"
 wrk_threads="${WRK_THREADS:-2}"
 dir="${DIR:-/tmp/mcoo_http_bench}"
 command -v wrk >/dev/null || { echo "http_bench: wrk not found (apt-get install wrk)" >&2; exit 1; }

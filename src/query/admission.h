@@ -2,10 +2,11 @@
 
 // First-come-first-served admission of compute-heavy requests.
 //
-// cpp-httplib runs one thread per connection, so 64 keep-alive clients mean
-// 64 threads computing at once on a 2-core machine: the scheduler shares the
-// cores among all of them and every answer takes ~32x its own compute time,
-// with a long scheduling tail. A gate with as many slots as cores runs the
+// The server's worker pool (--threads, 8 by default) may hold more slow
+// requests than there are cores: computing all at once, the scheduler would
+// share the cores among them and every answer would take several times its
+// own compute time, with a long scheduling tail. A gate with as many slots as
+// cores runs the
 // queries in arrival order instead: the mean latency stays the same (the
 // work is the same), but each request waits only for those that came before
 // it, and the threads that wait sleep and leave the cores to the network
