@@ -243,9 +243,49 @@ TEST(EllipsoidRefineTest, GravityAlignedStaysUprightAndCentreTermPulls) {
   EXPECT_LT((single.center - centroid).norm(), 0.3);
 }
 
+// Seen from one place only, the outlines fix the angular size and leave the
+// depth free: an ellipsoid 0.6 times as large at 0.6 times the distance
+// projects the same. The class size prior picks the depth.
+TEST(EllipsoidRefineTest, SizePriorFixesTheDepthWithoutParallax) {
+  const Ellipsoid truth = Truth();
+  const Eigen::Vector3d eye(-6.0, -2.0, 1.6);
+  std::mt19937_64 rng(11);
+  std::vector<ObjectObservation> views;
+  for (int k = 0; k < 5; ++k) views.push_back(Observe(truth, eye, 0.001, rng));
+  Ellipsoid near = truth;
+  near.center = eye + 0.6 * (truth.center - eye);
+  near.semi_axes = 0.6 * truth.semi_axes;
+  const double true_size = std::cbrt(truth.semi_axes.prod());
+
+  EllipsoidRefineOptions options;
+  options.max_iterations = 100;
+  Ellipsoid free = near;
+  RefineEllipsoid(Pointers(views), std::nullopt, options, &free);
+  // Without a prior the projection-equivalent start stays where it is.
+  EXPECT_GT(CentreError(free, truth), 0.25 * (truth.center - eye).norm());
+
+  options.size_prior_m = true_size;
+  options.size_prior_log_sigma = 0.2;
+  Ellipsoid prior = near;
+  const EllipsoidRefineSummary summary =
+      RefineEllipsoid(Pointers(views), std::nullopt, options, &prior);
+  EXPECT_EQ(summary.residuals, 5);
+  // (The shape prior and the noise keep it from the exact truth.)
+  EXPECT_LT(CentreError(prior, truth), 0.1 * (truth.center - eye).norm());
+  EXPECT_NEAR(std::cbrt(prior.semi_axes.prod()), true_size, 0.1 * true_size);
+  // The outlines still fit.
+  EXPECT_LT(summary.relative_rms, 0.05);
+}
+
 TEST(EllipsoidRefineTest, OptionsAreChecked) {
   EllipsoidRefineOptions options;
   options.sigma = 0.0;
+  EXPECT_THROW(options.Check(), InputError);
+  options = EllipsoidRefineOptions();
+  options.size_prior_m = -1.0;
+  EXPECT_THROW(options.Check(), InputError);
+  options = EllipsoidRefineOptions();
+  options.size_prior_log_sigma = 0.0;
   EXPECT_THROW(options.Check(), InputError);
   EllipsoidInitOptions init;
   init.min_semi_axis_m = 5.0;

@@ -268,6 +268,20 @@ TEST(ObjectMapperTest, OptionsAndBadInput) {
   options = ObjectMapperOptions{};
   options.min_init_observations = 1;
   EXPECT_THROW(options.Check(), InputError);
+  // The default size priors are valid and plausible (a car is larger than
+  // a bench, a truck than a car); a bad one names its label.
+  options = ObjectMapperOptions{};
+  EXPECT_NO_THROW(options.Check());
+  EXPECT_NEAR(options.size_priors.at("car").semi_axis_m, std::cbrt(2.25 * 0.9 * 0.75), 1e-9);
+  EXPECT_GT(options.size_priors.at("car").semi_axis_m, options.size_priors.at("bench").semi_axis_m);
+  EXPECT_GT(options.size_priors.at("truck").semi_axis_m, options.size_priors.at("car").semi_axis_m);
+  options.size_priors["car"].log_sigma = 0.0;
+  try {
+    options.Check();
+    ADD_FAILURE() << "a zero spread was accepted";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("size_priors.car"), std::string::npos);
+  }
   ObjectMapper mapper;
   RigPresetOptions preset;
   preset.preset = "mono";

@@ -89,6 +89,16 @@ struct ShapePriorCost {
   }
 };
 
+struct SizePriorCost {
+  double log_size = 0.0;
+  double scale = 1.0;  // sqrt(weight) / log_sigma
+  template <typename T>
+  bool operator()(const T* log_axes, T* residual) const {
+    residual[0] = T(scale) * ((log_axes[0] + log_axes[1] + log_axes[2]) / T(3.0) - T(log_size));
+    return true;
+  }
+};
+
 using WassersteinAutoDiff = ceres::AutoDiffCostFunction<WassersteinCost, 5, 3, 3, 3>;
 
 WassersteinCost MakeCost(const ObjectObservation& observation, double sigma) {
@@ -176,6 +186,16 @@ void EllipsoidRefineOptions::Check() const {
   }
   if (!(max_centre_weight >= 0.0)) ThrowInputError("refine.max_centre_weight", "must be >= 0");
   if (!(shape_prior_weight >= 0.0)) ThrowInputError("refine.shape_prior_weight", "must be >= 0");
+  if (!(size_prior_m >= 0.0) || !std::isfinite(size_prior_m)) {
+    ThrowInputError("refine.size_prior_m", "must be finite and >= 0 (0: no prior)");
+  }
+  if (!(size_prior_log_sigma > 0.0) || !std::isfinite(size_prior_log_sigma)) {
+    ThrowInputError("refine.size_prior_log_sigma", "must be finite and > 0");
+  }
+  if (!(size_prior_weight_per_observation >= 0.0) ||
+      !std::isfinite(size_prior_weight_per_observation)) {
+    ThrowInputError("refine.size_prior_weight_per_observation", "must be finite and >= 0");
+  }
   if (max_iterations < 0) ThrowInputError("refine.max_iterations", "must be >= 0");
   if (!(min_semi_axis_m > 0.0 && max_semi_axis_m > min_semi_axis_m)) {
     ThrowInputError("refine.max_semi_axis_m", "must exceed min_semi_axis_m > 0");
@@ -434,6 +454,13 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
         std::sqrt(options.shape_prior_weight * static_cast<double>(used.size()))});
     problem.AddResidualBlock(cost, nullptr, log_axes);
   }
+  if (options.size_prior_m > 0.0) {
+    const double weight =
+        std::max(1.0, options.size_prior_weight_per_observation * static_cast<double>(used.size()));
+    auto* cost = new ceres::AutoDiffCostFunction<SizePriorCost, 1, 3>(new SizePriorCost{
+        std::log(options.size_prior_m), std::sqrt(weight) / options.size_prior_log_sigma});
+    problem.AddResidualBlock(cost, nullptr, log_axes);
+  }
   if (options.gravity_aligned) {
     problem.SetManifold(angle_axis, new ceres::SubsetManifold(3, {0, 1}));
   }
@@ -453,6 +480,49 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
   summary.final_cost = solver_summary.final_cost;
   summary.iterations = static_cast<int>(solver_summary.iterations.size());
   summary.converged = solver_summary.termination_type == ceres::CONVERGENCE;
+  if (options.size_prior_m > 0.0) {
+    // Seen with little parallax, scaling the ellipsoid about the cameras
+    // barely changes its outlines: the optimizer crawls along that valley
+    // and stops long before the prior's size. Step along it directly (about
+    // the mean camera centre, to the prior's size and half-way in log
+    // scale) and keep a step that lowers the total cost; then polish.
+    Eigen::Vector3d eye = Eigen::Vector3d::Zero();
+    for (const ObjectObservation* o : used) eye += CameraCentre(o->plane);
+    eye /= static_cast<double>(used.size());
+    const double log_size = (log_axes[0] + log_axes[1] + log_axes[2]) / 3.0;
+    const double full_step = std::log(options.size_prior_m) - log_size;
+    const Eigen::Vector3d c0(center[0], center[1], center[2]);
+    const double a0[3] = {log_axes[0], log_axes[1], log_axes[2]};
+    double best_cost = solver_summary.final_cost;
+    double best_step = 0.0;
+    for (const double step : {full_step, 0.5 * full_step}) {
+      if (std::abs(step) < 1e-3) continue;
+      const Eigen::Vector3d c = eye + std::exp(step) * (c0 - eye);
+      for (int k = 0; k < 3; ++k) {
+        center[k] = c[k];
+        log_axes[k] = std::clamp(a0[k] + step, std::log(options.min_semi_axis_m),
+                                 std::log(options.max_semi_axis_m));
+      }
+      double cost = 0.0;
+      if (problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr) &&
+          std::isfinite(cost) && cost < best_cost) {
+        best_cost = cost;
+        best_step = step;
+      }
+    }
+    const Eigen::Vector3d c = eye + std::exp(best_step) * (c0 - eye);
+    for (int k = 0; k < 3; ++k) {
+      center[k] = c[k];
+      log_axes[k] = std::clamp(a0[k] + best_step, std::log(options.min_semi_axis_m),
+                               std::log(options.max_semi_axis_m));
+    }
+    if (best_step != 0.0) {
+      ceres::Solver::Summary polish;
+      ceres::Solve(solver_options, &problem, &polish);
+      summary.final_cost = polish.final_cost;
+      summary.iterations += static_cast<int>(polish.iterations.size());
+    }
+  }
 
   Ellipsoid refined;
   refined.center = Eigen::Vector3d(center[0], center[1], center[2]);

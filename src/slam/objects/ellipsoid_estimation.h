@@ -67,6 +67,18 @@ struct EllipsoidRefineOptions {
   // 0.5 since the full-run measurements (docs/objects.md): most objects are
   // seen from one side, and a weaker prior lets the depth extent run off.
   double shape_prior_weight = 0.5;
+  // Class size prior: the geometric mean of the semi-axes is log-normal
+  // about `size_prior_m` with spread `size_prior_log_sigma`, the residual
+  // sqrt(w) (mean log a - log size_prior_m) / log_sigma with
+  // w = max(1, size_prior_weight_per_observation * n). An object's outlines
+  // fix its angular size well and its depth poorly when it is seen along
+  // nearly one direction (far ahead); their biases (far outlines shrink
+  // faster than 1/depth) then place it too near and too small, and what a
+  // car or a bench measures is known. 0 = no prior (ObjectMapper sets it
+  // per label, see ObjectMapperOptions::size_priors).
+  double size_prior_m = 0.0;
+  double size_prior_log_sigma = 0.3;
+  double size_prior_weight_per_observation = 0.2;
   // Keep the ellipsoid upright (yaw only about world z), for gravity-aligned maps.
   bool gravity_aligned = false;
   int max_iterations = 15;

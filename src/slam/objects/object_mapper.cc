@@ -33,7 +33,31 @@ void AssociationOptions::Check() const {
   if (!(memory_horizon_s > 0.0)) ThrowInputError("association.memory_horizon_s", "must be > 0");
 }
 
+std::map<std::string, ObjectSizePrior> DefaultObjectSizePriors() {
+  // Geometric mean of the half dimensions (see the header).
+  const auto size = [](double length, double width, double height, double log_sigma) {
+    return ObjectSizePrior{std::cbrt(length * width * height / 8.0), log_sigma};
+  };
+  return {
+      {"car", size(4.5, 1.8, 1.5, 0.2)},         {"truck", size(8.0, 2.5, 3.2, 0.35)},
+      {"bus", size(12.0, 2.5, 3.2, 0.25)},       {"van", size(5.0, 2.0, 2.2, 0.25)},
+      {"motorcycle", size(2.1, 0.8, 1.2, 0.25)}, {"bicycle", size(1.8, 0.6, 1.1, 0.25)},
+      {"person", size(0.5, 0.4, 1.75, 0.25)},    {"tree", size(4.0, 4.0, 6.0, 0.45)},
+      {"street lamp", size(0.3, 0.3, 6.0, 0.45)}, {"traffic sign", size(0.7, 0.1, 2.5, 0.35)},
+      {"traffic light", size(0.4, 0.4, 3.5, 0.35)}, {"fire hydrant", size(0.4, 0.4, 0.8, 0.25)},
+      {"bench", size(1.6, 0.6, 0.8, 0.25)},      {"trash bin", size(0.6, 0.6, 1.0, 0.25)},
+      {"mailbox", size(0.5, 0.5, 1.2, 0.25)},    {"potted plant", size(0.6, 0.6, 1.0, 0.35)},
+      {"bollard", size(0.2, 0.2, 1.0, 0.3)},     {"traffic cone", size(0.35, 0.35, 0.7, 0.25)},
+  };
+}
+
 void ObjectMapperOptions::Check() const {
+  for (const auto& [label, prior] : size_priors) {
+    if (!(prior.semi_axis_m > 0.0) || !std::isfinite(prior.semi_axis_m) ||
+        !(prior.log_sigma > 0.0) || !std::isfinite(prior.log_sigma)) {
+      ThrowInputError("size_priors." + label, "size and spread must be finite and > 0");
+    }
+  }
   observation.Check();
   init.Check();
   refine.Check();
@@ -235,6 +259,17 @@ std::optional<Ellipse2d> ObjectMapper::PredictEllipse(const ObjectLandmark& obje
   return outline;
 }
 
+EllipsoidRefineOptions ObjectMapper::RefineOptionsFor(const ObjectLandmark& object) const {
+  EllipsoidRefineOptions refine = options_.refine;
+  if (!options_.use_size_priors) return refine;
+  const auto prior = options_.size_priors.find(object.label);
+  if (prior != options_.size_priors.end() && refine.size_prior_m == 0.0) {
+    refine.size_prior_m = prior->second.semi_axis_m;
+    refine.size_prior_log_sigma = prior->second.log_sigma;
+  }
+  return refine;
+}
+
 bool ObjectMapper::IsBoxLike(const ObjectLandmark& object) const {
   return options_.box_passes > 0 && options_.box_labels.count(object.label) != 0;
 }
@@ -245,7 +280,7 @@ void ObjectMapper::RefineBoxSilhouette(ObjectLandmark* object,
                                        int max_iterations) {
   if (!IsBoxLike(*object)) return;
   Ellipsoid ellipsoid = object->ellipsoid;
-  EllipsoidRefineOptions refine = options_.refine;
+  EllipsoidRefineOptions refine = RefineOptionsFor(*object);
   refine.max_iterations = max_iterations;
   EllipsoidRefineSummary summary;
   // Fixed point: the correction depends on the estimate (its orientation
@@ -584,13 +619,14 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
     if (auto e = InitializeEllipsoidFromRays(subset, options_.init)) starts.push_back(*e);
     if (auto e = InitializeEllipsoidFromPoints(positions, options_.init)) starts.push_back(*e);
     if (starts.empty()) return;
-    EllipsoidRefineOptions quick = options_.refine;
+    const EllipsoidRefineOptions full = RefineOptionsFor(*object);
+    EllipsoidRefineOptions quick = full;
     quick.max_iterations = std::min(quick.max_iterations, options_.incremental_iterations);
     double best_cost = std::numeric_limits<double>::infinity();
     Ellipsoid best;
     for (Ellipsoid start : starts) {
       const EllipsoidRefineSummary summary =
-          RefineEllipsoid(subset, centroid, starts.size() > 1 ? quick : options_.refine, &start);
+          RefineEllipsoid(subset, centroid, starts.size() > 1 ? quick : full, &start);
       if (summary.residuals == 0) continue;
       if (summary.relative_rms < best_cost) {
         best_cost = summary.relative_rms;
@@ -599,8 +635,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
     }
     if (!std::isfinite(best_cost)) return;
     if (starts.size() > 1) {
-      const EllipsoidRefineSummary summary =
-          RefineEllipsoid(subset, centroid, options_.refine, &best);
+      const EllipsoidRefineSummary summary = RefineEllipsoid(subset, centroid, full, &best);
       if (summary.residuals > 0) best_cost = summary.relative_rms;
     }
     object->ellipsoid = best;
@@ -617,7 +652,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
   if (!force && (!due || grown == 0)) return;
   gather_points();
   Ellipsoid ellipsoid = object->ellipsoid;
-  EllipsoidRefineOptions refine = options_.refine;
+  EllipsoidRefineOptions refine = RefineOptionsFor(*object);
   if (!force) {
     refine.max_iterations = std::min(refine.max_iterations, options_.incremental_iterations);
   }

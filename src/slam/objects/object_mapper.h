@@ -63,6 +63,23 @@ struct AssociationOptions {
   void Check() const;
 };
 
+struct ObjectSizePrior {
+  double semi_axis_m = 1.0;  // geometric mean of the three semi-axes
+  double log_sigma = 0.3;    // spread of its logarithm
+};
+
+// Typical sizes of road-side object classes: full dimensions (length x
+// width x height) of common real-world instances, halved, geometric mean:
+// car 4.5 x 1.8 x 1.5 m, truck 8 x 2.5 x 3.2, bus 12 x 2.5 x 3.2, van
+// 5 x 2 x 2.2, motorcycle 2.1 x 0.8 x 1.2, bicycle 1.8 x 0.6 x 1.1, person
+// 0.5 x 0.4 x 1.75, tree 4 x 4 x 6, street lamp 0.3 x 0.3 x 6, traffic
+// sign 0.7 x 0.1 x 2.5 (with its pole), traffic light 0.4 x 0.4 x 3.5,
+// fire hydrant 0.4 x 0.4 x 0.8, bench 1.6 x 0.6 x 0.8, trash bin
+// 0.6 x 0.6 x 1.0, mailbox 0.5 x 0.5 x 1.2, potted plant 0.6 x 0.6 x 1.0,
+// bollard 0.2 x 0.2 x 1.0, traffic cone 0.35 x 0.35 x 0.7; wider spreads
+// for the classes whose size varies most (trees, lamps, trucks).
+std::map<std::string, ObjectSizePrior> DefaultObjectSizePriors();
+
 struct ObjectMapperOptions {
   ObservationOptions observation;
   EllipsoidInitOptions init;
@@ -118,6 +135,17 @@ struct ObjectMapperOptions {
   // the refinement fits the ellipsoid to outlines corrected by that
   // blend's ratio to the outline extent at the current estimate
   // (`box_passes` fixed-point passes; 0 = off).
+  // Typical size per label (ObjectSizePrior: the geometric mean of the
+  // semi-axes in metres, and its log-normal spread), used by the refinement
+  // as a prior on the object's scale (EllipsoidRefineOptions::size_prior_m)
+  // when use_size_priors is set. The defaults are common real-world
+  // dimensions of road-side objects; labels not listed get no prior. Off by
+  // default: on the full synthetic run it raised the median IoU by 0.02 and
+  // the precision by 0.01 but cost 0.005 of association F1 (merging moves
+  // with the final shapes), and it drags an object of unusual size for its
+  // label (docs/objects.md).
+  bool use_size_priors = false;
+  std::map<std::string, ObjectSizePrior> size_priors = DefaultObjectSizePriors();
   std::set<std::string> box_labels = {"car",   "truck",   "bus",      "van",
                                       "bench", "mailbox", "trash bin"};
   int box_passes = 2;
@@ -266,6 +294,8 @@ class ObjectMapper {
   void Estimate(ObjectLandmark* object, bool force);
   bool IsDegenerate(const ObjectLandmark& object) const;
   bool IsBoxLike(const ObjectLandmark& object) const;
+  // options_.refine with the size prior of the object's label.
+  EllipsoidRefineOptions RefineOptionsFor(const ObjectLandmark& object) const;
   // The box-silhouette passes of the refinement (see box_labels).
   void RefineBoxSilhouette(ObjectLandmark* object,
                            const std::vector<const ObjectObservation*>& observations,
