@@ -3,7 +3,9 @@
 # surround6, stereo; 300 frames, 640x480) and on KITTI 07 (monocular, when
 # ../shared/data is present). Sequences are rendered once into CACHE.
 #
-# Usage: [CACHE=dir] [FRAMES=N] [SYNC=1] bench/slam_bench.sh [MCOO_BINARY]
+# Usage: [CACHE=dir] [FRAMES=N] [SYNC=1] [LIVE=1] bench/slam_bench.sh [MCOO_BINARY]
+# LIVE=1 adds `--live` (decoded images released at their timestamps, as from
+# a 10 Hz rig; the line then shows the release-to-pose latency).
 # Prints one line per sequence: frames, tracked, keyframes, ATE (and % of the
 # path), scale error, frames/s, CPU seconds, peak memory, median stage times.
 set -euo pipefail
@@ -13,6 +15,7 @@ cache="${CACHE:-/tmp/mcoo_slam_bench}"
 frames="${FRAMES:-300}"
 sync_flag=()
 [[ "${SYNC:-0}" == 1 ]] && sync_flag=(--sync)
+[[ "${LIVE:-0}" == 1 ]] && sync_flag+=(--live)
 mkdir -p "$cache"
 
 run_one() {
@@ -36,7 +39,9 @@ print(f"{name:10s} frames {s['frames']:4d} tracked {s['tracked_frames']:4d} keyf
       f"{100 * a.get('scale_error', float('nan')):.2f}% | {s['frames_per_second']:.1f} frames/s, "
       f"{float(user) + float(sys_s):.0f} s CPU, {int(kb) // 1024} MB | median ms: features {med('features'):.1f} "
       f"pose {med('track_pose'):.1f} track {med('track_total'):.1f} map_points {med('map_points'):.1f} local_ba {med('local_ba'):.1f} "
-      f"lost intervals {len(s['lost_intervals'])}")
+      f"lost intervals {len(s['lost_intervals'])}"
+      + (f" | live latency median {med('live_latency'):.1f} p95 {st['live_latency']['p95_ms']:.1f} ms"
+         if 'live_latency' in st else ""))
 PY
 }
 

@@ -6,7 +6,10 @@
 #include <fstream>
 #include <future>
 #include <memory>
+#include <algorithm>
 #include <optional>
+#include <thread>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -37,6 +40,7 @@ struct RunFlags {
   size_t max_frames = 0;
   size_t start_frame = 0;
   bool sync = false;
+  bool live = false;
   bool profile = false;
   bool no_eval = false;
   bool no_objects = false;
@@ -127,17 +131,49 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
   // Decoding the next multi-frame's images overlaps tracking the current one
   // (the reader is used by one thread at a time: each read starts after the
   // previous one was collected).
-  const auto read_next = [&reader] { return reader->Next(); };
-  std::future<std::optional<MultiFrame>> next = std::async(std::launch::async, read_next);
-  while (std::optional<MultiFrame> frame = next.get()) {
-    next = std::async(std::launch::async, read_next);
-    slam.Track(*frame);
-    bar.Update(++processed);
+  // --live: the latency from each multi-frame's release to its pose.
+  StageTimer live_timer;
+  double decode_seconds = 0.0;  // --live: decoding every image before the replay
+  if (flags.live) {
+    // As a camera driver delivers them: decoded beforehand, each released
+    // at its timestamp (relative to the first), tracked as soon as the
+    // previous one is done. A frame released while the tracker is still
+    // busy waits, and that wait counts in its latency.
+    std::vector<MultiFrame> frames;
+    while (std::optional<MultiFrame> frame = reader->Next()) frames.push_back(std::move(*frame));
+    const auto zero = std::chrono::steady_clock::now();
+    decode_seconds = std::chrono::duration<double>(zero - start).count();
+    const int64_t first_ns = frames.empty() ? 0 : frames.front().timestamp_ns;
+    for (const MultiFrame& frame : frames) {
+      const auto release = zero + std::chrono::nanoseconds(frame.timestamp_ns - first_ns);
+      std::this_thread::sleep_until(release);
+      const auto begin = std::chrono::steady_clock::now();
+      const FrameResult result = slam.Track(frame);
+      const auto end = std::chrono::steady_clock::now();
+      const double queued_ms =
+          std::max(0.0, std::chrono::duration<double, std::milli>(begin - release).count());
+      const double pose_ms = result.pose_ms > 0.0
+                                 ? result.pose_ms
+                                 : std::chrono::duration<double, std::milli>(end - begin).count();
+      live_timer.Record("live_latency", queued_ms + pose_ms);
+      live_timer.Record("live_queued", queued_ms);
+      bar.Update(++processed);
+    }
+  } else {
+    const auto read_next = [&reader] { return reader->Next(); };
+    std::future<std::optional<MultiFrame>> next = std::async(std::launch::async, read_next);
+    while (std::optional<MultiFrame> frame = next.get()) {
+      next = std::async(std::launch::async, read_next);
+      slam.Track(*frame);
+      bar.Update(++processed);
+    }
   }
   slam.Finish();
   bar.Finish();
+  // Tracking and mapping time (with --live, the replay after decoding).
   const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() -
+      decode_seconds;
 
   // Object landmarks from the keyframes' detections (perception/<frame>.json,
   // parsed here for the keyframes only: tracking never waits for JSON).
@@ -178,7 +214,8 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
                          {"frames", interval.frames},
                          {"recovered", interval.recovered}});
   }
-  const std::vector<StageStats> stages = slam.timer().Stats();
+  std::vector<StageStats> stages = slam.timer().Stats();
+  for (StageStats& stage : live_timer.Stats()) stages.push_back(std::move(stage));
   json summary = {{"sequence", flags.sequence},
                   {"format", std::string(SequenceFormatName(reader->format()))},
                   {"cameras", reader->rig().size()},
@@ -190,7 +227,9 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
                   {"stages", StagesJson(stages)},
                   {"seconds", seconds},
                   {"frames_per_second", seconds > 0.0 ? processed / seconds : 0.0},
-                  {"mapping", options.mapping.async ? "async" : "sync"}};
+                  {"mapping", options.mapping.async ? "async" : "sync"},
+                  {"live", flags.live}};
+  if (flags.live) summary["decode_seconds"] = decode_seconds;
   if (!config_path.empty()) summary["config"] = config_path;
   if (options.mapping.object_aided_matching) {
     summary["object_aided_matching"] = {{"keyframes_tagged", slam.object_tagged_keyframes()}};
@@ -315,6 +354,10 @@ void RegisterRunCommand(CLI::App& app, CommandContext& context) {
       ->capture_default_str();
   command->add_flag("--sync", flags->sync,
                     "Map in the tracking thread (deterministic; slower than real time)");
+  command->add_flag("--live", flags->live,
+                    "Replay as a live rig: decode every image first, release each multi-frame "
+                    "at its timestamp, report the latency from release to pose (stage "
+                    "live_latency)");
   command->add_flag("--profile", flags->profile, "Print per-stage timings");
   command->add_flag("--no-objects", flags->no_objects,
                     "Ignore perception/: no object landmarks");

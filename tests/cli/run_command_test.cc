@@ -156,6 +156,27 @@ TEST(RunCommand, HumanSummaryAndProfile) {
   EXPECT_TRUE(Contains(result.out, "track_local_map")) << result.out;
 }
 
+// --live releases each multi-frame at its timestamp (10 Hz here) after
+// decoding them all, and reports the latency from release to pose.
+TEST(RunCommand, LiveReplayIsPacedAndReportsLatency) {
+  const std::filesystem::path sequence = ::mcoo::testing::Surround4Sequence(40);
+  const CliResult result = RunCli({"run", "--sequence", sequence.string(), "--max-frames", "12",
+                                   "--live", "--no-eval", "--no-objects", "--json"});
+  ASSERT_EQ(result.code, 0) << result.err;
+  const nlohmann::json summary = nlohmann::json::parse(result.out);
+  EXPECT_TRUE(summary["live"].get<bool>());
+  EXPECT_GT(summary["decode_seconds"].get<double>(), 0.0);
+  // 12 frames 0.1 s apart: the replay cannot end before 1.1 s.
+  EXPECT_GE(summary["seconds"].get<double>(), 1.1);
+  EXPECT_LE(summary["frames_per_second"].get<double>(), 12.0 / 1.1);
+  const nlohmann::json& latency = summary["stages"]["live_latency"];
+  EXPECT_EQ(latency["count"], 12);
+  EXPECT_GT(latency["median_ms"].get<double>(), 0.0);
+  EXPECT_GE(latency["median_ms"].get<double>(),
+            summary["stages"]["live_queued"]["median_ms"].get<double>());
+  EXPECT_TRUE(summary["lost_intervals"].empty());
+}
+
 TEST(RunCommand, BadInputGetsAClearError) {
   TempDir dir;
   const CliResult missing = RunCli({"run", "--sequence", (dir / "absent").string()});

@@ -255,7 +255,7 @@ FrameResult SlamSystem::Track(const MultiFrame& frame) {
   last_pose_ = pose;
   last_timestamp_ns_ = frame.timestamp_ns;
 
-  pose_latency.Stop();
+  result.pose_ms = pose_latency.Stop();
   const int tracked_points = result.inliers;
   reference_tracked_points_ = std::max(reference_tracked_points_, tracked_points);
   if (NeedKeyframe(pose, tracked_points, static_cast<int64_t>(frame.index))) {

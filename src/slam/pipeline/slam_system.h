@@ -67,6 +67,9 @@ struct FrameResult {
   int matches = 0;  // local-map matches after the fine search
   int inliers = 0;  // of which inliers of the pose
   std::vector<int> inliers_per_camera;
+  // Milliseconds from the call of Track() until the pose was known (0 when
+  // no pose was found; then Track() itself is the latency).
+  double pose_ms = 0.0;
 };
 
 // A stretch of frames without a pose.
