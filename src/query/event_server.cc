@@ -946,7 +946,15 @@ int EventServer::Bind(const std::string& host, int port) {
   const int status = getaddrinfo(name.c_str(), service.c_str(), &hints, &found);
   if (status != 0) ThrowInputError("--host", "cannot resolve '" + host + "': " + gai_strerror(status));
   std::string failure = "no address";
+  // IPv4 first: "localhost" may resolve to ::1 first, and clients asking
+  // for 127.0.0.1 would not reach a socket bound there.
+  std::vector<addrinfo*> candidates;
   for (addrinfo* address = found; address != nullptr; address = address->ai_next) {
+    candidates.push_back(address);
+  }
+  std::stable_partition(candidates.begin(), candidates.end(),
+                        [](const addrinfo* address) { return address->ai_family == AF_INET; });
+  for (addrinfo* address : candidates) {
     const int fd = ::socket(address->ai_family, address->ai_socktype | SOCK_CLOEXEC,
                             address->ai_protocol);
     if (fd < 0) continue;

@@ -480,6 +480,33 @@ TEST_F(EventServerTest, StopsWithOpenConnectionsAndSlowRequests) {
   EXPECT_FALSE(idle.running());
 }
 
+TEST(EventServerBindTest, LocalhostIsReachableOnIpv4AndBadHostsAreRefused) {
+  const auto noop = [](const httplib::Request&, httplib::Response& res, Clock::time_point) {
+    res.set_content("up", "text/plain");
+  };
+  const auto fast = [](const httplib::Request&) { return false; };
+  const auto error = [](int, const std::string&, httplib::Response&) {};
+  EventServer server({}, noop, fast, error);
+  const int port = server.Bind("localhost", 0);
+  ASSERT_GT(port, 0);
+  EXPECT_THROW(server.Bind("localhost", 0), std::exception);  // bound already
+  std::thread serving([&server] { server.Serve(); });
+  httplib::Client client("127.0.0.1", port);
+  const httplib::Result result = client.Get("/");
+  ASSERT_TRUE(result);
+  EXPECT_EQ(result->body, "up");
+  server.Stop();
+  serving.join();
+
+  EventServer other({}, noop, fast, error);
+  EXPECT_THROW(other.Bind("no-such-host.invalid", 0), std::exception);
+  // The port of a running server is taken.
+  EventServer first({}, noop, fast, error);
+  const int taken = first.Bind("127.0.0.1", 0);
+  EventServer second({}, noop, fast, error);
+  EXPECT_THROW(second.Bind("127.0.0.1", taken), std::exception);
+}
+
 TEST(EventServerOptionsTest, CheckNamesTheBadField) {
   EventServerOptions options;
   EXPECT_NO_THROW(options.Check());
