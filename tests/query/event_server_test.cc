@@ -17,6 +17,7 @@
 #include <future>
 #include <memory>
 #include <mutex>
+#include <random>
 #include <string>
 #include <thread>
 #include <vector>
@@ -302,6 +303,49 @@ TEST_F(EventServerTest, MalformedRequestsAreRefusedAndTheServerServesOn) {
   EXPECT_EQ(failed->status, 500);
   EXPECT_NE(failed->body.find("handler failed"), std::string::npos);
   ExpectServing();
+}
+
+// Random bytes, random cuts of valid requests and half-closed sockets: every
+// connection is answered or closed, none crashes or wedges the server.
+TEST_F(EventServerTest, SurvivesGarbage) {
+  EventServerOptions options;
+  options.read_timeout_s = 1;
+  options.max_body_bytes = 4096;
+  Start(options);
+  std::mt19937_64 rng(2024);
+  const std::string valid =
+      "POST /echo?x=1 HTTP/1.1\r\nHost: x\r\nContent-Length: 11\r\nX-Test: t\r\n\r\nhello world";
+  for (int i = 0; i < 150; ++i) {
+    const int fd = Connect();
+    std::string bytes;
+    switch (i % 3) {
+      case 0: {  // random bytes
+        std::uniform_int_distribution<int> byte(0, 255);
+        const size_t length = 1 + rng() % 3000;
+        for (size_t k = 0; k < length; ++k) bytes.push_back(static_cast<char>(byte(rng)));
+        break;
+      }
+      case 1:  // a valid request cut anywhere
+        bytes = valid.substr(0, rng() % valid.size());
+        break;
+      default: {  // a valid request with one byte replaced
+        bytes = valid;
+        bytes[rng() % bytes.size()] = static_cast<char>(rng() % 256);
+        break;
+      }
+    }
+    Send(fd, bytes);
+    ::shutdown(fd, SHUT_WR);
+    // Answered (any status) or closed, within the read timeout and linger.
+    EXPECT_TRUE(ClosedWithin(fd, std::chrono::milliseconds(5000))) << i;
+    ::close(fd);
+  }
+  ExpectServing();
+  const auto deadline = Clock::now() + std::chrono::seconds(5);
+  while (server_->open_connections() > 0 && Clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(server_->open_connections(), 0u);
 }
 
 TEST_F(EventServerTest, ExpectContinueIsAnswered) {
