@@ -187,7 +187,7 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
         slam.SetKeyframePerception(keyframe, std::move(*perception));
       }
     }
-    if (slam.keyframes_with_perception() > 0) object_map = slam.MapObjects();
+    if (slam.keyframes_with_perception() > 0) object_map = slam.MapObjects(options.objects);
     object_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - object_start).count();
   }

@@ -27,6 +27,18 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_EQ(options.mapping.bundle_adjustment.max_iterations, 7);
   EXPECT_EQ(options.mapping.bundle_adjustment.loss, RobustLoss::kCauchy);
   EXPECT_DOUBLE_EQ(options.keyframes.max_distance_m, 2.5);
+  ParseSlamConfig(
+      "objects:\n"
+      "  use_size_priors: true\n"
+      "  min_parallax_span_deg: 10\n"
+      "  refine: {shape_prior_weight: 0.25}\n"
+      "  association: {assign_score: 0.4}\n",
+      "objects.yaml", &options);
+  EXPECT_TRUE(options.objects.use_size_priors);
+  EXPECT_DOUBLE_EQ(options.objects.min_parallax_span_deg, 10.0);
+  EXPECT_DOUBLE_EQ(options.objects.refine.shape_prior_weight, 0.25);
+  EXPECT_DOUBLE_EQ(options.objects.association.assign_score, 0.4);
+  EXPECT_EQ(options.features.max_features, 640);  // kept from the first file
   const SlamOptions defaults;
   EXPECT_EQ(options.tracking.min_inliers, defaults.tracking.min_inliers);
   EXPECT_EQ(options.features.grid_cols, defaults.features.grid_cols);
@@ -72,6 +84,8 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("features: [1, 2]", "features");
   ExpectConfigError("- a\n- b\n", "map of options");
   ExpectConfigError("features: {max_features: 10", "malformed YAML");
+  ExpectConfigError("objects: {min_init_observations: 1}", "objects.min_init_observations");
+  ExpectConfigError("objects: {use_size_priors: often}", "true or false");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {

@@ -36,6 +36,7 @@ std::vector<Field> Fields(SlamOptions* o) {
   KeyframeOptions& k = o->keyframes;
   MappingOptions& m = o->mapping;
   InitializationOptions& i = o->initialization;
+  objects::ObjectMapperOptions& ob = o->objects;
   std::vector<Field> fields = {
       {"threads", &o->threads},
       {"threshold_pixel_deg", &o->threshold_pixel_deg},
@@ -87,6 +88,19 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"initialization.min_points", &i.min_points},
       {"initialization.homography_ratio", &i.homography_ratio},
       {"initialization.max_frames", &i.max_frames},
+      {"objects.min_init_observations", &ob.min_init_observations},
+      {"objects.min_observations", &ob.min_observations},
+      {"objects.min_parallax_span_deg", &ob.min_parallax_span_deg},
+      {"objects.merge_iou", &ob.merge_iou},
+      {"objects.merge_score", &ob.merge_score},
+      {"objects.box_silhouette_weight", &ob.box_silhouette_weight},
+      {"objects.use_size_priors", &ob.use_size_priors},
+      {"objects.refine.shape_prior_weight", &ob.refine.shape_prior_weight},
+      {"objects.refine.size_prior_weight_per_observation",
+       &ob.refine.size_prior_weight_per_observation},
+      {"objects.refine.gravity_aligned", &ob.refine.gravity_aligned},
+      {"objects.association.accept_score", &ob.association.accept_score},
+      {"objects.association.assign_score", &ob.association.assign_score},
   };
   for (const auto& [prefix, f] :
        {std::pair<std::string, FeatureExtractorOptions*>{"features.", &o->features},
@@ -226,6 +240,12 @@ void SlamOptions::Check() const {
   initialization.Check();
   RequireRange(threads, 0, 256, "threads");
   RequireRange(threshold_pixel_deg, 0.0, 10.0, "threshold_pixel_deg");
+  try {
+    objects.Check();
+  } catch (const InputError& error) {
+    // Its fields are named within the object options.
+    throw InputError("objects." + std::string(error.what()));
+  }
 }
 
 SlamOptions ScaleAngularThresholds(const SlamOptions& options, double factor) {

@@ -15,6 +15,7 @@
 #include "slam/map/slam_map.h"
 #include "slam/matching/descriptor_matching.h"
 #include "slam/matching/projection_matching.h"
+#include "slam/objects/object_mapper.h"
 
 namespace mcoo {
 
@@ -133,6 +134,9 @@ struct SlamOptions {
   KeyframeOptions keyframes;
   MappingOptions mapping;
   InitializationOptions initialization;
+  // Object landmarks from the keyframes' detections (`mcoo run` after
+  // tracking; the YAML section `objects` sets a subset, see docs/slam.md).
+  objects::ObjectMapperOptions objects;
   // Threads for feature extraction and the cameras of tracking's
   // projection matching (0 = one per core).
   int threads = 0;
