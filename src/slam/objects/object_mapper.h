@@ -47,7 +47,7 @@ struct AssociationOptions {
   // wrong one and the temporal memory carried the whole track there; below
   // this it starts an object, which merging by explanation (merge_score)
   // joins at the end to the object explaining it best, over all its views.
-  double assign_score = 0.5;
+  double assign_score = 0.7;
   // Score factor for a candidate whose majority label differs from the
   // detection's; 0 = same-label candidates only.
   double cross_label_factor = 0.0;
