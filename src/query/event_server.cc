@@ -6,7 +6,6 @@
 #include "graph/util/string_util.h"
 
 #include <arpa/inet.h>
-#include <fcntl.h>
 #include <netdb.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
@@ -136,9 +135,26 @@ bool HasToken(const std::string& header, const std::string& token) {
   return false;
 }
 
-void SetNonBlocking(int fd) {
-  const int flags = fcntl(fd, F_GETFL, 0);
-  if (flags >= 0) fcntl(fd, F_SETFL, flags | O_NONBLOCK);
+// Status line and headers of `response` with a body of `length` bytes. The
+// front end writes Content-Length and Connection itself; header lines with
+// line breaks are dropped.
+std::string ResponseHead(const httplib::Response& response, size_t length, bool keep_alive) {
+  std::string head = "HTTP/1.1 " + std::to_string(response.status) + " " +
+                     ReasonPhrase(response.status) + "\r\n";
+  for (const auto& [name, value] : response.headers) {
+    if (name.find_first_of("\r\n") != std::string::npos ||
+        value.find_first_of("\r\n") != std::string::npos) {
+      continue;
+    }
+    const std::string lower = ToLower(name);
+    if (lower == "content-length" || lower == "connection" || lower == "transfer-encoding") {
+      continue;
+    }
+    head += name + ": " + value + "\r\n";
+  }
+  head += "Content-Length: " + std::to_string(length) + "\r\n";
+  head += keep_alive ? "\r\n" : "Connection: close\r\n\r\n";
+  return head;
 }
 
 class WorkerPool {
@@ -241,7 +257,6 @@ struct EventServer::Impl {
     size_t body_bytes = 0;
     bool keep_alive = true;
     bool head_method = false;
-    bool continue_sent = false;
     httplib::Request request;
     Clock::time_point request_began;
     bool request_started = false;
@@ -498,7 +513,6 @@ int EventServer::Impl::Parse(Connection& c, Clock::time_point now) {
       }
       if (c.in.size() < end + 4 + length) {
         c.out += "HTTP/1.1 100 Continue\r\n\r\n";
-        c.continue_sent = true;
       }
     }
     c.request = std::move(request);
@@ -510,7 +524,6 @@ int EventServer::Impl::Parse(Connection& c, Clock::time_point now) {
   c.request.body.assign(c.in, c.head_bytes, c.body_bytes);
   c.in.erase(0, c.head_bytes + c.body_bytes);
   c.have_head = false;
-  c.continue_sent = false;
   c.request_started = false;
   c.scanned = 0;
   return 1;
@@ -568,36 +581,14 @@ void EventServer::Impl::Queue(Connection& c, httplib::Response response, bool ke
                               bool head_method) {
   if (HasToken(response.get_header_value("Connection"), "close")) keep_alive = false;
   const bool streamed = static_cast<bool>(response.content_provider_);
-  const size_t length = streamed ? response.content_length_ : response.body.size();
-  std::string& out = c.out;
-  out += "HTTP/1.1 ";
-  out += std::to_string(response.status);
-  out += ' ';
-  out += ReasonPhrase(response.status);
-  out += "\r\n";
-  for (const auto& [name, value] : response.headers) {
-    if (name.find_first_of("\r\n") != std::string::npos ||
-        value.find_first_of("\r\n") != std::string::npos) {
-      continue;
-    }
-    const std::string lower = ToLower(name);
-    if (lower == "content-length" || lower == "connection" || lower == "transfer-encoding") {
-      continue;
-    }
-    out += name;
-    out += ": ";
-    out += value;
-    out += "\r\n";
-  }
-  out += "Content-Length: ";
-  out += std::to_string(length);
-  out += keep_alive ? "\r\n\r\n" : "\r\nConnection: close\r\n\r\n";
+  c.out += ResponseHead(response, streamed ? response.content_length_ : response.body.size(),
+                        keep_alive);
   if (!head_method) {
     if (streamed) {
       c.streaming = std::make_unique<httplib::Response>(std::move(response));
       c.stream_offset = 0;
     } else {
-      out += response.body;
+      c.out += response.body;
     }
   }
   c.close_after = !keep_alive;
@@ -797,10 +788,10 @@ void EventServer::Impl::Accept(Loop& loop) {
       httplib::Response response;
       write_error(503, "too many open connections (" + std::to_string(options.max_connections) +
                            "); try again later", response);
-      std::string answer = "HTTP/1.1 503 Service Unavailable\r\nContent-Type: " +
-                           response.get_header_value("Content-Type") +
-                           "\r\nRetry-After: 1\r\nConnection: close\r\nContent-Length: " +
-                           std::to_string(response.body.size()) + "\r\n\r\n" + response.body;
+      response.status = 503;
+      response.set_header("Retry-After", "1");
+      const std::string answer =
+          ResponseHead(response, response.body.size(), /*keep_alive=*/false) + response.body;
       [[maybe_unused]] const ssize_t sent = ::send(fd, answer.data(), answer.size(), MSG_NOSIGNAL);
       ::close(fd);
       continue;
@@ -955,7 +946,8 @@ int EventServer::Bind(const std::string& host, int port) {
   std::stable_partition(candidates.begin(), candidates.end(),
                         [](const addrinfo* address) { return address->ai_family == AF_INET; });
   for (addrinfo* address : candidates) {
-    const int fd = ::socket(address->ai_family, address->ai_socktype | SOCK_CLOEXEC,
+    const int fd = ::socket(address->ai_family,
+                            address->ai_socktype | SOCK_NONBLOCK | SOCK_CLOEXEC,
                             address->ai_protocol);
     if (fd < 0) continue;
     const int one = 1;
@@ -966,7 +958,6 @@ int EventServer::Bind(const std::string& host, int port) {
       ::close(fd);
       continue;
     }
-    SetNonBlocking(fd);
     sockaddr_storage bound{};
     socklen_t size = sizeof(bound);
     getsockname(fd, reinterpret_cast<sockaddr*>(&bound), &size);

@@ -257,7 +257,7 @@ struct HttpServer::Impl {
   // Answers one request (EventServer's handler): authorization, routing,
   // errors as JSON, the access log.
   void Handle(const httplib::Request& req, httplib::Response& res, Clock::time_point arrival);
-  void Route_(const httplib::Request& req, httplib::Response& res);
+  void Respond(const httplib::Request& req, httplib::Response& res);
   // Whether a request may compute long (and so runs on a worker thread).
   bool IsSlow(const httplib::Request& req) const;
   void ServeStatic(const httplib::Request& req, httplib::Response& res) const;
@@ -308,7 +308,7 @@ void HttpServer::Impl::Handle(const httplib::Request& req, httplib::Response& re
                               Clock::time_point arrival) {
   request_start = arrival;
   try {
-    Route_(req, res);
+    Respond(req, res);
   } catch (const NotFoundError& e) {
     SetError(res, 404, e.what());
   } catch (const DeadlineExceededError& e) {
@@ -333,7 +333,7 @@ void HttpServer::Impl::Handle(const httplib::Request& req, httplib::Response& re
   }
 }
 
-void HttpServer::Impl::Route_(const httplib::Request& req, httplib::Response& res) {
+void HttpServer::Impl::Respond(const httplib::Request& req, httplib::Response& res) {
   const bool api = req.path == "/api" || StartsWith(req.path, "/api/");
   if (api && !options.token.empty()) {
     const std::string header = req.get_header_value("Authorization");

@@ -552,16 +552,27 @@ TEST(EventServerBindTest, LocalhostIsReachableOnIpv4AndBadHostsAreRefused) {
 }
 
 TEST(EventServerOptionsTest, CheckNamesTheBadField) {
+  EXPECT_NO_THROW(EventServerOptions().Check());
+  const auto expect_named = [](const EventServerOptions& options, const std::string& field) {
+    try {
+      options.Check();
+      ADD_FAILURE() << field << " accepted";
+    } catch (const std::exception& error) {
+      EXPECT_NE(std::string(error.what()).find(field), std::string::npos) << error.what();
+    }
+  };
   EventServerOptions options;
-  EXPECT_NO_THROW(options.Check());
   options.io_threads = 0;
-  EXPECT_THROW(options.Check(), std::exception);
+  expect_named(options, "io_threads");
   options = {};
   options.max_header_bytes = 10;
-  EXPECT_THROW(options.Check(), std::exception);
+  expect_named(options, "max_header_bytes");
   options = {};
   options.max_connections = 0;
-  EXPECT_THROW(options.Check(), std::exception);
+  expect_named(options, "max_connections");
+  options = {};
+  options.listen_backlog = 70000;
+  expect_named(options, "listen_backlog");
 }
 
 }  // namespace

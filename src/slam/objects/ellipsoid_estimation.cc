@@ -493,16 +493,20 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
     const double full_step = std::log(options.size_prior_m) - log_size;
     const Eigen::Vector3d c0(center[0], center[1], center[2]);
     const double a0[3] = {log_axes[0], log_axes[1], log_axes[2]};
-    double best_cost = solver_summary.final_cost;
-    double best_step = 0.0;
-    for (const double step : {full_step, 0.5 * full_step}) {
-      if (std::abs(step) < 1e-3) continue;
+    // Moves the parameters `step` (log scale) along the valley from the solve's end.
+    const auto place = [&](double step) {
       const Eigen::Vector3d c = eye + std::exp(step) * (c0 - eye);
       for (int k = 0; k < 3; ++k) {
         center[k] = c[k];
         log_axes[k] = std::clamp(a0[k] + step, std::log(options.min_semi_axis_m),
                                  std::log(options.max_semi_axis_m));
       }
+    };
+    double best_cost = solver_summary.final_cost;
+    double best_step = 0.0;
+    for (const double step : {full_step, 0.5 * full_step}) {
+      if (std::abs(step) < 1e-3) continue;
+      place(step);
       double cost = 0.0;
       if (problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr) &&
           std::isfinite(cost) && cost < best_cost) {
@@ -510,12 +514,7 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
         best_step = step;
       }
     }
-    const Eigen::Vector3d c = eye + std::exp(best_step) * (c0 - eye);
-    for (int k = 0; k < 3; ++k) {
-      center[k] = c[k];
-      log_axes[k] = std::clamp(a0[k] + best_step, std::log(options.min_semi_axis_m),
-                               std::log(options.max_semi_axis_m));
-    }
+    place(best_step);
     if (best_step != 0.0) {
       ceres::Solver::Summary polish;
       ceres::Solve(solver_options, &problem, &polish);
