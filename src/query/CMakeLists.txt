@@ -11,6 +11,7 @@ add_library(mcoo_query
   text_match.cc
   query_engine.cc
   query_api.cc
+  json_body.cc
   map_service.cc
   event_server.cc
   http_server.cc

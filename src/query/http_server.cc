@@ -29,6 +29,7 @@
 #include "graph/util/string_util.h"
 #include "query/admission.h"
 #include "query/event_server.h"
+#include "query/json_body.h"
 #include "query/query_api.h"
 
 namespace mcoo::query {
@@ -120,7 +121,7 @@ bool SameSecret(const std::string& a, const std::string& b) {
 json ParseBody(const httplib::Request& req) {
   if (Trim(req.body).empty()) ThrowInputError("body", "empty; expected a JSON object");
   try {
-    return json::parse(req.body);
+    return ParseJsonBody(req.body);
   } catch (const json::parse_error& error) {
     ThrowInputError("body", std::string("malformed JSON: ") + error.what());
   }

@@ -22,10 +22,17 @@ MapService::MapService(std::unique_ptr<MapStore> store, MapServiceOptions option
     : store_(std::move(store)), options_(std::move(options)) {
   if (!store_) ThrowInputError("MapService", "no map store given");
   options_.Check();
-  last_refresh_ = std::chrono::steady_clock::now();
+  latest_ = store_->latest_version();
+  if (options_.refresh_interval_s > 0.0) refresher_ = std::thread([this] { RefreshLoop(); });
 }
 
 MapService::~MapService() {
+  {
+    std::lock_guard<std::mutex> lock(refresh_mutex_);
+    stopping_ = true;
+  }
+  refresh_wake_.notify_all();
+  if (refresher_.joinable()) refresher_.join();
   for (auto& [thread, done] : warmers_) thread.join();
 }
 
@@ -36,29 +43,50 @@ std::unique_ptr<MapService> MapService::Open(const std::string& map_dir,
   return std::make_unique<MapService>(MapStore::Open(map_dir, store_options), std::move(options));
 }
 
-void MapService::RefreshIfDue() {
-  const auto now = std::chrono::steady_clock::now();
-  if (std::chrono::duration<double>(now - last_refresh_).count() >= options_.refresh_interval_s) {
-    store_->Refresh();
-    last_refresh_ = now;
+void MapService::Refresh() {
+  store_->Refresh();
+  // Two refreshes may race (the thread, a request for a newer version):
+  // keep the newer.
+  const MapVersion latest = store_->latest_version();
+  MapVersion known = latest_;
+  while (known < latest && !latest_.compare_exchange_weak(known, latest)) {
+  }
+}
+
+void MapService::RefreshIfEveryRequest() {
+  if (options_.refresh_interval_s == 0.0) Refresh();
+}
+
+void MapService::RefreshLoop() {
+  const auto interval = std::chrono::duration<double>(options_.refresh_interval_s);
+  std::unique_lock<std::mutex> lock(refresh_mutex_);
+  while (!refresh_wake_.wait_for(lock, interval, [this] { return stopping_; })) {
+    lock.unlock();
+    try {
+      Refresh();
+    } catch (const std::exception& error) {
+      // The store stays at the last version it read; try again later.
+      spdlog::warn("map refresh failed: {}", error.what());
+    }
+    lock.lock();
   }
 }
 
 MapVersion MapService::Latest() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  RefreshIfDue();
-  return store_->latest_version();
+  RefreshIfEveryRequest();
+  return latest_;
 }
 
 bool MapService::Ready(MapVersion version) {
-  std::lock_guard<std::mutex> lock(mutex_);
+  RefreshIfEveryRequest();
+  const MapVersion latest = latest_;
   if (version == 0) {
-    RefreshIfDue();
-    version = store_->latest_version();
+    version = latest;
     if (version == 0) return true;
-  } else if (version > store_->latest_version()) {
+  } else if (version > latest) {
     return false;  // Engine() refreshes the store first
   }
+  std::lock_guard<std::mutex> lock(mutex_);
   for (const auto& [cached, engine] : cache_) {
     if (cached == version) return true;
   }
@@ -66,21 +94,20 @@ bool MapService::Ready(MapVersion version) {
 }
 
 std::shared_ptr<const QueryEngine> MapService::Engine(MapVersion version) {
-  std::unique_lock<std::mutex> lock(mutex_);
+  RefreshIfEveryRequest();
   if (version == 0) {
-    RefreshIfDue();
-    version = store_->latest_version();
+    version = latest_;
     if (version == 0) ThrowInputError(store_->path(), "the map is empty (nothing committed yet)");
-  } else if (version > store_->latest_version()) {
-    // Maybe committed since the last refresh.
-    store_->Refresh();
-    last_refresh_ = std::chrono::steady_clock::now();
+  } else if (version > latest_) {
+    Refresh();  // maybe committed since the last refresh
   }
-  if (version > store_->latest_version()) {
-    throw NotFoundError(InputMessage(
-        "version", "no version " + std::to_string(version) + " (the map has versions 1.." +
-                       std::to_string(store_->latest_version()) + ")"));
+  const MapVersion latest = latest_;
+  if (version > latest) {
+    throw NotFoundError(InputMessage("version", "no version " + std::to_string(version) +
+                                                    " (the map has versions 1.." +
+                                                    std::to_string(latest) + ")"));
   }
+  std::unique_lock<std::mutex> lock(mutex_);
   for (auto it = cache_.begin(); it != cache_.end(); ++it) {
     if (it->first == version) {
       cache_.splice(cache_.begin(), cache_, it);
@@ -118,7 +145,7 @@ std::shared_ptr<const QueryEngine> MapService::Engine(MapVersion version) {
 
 void MapService::Insert(MapVersion version, const std::shared_ptr<const QueryEngine>& engine) {
   cache_.emplace_front(version, engine);
-  if (options_.warm_up && version == store_->latest_version()) {
+  if (options_.warm_up && version == latest_) {
     // The thread shares the engine; an index build in progress only makes
     // a concurrent first search wait for it (up to its deadline).
     for (auto it = warmers_.begin(); it != warmers_.end();) {

@@ -3,11 +3,15 @@
 // A map opened for serving: the store (a read-only secondary instance) and
 // query engines for the versions asked for, cached, so that requests share
 // one loaded graph and its indexes. Versions committed by a writer while the
-// service runs become visible at the next refresh (at most every
-// refresh_interval_s, checked when a request asks for the latest version).
+// service runs become visible at the next refresh: a background thread
+// catches the store up every refresh_interval_s (a RocksDB catch-up reads
+// the writer's MANIFEST and log, ~20 ms for a 1e5-object map, which must
+// not stall requests), and a request naming a version newer than the last
+// refresh catches up at once.
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <future>
 #include <map>
 #include <cstddef>
@@ -26,8 +30,8 @@
 namespace mcoo::query {
 
 struct MapServiceOptions {
-  // Seconds between MapStore::Refresh calls (>= 0; 0: at every request for
-  // the latest version).
+  // Seconds between MapStore::Refresh calls on the background thread (>= 0;
+  // 0: no thread, a refresh at every request for the latest version).
   double refresh_interval_s = 1.0;
   // Loaded versions kept in memory, most recently used first (>= 1).
   size_t cached_versions = 4;
@@ -46,7 +50,7 @@ struct MapServiceOptions {
 class MapService {
  public:
   MapService(std::unique_ptr<MapStore> store, MapServiceOptions options = {});
-  // Waits for warm-up threads.
+  // Stops the refresh thread; waits for warm-up threads.
   ~MapService();
   MapService(const MapService&) = delete;
   MapService& operator=(const MapService&) = delete;
@@ -54,30 +58,42 @@ class MapService {
   static std::unique_ptr<MapService> Open(const std::string& map_dir,
                                           MapServiceOptions options = {});
 
-  // The engine of `version` (0: the latest, refreshed when due). Throws
+  // The engine of `version` (0: the latest known). Throws
   // InputError for an empty map and NotFoundError for a version the map
   // does not have. A version not in the cache is loaded without holding
   // the service's lock, so requests for cached versions are answered
   // meanwhile; concurrent requests for the same version share one load.
   std::shared_ptr<const QueryEngine> Engine(MapVersion version = 0);
   // Whether Engine(version) would answer at once: the version (0: the
-  // latest, refreshed when due) is loaded, or does not exist (an error is
+  // latest known) is loaded, or does not exist (an error is
   // quick too). False while it still has to be loaded.
   bool Ready(MapVersion version = 0);
-  // The latest version, refreshed when due.
+  // The latest version known (as of the last refresh).
   MapVersion Latest();
   const MapStore& store() const { return *store_; }
   const MapServiceOptions& options() const { return options_; }
 
  private:
-  void RefreshIfDue();
+  // Catches the store up (lock not held: it takes milliseconds) and
+  // publishes its latest version.
+  void Refresh();
+  // refresh_interval_s == 0: Refresh() now.
+  void RefreshIfEveryRequest();
+  void RefreshLoop();
   // Caches a loaded engine (lock held) and starts its warm-up.
   void Insert(MapVersion version, const std::shared_ptr<const QueryEngine>& engine);
 
   std::unique_ptr<MapStore> store_;
   MapServiceOptions options_;
   std::mutex mutex_;
-  std::chrono::steady_clock::time_point last_refresh_;
+  // The store's latest version as of the last refresh (read without
+  // touching the store, whose lock a refresh holds).
+  std::atomic<MapVersion> latest_{0};
+  // The refresh thread and its stop signal.
+  std::mutex refresh_mutex_;
+  std::condition_variable refresh_wake_;
+  bool stopping_ = false;
+  std::thread refresher_;
   // Most recently used first.
   std::list<std::pair<MapVersion, std::shared_ptr<const QueryEngine>>> cache_;
   // Loads in progress, by version.

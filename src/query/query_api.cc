@@ -298,8 +298,12 @@ SearchRequest ParseSearchRequest(const json& body) {
     if (embedding->size() > 65536) ThrowInputError("embedding", "has more than 65536 values");
     request.embedding.reserve(embedding->size());
     for (size_t i = 0; i < embedding->size(); ++i) {
-      request.embedding.push_back(
-          static_cast<float>(NumberValue((*embedding)[i], "embedding[" + std::to_string(i) + "]")));
+      const json& value = (*embedding)[i];
+      // The field name only when it is needed (512 strings per search).
+      const double number = value.is_number_float() && std::isfinite(value.get<double>())
+                                ? value.get<double>()
+                                : NumberValue(value, "embedding[" + std::to_string(i) + "]");
+      request.embedding.push_back(static_cast<float>(number));
     }
     if (request.embedding.empty()) ThrowInputError("embedding", "is empty");
   }

@@ -496,6 +496,35 @@ TEST_F(HttpServerTest, ConcurrentLoadsOfOneVersionShareOneEngine) {
   EXPECT_EQ(service->Engine(2).get(), engines[1].get());
 }
 
+// With a refresh interval the store is caught up by a background thread, so
+// a version a writer commits becomes the latest without a request paying for
+// the catch-up; a request naming a newer version catches up at once.
+TEST_F(HttpServerTest, BackgroundRefreshPicksUpCommittedVersions) {
+  MapServiceOptions options;
+  options.refresh_interval_s = 0.05;
+  auto service = MapService::Open(map_dir_, options);
+  EXPECT_EQ(service->Latest(), 1u);
+  writer_->Commit(MakeExampleScene(SceneOptions()), {"synth", "second"});
+  const auto start = std::chrono::steady_clock::now();
+  while (service->Latest() < 2 && std::chrono::steady_clock::now() - start < std::chrono::seconds(10)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  EXPECT_EQ(service->Latest(), 2u);
+  EXPECT_EQ(service->Engine()->version(), 2u);
+
+  options.refresh_interval_s = 3600.0;  // the thread sleeps through the test
+  auto slow = MapService::Open(map_dir_, options);
+  writer_->Commit(MakeExampleScene(SceneOptions()), {"synth", "third"});
+  EXPECT_EQ(slow->Latest(), 2u);            // not refreshed yet
+  EXPECT_EQ(slow->Engine(3)->version(), 3u);  // named: caught up now
+  EXPECT_EQ(slow->Latest(), 3u);
+  EXPECT_THROW(slow->Engine(4), NotFoundError);
+  // Destruction stops the sleeping thread at once.
+  const auto before_stop = std::chrono::steady_clock::now();
+  slow.reset();
+  EXPECT_LT(std::chrono::steady_clock::now() - before_stop, std::chrono::seconds(5));
+}
+
 // A query that would scan for long is cut off at the server's compute
 // deadline with a 503 JSON error; light queries on the same server pass.
 TEST(HttpServerDeadlineTest, LongQueryAnswered503AndServerServesOn) {
