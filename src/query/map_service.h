@@ -12,10 +12,10 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
-#include <future>
-#include <map>
 #include <cstddef>
+#include <future>
 #include <list>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>

@@ -506,7 +506,8 @@ TEST_F(HttpServerTest, BackgroundRefreshPicksUpCommittedVersions) {
   EXPECT_EQ(service->Latest(), 1u);
   writer_->Commit(MakeExampleScene(SceneOptions()), {"synth", "second"});
   const auto start = std::chrono::steady_clock::now();
-  while (service->Latest() < 2 && std::chrono::steady_clock::now() - start < std::chrono::seconds(10)) {
+  while (service->Latest() < 2 &&
+         std::chrono::steady_clock::now() - start < std::chrono::seconds(10)) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   EXPECT_EQ(service->Latest(), 2u);

@@ -70,17 +70,29 @@ TEST(JsonBody, NumberTypesAndGrammarFollowNlohmann) {
       "[1,2,3,4,5,6,7,8]",
       "[-1,-2,3,4,5,6,7,-0]",
       "[0.5,1e3,1E-3,2.5e+2,-0.0,0,18446744073709551615,-9223372036854775808]",
-      "[18446744073709551616,1,2,3,4,5,6,7]",      // overflows uint64: a float
-      "[-9223372036854775809,1,2,3,4,5,6,7]",      // overflows int64: a float
-      "[1e400,1,2,3,4,5,6,7]",                     // out of double range
+      "[18446744073709551616,1,2,3,4,5,6,7]",  // overflows uint64: a float
+      "[-9223372036854775809,1,2,3,4,5,6,7]",  // overflows int64: a float
+      "[1e400,1,2,3,4,5,6,7]",                 // out of double range
       "[4.9e-324,2.2250738585072014e-308,1,2,3,4,5,6]",
-      "[1,2,3,4,5,6,7]",                           // short: nlohmann's
+      "[1,2,3,4,5,6,7]",  // short: nlohmann's
       "[ 1 , 2 , 3 , 4 , 5 , 6 , 7 , 8 ]",
-      "[01,2,3,4,5,6,7,8]", "[+1,2,3,4,5,6,7,8]", "[.5,2,3,4,5,6,7,8]", "[1.,2,3,4,5,6,7,8]",
-      "[1e,2,3,4,5,6,7,8]", "[-,2,3,4,5,6,7,8]", "[NaN,2,3,4,5,6,7,8]",
-      "[Infinity,2,3,4,5,6,7,8]", "[0x1F,2,3,4,5,6,7,8]", "[1,2,3,4,5,6,7,8,]",
-      "[1,,2,3,4,5,6,7,8]", "[1 2,3,4,5,6,7,8,9]", "[1,2,3,4,5,6,7,8", "[1,2,3,4,5,6,7,\"8\"]",
-      "[1,2,3,4,5,6,7,null]", "[1,2,3,4,5,6,7,[8]]", "[1,2,3,4,5,6,7,8]]",
+      "[01,2,3,4,5,6,7,8]",
+      "[+1,2,3,4,5,6,7,8]",
+      "[.5,2,3,4,5,6,7,8]",
+      "[1.,2,3,4,5,6,7,8]",
+      "[1e,2,3,4,5,6,7,8]",
+      "[-,2,3,4,5,6,7,8]",
+      "[NaN,2,3,4,5,6,7,8]",
+      "[Infinity,2,3,4,5,6,7,8]",
+      "[0x1F,2,3,4,5,6,7,8]",
+      "[1,2,3,4,5,6,7,8,]",
+      "[1,,2,3,4,5,6,7,8]",
+      "[1 2,3,4,5,6,7,8,9]",
+      "[1,2,3,4,5,6,7,8",
+      "[1,2,3,4,5,6,7,\"8\"]",
+      "[1,2,3,4,5,6,7,null]",
+      "[1,2,3,4,5,6,7,[8]]",
+      "[1,2,3,4,5,6,7,8]]",
   };
   for (const std::string& array : arrays) {
     ExpectSameAsNlohmann(R"({"embedding":)" + array + R"(,"k":3})");
@@ -91,17 +103,29 @@ TEST(JsonBody, NumberTypesAndGrammarFollowNlohmann) {
 TEST(JsonBody, StructureAroundTheArraysFollowsNlohmann) {
   const std::string v = "[1.5,2,3,4,5,6,7,8]";
   const std::vector<std::string> bodies = {
-      "{\"a\":" + v + ",\"b\":" + v + "}",                      // two fast arrays
-      "{\"a\":" + v + ",\"a\":" + v + "}",                      // repeated key
-      "{\"a\":" + v + ",\"a\":1}", "{\"a\":1,\"a\":" + v + "}",
-      "{\"emb\\u0065dding\":" + v + "}",                        // escaped key
-      "{\"s\":\"}],[\\\"\",\"a\":" + v + "}",                   // brackets in strings
-      "{\"o\":{\"a\":" + v + "},\"b\":" + v + "}",               // nested arrays stay
-      "{\"a\":" + v + "}garbage", "{\"a\":" + v + "} {}", "{\"a\":" + v,
-      "{\"a\":" + v + ",}", "{\"a\":" + v + " \"b\":1}", "{\"a\" " + v + "}",
-      "{\"a\":" + v + ",\"b\":[1,2}", "{\"b\":[1,2},\"a\":" + v + "}",
-      "{\"b\":{\"c\":]},\"a\":" + v + "}", "{\"b\":tru,\"a\":" + v + "}",
-      "{\"b\":\"tab\there\",\"a\":" + v + "}", "[" + v + "]", v, "{}", "", " ",
+      "{\"a\":" + v + ",\"b\":" + v + "}",  // two fast arrays
+      "{\"a\":" + v + ",\"a\":" + v + "}",  // repeated key
+      "{\"a\":" + v + ",\"a\":1}",
+      "{\"a\":1,\"a\":" + v + "}",
+      "{\"emb\\u0065dding\":" + v + "}",            // escaped key
+      "{\"s\":\"}],[\\\"\",\"a\":" + v + "}",       // brackets in strings
+      "{\"o\":{\"a\":" + v + "},\"b\":" + v + "}",  // nested arrays stay
+      "{\"a\":" + v + "}garbage",
+      "{\"a\":" + v + "} {}",
+      "{\"a\":" + v,
+      "{\"a\":" + v + ",}",
+      "{\"a\":" + v + " \"b\":1}",
+      "{\"a\" " + v + "}",
+      "{\"a\":" + v + ",\"b\":[1,2}",
+      "{\"b\":[1,2},\"a\":" + v + "}",
+      "{\"b\":{\"c\":]},\"a\":" + v + "}",
+      "{\"b\":tru,\"a\":" + v + "}",
+      "{\"b\":\"tab\there\",\"a\":" + v + "}",
+      "[" + v + "]",
+      v,
+      "{}",
+      "",
+      " ",
       "{\"a\":" + v + ",\"b\":\"" + std::string("\xff\xfe") + "\"}",
   };
   for (const std::string& body : bodies) ExpectSameAsNlohmann(body);
@@ -109,9 +133,9 @@ TEST(JsonBody, StructureAroundTheArraysFollowsNlohmann) {
 
 TEST(JsonBody, RandomCorruptionsGiveNlohmannsAnswer) {
   const std::string vector = Embedding(24, 2);
-  const std::string body =
-      R"({"embedding":)" + vector + R"(,"k":10,"filters":{"label":"car","near":[1,2,3]},"x":)" +
-      Embedding(9, 3) + "}";
+  const std::string body = R"({"embedding":)" + vector +
+                           R"(,"k":10,"filters":{"label":"car","near":[1,2,3]},"x":)" +
+                           Embedding(9, 3) + "}";
   const std::string alphabet = "{}[],:\"\\-+.eE0123456789 ntuf";
   std::mt19937 random(7);
   for (int trial = 0; trial < 4000; ++trial) {
@@ -121,9 +145,15 @@ TEST(JsonBody, RandomCorruptionsGiveNlohmannsAnswer) {
       const size_t at = random() % text.size();
       const char c = alphabet[random() % alphabet.size()];
       switch (random() % 3) {
-        case 0: text[at] = c; break;
-        case 1: text.insert(text.begin() + static_cast<std::ptrdiff_t>(at), c); break;
-        default: text.erase(at, 1 + random() % 4); break;
+        case 0:
+          text[at] = c;
+          break;
+        case 1:
+          text.insert(text.begin() + static_cast<std::ptrdiff_t>(at), c);
+          break;
+        default:
+          text.erase(at, 1 + random() % 4);
+          break;
       }
       if (text.empty()) text = "{";
     }
