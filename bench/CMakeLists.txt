@@ -1,5 +1,5 @@
-# Benchmarks (optional: -DMCOO_BUILD_BENCH=ON). hnswlib and FAISS are used
-# here only, for comparison; the map itself uses FLANN.
+# Benchmarks (optional: -DMCOO_BUILD_BENCH=ON). FAISS is used
+# here only, for comparison; the map itself uses hnswlib and FLANN.
 find_package(OpenMP REQUIRED)
 find_package(faiss REQUIRED)
 

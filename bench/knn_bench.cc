@@ -1,10 +1,10 @@
 // kNN benchmark: cosine search over clustered 512-d embeddings with the map's
-// EmbeddingIndex (FLANN k-means tree and kd-trees, exact brute force), beside
-// hnswlib and FAISS in the same run on the same data and queries.
+// EmbeddingIndex (HNSW graph, FLANN k-means tree and kd-trees, exact brute
+// force), beside FAISS in the same run on the same data and queries.
 //
 //   knn_bench [--sizes 10000,100000] [--dim 512] [--queries 200]
 //             [--cluster-size 100] [--spread 1.0] [--threads 1]
-//             [--methods flann,hnswlib,faiss] [--kmeans-iterations 2]
+//             [--methods flann,hnsw,faiss] [--kmeans-iterations 2]
 //             [--kmeans-branching 32]
 //
 // Data: ClusteredEmbeddings (src/graph/scene/example_scene.h), a two-level
@@ -26,7 +26,6 @@
 #include <faiss/IndexFlat.h>
 #include <faiss/IndexHNSW.h>
 #include <faiss/IndexIVFFlat.h>
-#include <hnswlib/hnswlib.h>
 
 #include "bench/bench_util.h"
 #include "graph/index/embedding_index.h"
@@ -93,7 +92,7 @@ struct BenchOptions {
   double spread = 1.0;
   int kmeans_iterations = 2;
   int kmeans_branching = 32;
-  std::string methods = "flann,hnswlib,faiss";
+  std::string methods = "flann,hnsw,faiss";
   bool Runs(const std::string& method) const { return methods.find(method) != std::string::npos; }
 };
 
@@ -150,24 +149,20 @@ void RunSize(size_t n, const BenchOptions& bench) {
     }
   }
 
-  if (bench.Runs("hnswlib")) {
-    hnswlib::InnerProductSpace space(static_cast<size_t>(dim));
+  if (bench.Runs("hnsw")) {
+    // The EmbeddingIndex's HNSW graph (hnswlib with the vectorized L2,
+    // built on every core).
+    EmbeddingIndexOptions options;
+    options.algorithm = EmbeddingIndexAlgorithm::kHnsw;
+    options.exact_below = 1;
     watch = Stopwatch();
-    hnswlib::HierarchicalNSW<float> hnsw(&space, n, 16, 200);
-    for (size_t i = 0; i < n; ++i) hnsw.addPoint(data.data() + i * dim, i);
+    EmbeddingIndex index(model, options);
+    index.AddBatch(node_ids, data);
     const double build = watch.Seconds();
-    for (size_t ef : {32, 64, 128}) {
-      hnsw.setEf(ef);
-      Print(Measure("hnswlib", "M=16 ef=" + std::to_string(ef), n, build, queries, dim, truth,
-                    [&](const float* q) {
-                      auto heap = hnsw.searchKnn(q, kK);
-                      std::vector<int64_t> ids;
-                      while (!heap.empty()) {
-                        ids.push_back(static_cast<int64_t>(heap.top().second));
-                        heap.pop();
-                      }
-                      return ids;
-                    }));
+    for (int ef : {16, 24, 32, 64, 128}) {
+      index.SetHnswEf(ef);
+      Print(Measure("hnsw", "M=16 efC=200 ef=" + std::to_string(ef), n, build, queries, dim, truth,
+                    [&](const float* q) { return Ids(index.Search(query_vector(q), kK)); }));
     }
   }
 

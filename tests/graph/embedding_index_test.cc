@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <fstream>
 #include <set>
 
 #include <gtest/gtest.h>
@@ -82,10 +83,11 @@ TEST(EmbeddingIndexTest, SmallSetsAreSearchedExactly) {
   EXPECT_TRUE(index.Search(Row(vectors, 0), 0).empty());
 }
 
-TEST(EmbeddingIndexTest, FlannRecallAgainstBruteForce) {
+TEST(EmbeddingIndexTest, ApproximateRecallAgainstBruteForce) {
   const auto [vectors, queries] = DataAndQueries(20000, 100, 200, 3);
   for (const EmbeddingIndexAlgorithm algorithm :
-       {EmbeddingIndexAlgorithm::kKMeans, EmbeddingIndexAlgorithm::kKdTree}) {
+       {EmbeddingIndexAlgorithm::kKMeans, EmbeddingIndexAlgorithm::kKdTree,
+        EmbeddingIndexAlgorithm::kHnsw}) {
     EmbeddingIndexOptions options;
     options.algorithm = algorithm;
     // kd-trees need more candidates than the k-means tree for the same recall.
@@ -95,12 +97,38 @@ TEST(EmbeddingIndexTest, FlannRecallAgainstBruteForce) {
     EXPECT_TRUE(index.uses_flann());
     const double recall = RecallAtK(index, queries, 10);
     EXPECT_GE(recall, 0.95) << EmbeddingIndexAlgorithmName(algorithm);
+    if (algorithm == EmbeddingIndexAlgorithm::kHnsw) {
+      // A wider search list finds at least as much.
+      index.SetHnswEf(128);
+      EXPECT_GE(RecallAtK(index, queries, 10), recall - 1e-9);
+      EXPECT_THROW(index.SetHnswEf(0), InputError);
+    }
   }
+  for (const EmbeddingIndexAlgorithm algorithm :
+       {EmbeddingIndexAlgorithm::kKMeans, EmbeddingIndexAlgorithm::kKdTree,
+        EmbeddingIndexAlgorithm::kHnsw}) {
+    EXPECT_EQ(ParseEmbeddingIndexAlgorithm(EmbeddingIndexAlgorithmName(algorithm)), algorithm);
+  }
+  EXPECT_FALSE(ParseEmbeddingIndexAlgorithm("annoy"));
 }
 
-TEST(EmbeddingIndexTest, IncrementalAddsRemovalsAndReplacements) {
+class EmbeddingIndexAlgorithmTest : public ::testing::TestWithParam<EmbeddingIndexAlgorithm> {
+ protected:
+  EmbeddingIndexOptions Options() const {
+    EmbeddingIndexOptions options;
+    options.algorithm = GetParam();
+    return options;
+  }
+};
+
+INSTANTIATE_TEST_SUITE_P(Algorithms, EmbeddingIndexAlgorithmTest,
+                         ::testing::Values(EmbeddingIndexAlgorithm::kKMeans,
+                                           EmbeddingIndexAlgorithm::kHnsw),
+                         [](const auto& info) { return EmbeddingIndexAlgorithmName(info.param); });
+
+TEST_P(EmbeddingIndexAlgorithmTest, IncrementalAddsRemovalsAndReplacements) {
   const auto [vectors, queries] = DataAndQueries(12000, 50, 100, 5);
-  EmbeddingIndex index(kModel);
+  EmbeddingIndex index(kModel, Options());
   std::vector<float> first(vectors.begin(), vectors.begin() + 8000 * kDimension);
   index.AddBatch(Ids(8000), first);
   ASSERT_TRUE(index.uses_flann());
@@ -153,21 +181,24 @@ TEST(EmbeddingIndexTest, OtherModelsAndDimensionsAreRefused) {
   EXPECT_THROW(EmbeddingIndex(kModel, bad), InputError);
 }
 
-TEST(EmbeddingIndexTest, SaveAndLoadGiveTheSameAnswers) {
+TEST_P(EmbeddingIndexAlgorithmTest, SaveAndLoadGiveTheSameAnswers) {
   testing::TempDir dir;
   const std::string path = (dir / "objects.idx").string();
+  const std::string graph_path =
+      path + (GetParam() == EmbeddingIndexAlgorithm::kHnsw ? ".hnsw" : ".flann");
   const auto [vectors, queries] = DataAndQueries(6000, 20, 60, 8);
-  EmbeddingIndex index(kModel);
+  EmbeddingIndex index(kModel, Options());
   index.AddBatch(Ids(6000, 100), vectors);
   index.Remove(150);  // forces a compaction on save
   index.Save(path, 7);
-  EXPECT_TRUE(std::filesystem::exists(path + ".flann"));
+  EXPECT_TRUE(std::filesystem::exists(graph_path));
   uint64_t version = 0;
   const EmbeddingIndex loaded = EmbeddingIndex::Load(path, &version);
   EXPECT_EQ(version, 7u);
   EXPECT_EQ(loaded.model(), kModel);
   EXPECT_EQ(loaded.size(), 5999u);
   EXPECT_TRUE(loaded.uses_flann());
+  EXPECT_EQ(loaded.options().algorithm, GetParam());
   EXPECT_FALSE(loaded.Contains(150));
   for (size_t q = 0; q < 20; ++q) {
     const auto a = index.Search(Row(queries, q), 10);
@@ -175,23 +206,63 @@ TEST(EmbeddingIndexTest, SaveAndLoadGiveTheSameAnswers) {
     ASSERT_EQ(a.size(), b.size());
     for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].id, b[i].id);
   }
-  // A missing tree, or the tree of another dataset, is rebuilt from the vectors.
-  std::filesystem::remove(path + ".flann");
+  // A missing tree or graph, or that of another dataset, is rebuilt from
+  // the vectors.
+  std::filesystem::remove(graph_path);
   EXPECT_TRUE(EmbeddingIndex::Load(path).uses_flann());
-  EmbeddingIndex other(kModel);
+  EmbeddingIndex other(kModel, Options());
   other.AddBatch(Ids(5000), ClusteredEmbeddings(5000, kDimension, 10, 0.6, 10));
   const std::string other_path = (dir / "other.idx").string();
   other.Save(other_path);
-  std::filesystem::copy_file(other_path + ".flann", path + ".flann");
+  std::filesystem::copy_file(other_path + graph_path.substr(path.size()), graph_path);
   const EmbeddingIndex rebuilt = EmbeddingIndex::Load(path);
   EXPECT_EQ(rebuilt.Search(Row(vectors, 10), 1)[0].id, 110u);
   EXPECT_GE(RecallAtK(rebuilt, queries, 10), 0.95);
+  // A garbled tree or graph file is not handed to the library (its hash is
+  // not the one saved with the vectors): the index is rebuilt.
+  testing::WriteFile(graph_path, std::string(4096, '\x7f'));
+  EXPECT_GE(RecallAtK(EmbeddingIndex::Load(path), queries, 10), 0.95);
   // A garbled vector file is refused.
-  testing::WriteFile(path, "MCOOEIX1 garbage");
+  testing::WriteFile(path, "MCOOEIX2 garbage");
   EXPECT_THROW(EmbeddingIndex::Load(path), InputError);
   testing::WriteFile(path, "not an index at all");
   EXPECT_THROW(EmbeddingIndex::Load(path), InputError);
   EXPECT_THROW(EmbeddingIndex::Load((dir / "missing.idx").string()), InputError);
+}
+
+// Files of the first format (no HNSW fields) still load.
+TEST(EmbeddingIndexTest, LoadsTheFirstFileFormat) {
+  testing::TempDir dir;
+  const std::string path = (dir / "v1.idx").string();
+  const std::vector<float> vectors = ClusteredEmbeddings(3, kDimension, 1, 0.5, 11);
+  {
+    std::ofstream out(path, std::ios::binary);
+    const auto pod = [&](const auto& value) {
+      out.write(reinterpret_cast<const char*>(&value), sizeof(value));
+    };
+    out.write("MCOOEIX1", 8);
+    pod(static_cast<uint32_t>(kModel.name.size()));
+    out.write(kModel.name.data(), static_cast<std::streamsize>(kModel.name.size()));
+    pod(static_cast<int32_t>(kDimension));
+    pod(static_cast<uint64_t>(4096));  // exact_below
+    pod(static_cast<int32_t>(0));      // k-means
+    for (const int32_t value : {32, 2, 8, 1024}) pod(value);
+    pod(static_cast<uint64_t>(1024));  // add_batch
+    pod(0.25);                         // max_removed_fraction
+    pod(static_cast<uint64_t>(4));     // source version
+    pod(static_cast<uint64_t>(3));     // vectors
+    pod(static_cast<uint8_t>(0));      // no tree
+    pod(static_cast<uint64_t>(0));
+    for (const NodeId id : {NodeId{7}, NodeId{8}, NodeId{9}}) pod(id);
+    out.write(reinterpret_cast<const char*>(vectors.data()),
+              static_cast<std::streamsize>(vectors.size() * sizeof(float)));
+  }
+  uint64_t version = 0;
+  const EmbeddingIndex loaded = EmbeddingIndex::Load(path, &version);
+  EXPECT_EQ(version, 4u);
+  EXPECT_EQ(loaded.size(), 3u);
+  EXPECT_EQ(loaded.options().algorithm, EmbeddingIndexAlgorithm::kKMeans);
+  EXPECT_EQ(loaded.Search(Row(vectors, 1), 1)[0].id, 8u);
 }
 
 TEST(EmbeddingIndexTest, FromGraphIndexesEmbeddedNodes) {

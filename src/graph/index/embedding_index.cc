@@ -1,12 +1,15 @@
 #include "graph/index/embedding_index.h"
 
 #include <algorithm>
-#include <type_traits>
+#include <atomic>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <thread>
+#include <type_traits>
 #include <unordered_map>
 
+#include <hnswlib/hnswlib.h>
 #include <flann/flann.hpp>
 
 #include "graph/util/error.h"
@@ -22,8 +25,7 @@ namespace fs = std::filesystem;
 // independent accumulators vectorize; the AVX2 clone (picked at load time
 // on CPUs that have it) takes 8 floats per step.
 __attribute__((target_clones("avx2", "default"))) float SquaredDistance(const float* a,
-                                                                         const float* b,
-                                                                         size_t n) {
+                                                                        const float* b, size_t n) {
   float sum[8] = {0, 0, 0, 0, 0, 0, 0, 0};
   size_t i = 0;
   for (; i + 8 <= n; i += 8) {
@@ -57,7 +59,58 @@ struct FastL2 : flann::L2<float> {
 
 using FlannIndex = flann::Index<FastL2>;
 
-constexpr char kMagic[8] = {'M', 'C', 'O', 'O', 'E', 'I', 'X', '1'};
+// hnswlib's space for unit vectors under squared L2, with the same
+// vectorized distance (hnswlib picks its own SIMD at compile time only).
+float HnswDistance(const void* a, const void* b, const void* dimension) {
+  return SquaredDistance(static_cast<const float*>(a), static_cast<const float*>(b),
+                         *static_cast<const size_t*>(dimension));
+}
+
+class HnswSpace : public hnswlib::SpaceInterface<float> {
+ public:
+  explicit HnswSpace(size_t dimension) : dimension_(dimension) {}
+  size_t get_data_size() override { return dimension_ * sizeof(float); }
+  hnswlib::DISTFUNC<float> get_dist_func() override { return HnswDistance; }
+  void* get_dist_func_param() override { return &dimension_; }
+
+ private:
+  size_t dimension_;
+};
+
+using HnswIndex = hnswlib::HierarchicalNSW<float>;
+
+// Runs body(i) for i in [begin, end) on every core (hnswlib's insertions
+// lock per node, so they may run concurrently).
+template <typename Body>
+void ParallelFor(size_t begin, size_t end, const Body& body) {
+  const size_t threads =
+      std::min<size_t>(std::max(1u, std::thread::hardware_concurrency()), end - begin);
+  if (threads <= 1) {
+    for (size_t i = begin; i < end; ++i) body(i);
+    return;
+  }
+  std::atomic<size_t> next{begin};
+  std::exception_ptr failure;
+  std::mutex failure_mutex;
+  std::vector<std::thread> pool;
+  for (size_t t = 0; t < threads; ++t) {
+    pool.emplace_back([&] {
+      try {
+        for (size_t i = next++; i < end; i = next++) body(i);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(failure_mutex);
+        failure = std::current_exception();
+        next = end;
+      }
+    });
+  }
+  for (std::thread& thread : pool) thread.join();
+  if (failure) std::rethrow_exception(failure);
+}
+
+// Version 1 files predate the HNSW fields.
+constexpr char kMagic[8] = {'M', 'C', 'O', 'O', 'E', 'I', 'X', '2'};
+constexpr char kMagicV1[8] = {'M', 'C', 'O', 'O', 'E', 'I', 'X', '1'};
 
 float Dot(const float* a, const float* b, size_t n) {
   // Four accumulators let the compiler vectorize without -ffast-math.
@@ -147,7 +200,24 @@ std::optional<uint64_t> HashFile(const std::string& path) {
 }  // namespace
 
 std::string EmbeddingIndexAlgorithmName(EmbeddingIndexAlgorithm algorithm) {
-  return algorithm == EmbeddingIndexAlgorithm::kKMeans ? "kmeans" : "kdtree";
+  switch (algorithm) {
+    case EmbeddingIndexAlgorithm::kKMeans:
+      return "kmeans";
+    case EmbeddingIndexAlgorithm::kKdTree:
+      return "kdtree";
+    case EmbeddingIndexAlgorithm::kHnsw:
+      return "hnsw";
+  }
+  return "unknown";
+}
+
+std::optional<EmbeddingIndexAlgorithm> ParseEmbeddingIndexAlgorithm(const std::string& name) {
+  for (const EmbeddingIndexAlgorithm algorithm :
+       {EmbeddingIndexAlgorithm::kKMeans, EmbeddingIndexAlgorithm::kKdTree,
+        EmbeddingIndexAlgorithm::kHnsw}) {
+    if (name == EmbeddingIndexAlgorithmName(algorithm)) return algorithm;
+  }
+  return std::nullopt;
 }
 
 void EmbeddingIndexOptions::Check() const {
@@ -157,6 +227,9 @@ void EmbeddingIndexOptions::Check() const {
   if (kmeans_iterations < 1) ThrowInputError(what + ".kmeans_iterations", "must be >= 1");
   if (kdtree_trees < 1) ThrowInputError(what + ".kdtree_trees", "must be >= 1");
   if (checks < 16) ThrowInputError(what + ".checks", "must be >= 16");
+  if (hnsw_m < 2 || hnsw_m > 256) ThrowInputError(what + ".hnsw_m", "must be in [2, 256]");
+  if (hnsw_ef_construction < 1) ThrowInputError(what + ".hnsw_ef_construction", "must be >= 1");
+  if (hnsw_ef < 1) ThrowInputError(what + ".hnsw_ef", "must be >= 1");
   if (add_batch < 1) ThrowInputError(what + ".add_batch", "must be >= 1");
   if (!(max_removed_fraction > 0.0 && max_removed_fraction <= 1.0)) {
     ThrowInputError(what + ".max_removed_fraction", "must be in (0, 1]");
@@ -182,10 +255,34 @@ struct EmbeddingIndex::Impl {
   std::unordered_map<NodeId, size_t> row_of;
   size_t live = 0;
 
+  // The approximate index: a FLANN index or an HNSW graph (labels = rows).
   std::unique_ptr<FlannIndex> flann;
-  // Rows [0, flann_rows) are in FLANN; later rows wait in the open block.
-  size_t flann_rows = 0;
-  size_t flann_removed = 0;
+  std::unique_ptr<HnswSpace> hnsw_space;
+  std::unique_ptr<HnswIndex> hnsw;
+  // Rows [0, ann_rows) are in the index; later rows wait in the open block.
+  size_t ann_rows = 0;
+  size_t ann_removed = 0;
+
+  bool has_ann() const { return flann != nullptr || hnsw != nullptr; }
+
+  // Rows [first, first + count) (contiguous at `data`) into the index.
+  void AddToAnn(const float* data, size_t first, size_t count) {
+    if (flann) {
+      flann->addPoints(flann::Matrix<float>(const_cast<float*>(data), count, dimension));
+    } else if (hnsw) {
+      if (hnsw->max_elements_ < first + count) {
+        hnsw->resizeIndex(std::max(first + count, hnsw->max_elements_ * 3 / 2));
+      }
+      ParallelFor(0, count, [&](size_t i) { hnsw->addPoint(data + i * dimension, first + i); });
+    }
+    ann_rows = first + count;
+  }
+
+  void RemoveFromAnn(size_t row) {
+    if (flann) flann->removePoint(row);
+    if (hnsw) hnsw->markDelete(row);
+    ++ann_removed;
+  }
   // True when storage is one block of live rows, all in FLANN (or none).
   bool compact = true;
 
@@ -208,12 +305,9 @@ struct EmbeddingIndex::Impl {
 
   // Sends the open block's rows to FLANN and closes the block.
   void FlushOpenBlock() {
-    if (open_block != nullptr && open_used > 0 && flann) {
+    if (open_block != nullptr && open_used > 0 && has_ann()) {
       const size_t first = row_data.size() - open_used;
-      if (first == flann_rows) {
-        flann->addPoints(flann::Matrix<float>(open_block, open_used, dimension));
-        flann_rows = row_data.size();
-      }
+      if (first == ann_rows) AddToAnn(open_block, first, open_used);
     }
     open_block = nullptr;
     open_capacity = 0;
@@ -242,17 +336,14 @@ struct EmbeddingIndex::Impl {
     row_id[row] = kInvalidNodeId;
     --live;
     compact = false;
-    if (row < flann_rows) {
-      flann->removePoint(row);
-      ++flann_removed;
-    }
+    if (row < ann_rows) RemoveFromAnn(row);
   }
 
   void MaybeRebuild() {
-    const bool grown_enough = !flann && live >= options.exact_below;
+    const bool grown_enough = !has_ann() && live >= options.exact_below;
     const bool too_many_removed =
-        flann && static_cast<double>(flann_removed) >
-                     options.max_removed_fraction * static_cast<double>(flann_rows);
+        has_ann() && static_cast<double>(ann_removed) >
+                         options.max_removed_fraction * static_cast<double>(ann_rows);
     if (grown_enough || too_many_removed) Rebuild();
   }
 
@@ -272,6 +363,7 @@ struct EmbeddingIndex::Impl {
       new_ids.push_back(row_id[row]);
     }
     flann.reset();
+    hnsw.reset();
     blocks.clear();
     blocks.push_back(std::move(block));
     open_block = nullptr;
@@ -281,15 +373,29 @@ struct EmbeddingIndex::Impl {
     row_id = std::move(new_ids);
     row_of.clear();
     for (size_t row = 0; row < row_id.size(); ++row) row_of[row_id[row]] = row;
-    flann_rows = 0;
-    flann_removed = 0;
+    ann_rows = 0;
+    ann_removed = 0;
     compact = true;
-    if (live >= options.exact_below) {
+    if (live < options.exact_below) return;
+    if (options.algorithm == EmbeddingIndexAlgorithm::kHnsw) {
+      NewHnsw(live);
+      AddToAnn(blocks.front().get(), 0, live);
+    } else {
       flann = std::make_unique<FlannIndex>(
           flann::Matrix<float>(blocks.front().get(), live, dimension), FlannParams());
       flann->buildIndex();
-      flann_rows = live;
+      ann_rows = live;
     }
+  }
+
+  void NewHnsw(size_t capacity) {
+    hnsw_space = std::make_unique<HnswSpace>(dimension);
+    // A fixed seed: the same vectors give the same graph (up to the order
+    // of concurrent insertions).
+    hnsw = std::make_unique<HnswIndex>(hnsw_space.get(), std::max<size_t>(capacity, 1),
+                                       static_cast<size_t>(options.hnsw_m),
+                                       static_cast<size_t>(options.hnsw_ef_construction), 100);
+    hnsw->setEf(static_cast<size_t>(options.hnsw_ef));
   }
 
   void Exact(const float* query, size_t first_row, TopK* top) const {
@@ -302,13 +408,21 @@ struct EmbeddingIndex::Impl {
   std::vector<EmbeddingHit> Search(const std::vector<float>& query, size_t k) const {
     TopK top(k);
     if (k == 0 || live == 0) return top.Take();
-    if (!flann) {
+    if (!has_ann()) {
       Exact(query.data(), 0, &top);
       return top.Take();
     }
-    const size_t indexed = flann_rows - flann_removed;
+    const size_t indexed = ann_rows - ann_removed;
     const size_t knn = std::min(k, indexed);
-    if (knn > 0) {
+    if (knn > 0 && hnsw) {
+      // ef = max(hnsw_ef, k): a larger k widens the search by itself.
+      auto found = hnsw->searchKnn(query.data(), knn);
+      for (; !found.empty(); found.pop()) {
+        const size_t row = found.top().second;
+        if (row >= row_id.size() || row_id[row] == kInvalidNodeId) continue;
+        top.Offer(row_id[row], Dot(query.data(), row_data[row], dimension));
+      }
+    } else if (knn > 0) {
       std::vector<size_t> indices(knn);
       std::vector<float> distances(knn);
       flann::Matrix<size_t> index_matrix(indices.data(), 1, knn);
@@ -323,7 +437,7 @@ struct EmbeddingIndex::Impl {
         top.Offer(row_id[row], Dot(query.data(), row_data[row], dimension));
       }
     }
-    Exact(query.data(), flann_rows, &top);
+    Exact(query.data(), ann_rows, &top);
     return top.Take();
   }
 };
@@ -367,7 +481,7 @@ const EmbeddingModel& EmbeddingIndex::model() const { return impl_->model; }
 const EmbeddingIndexOptions& EmbeddingIndex::options() const { return impl_->options; }
 size_t EmbeddingIndex::size() const { return impl_->live; }
 bool EmbeddingIndex::Contains(NodeId id) const { return impl_->row_of.count(id) != 0; }
-bool EmbeddingIndex::uses_flann() const { return impl_->flann != nullptr; }
+bool EmbeddingIndex::uses_flann() const { return impl_->has_ann(); }
 
 void EmbeddingIndex::Add(NodeId id, std::vector<float> embedding) {
   const std::vector<float> vector =
@@ -412,15 +526,11 @@ void EmbeddingIndex::AddBatch(const std::vector<NodeId>& ids, const std::vector<
     ++impl.live;
   }
   impl.compact = false;
-  if (impl.flann && first == impl.flann_rows) {
-    impl.flann->addPoints(flann::Matrix<float>(data, ids.size(), impl.dimension));
-    impl.flann_rows = impl.row_data.size();
+  if (impl.has_ann() && first == impl.ann_rows) {
+    impl.AddToAnn(data, first, ids.size());
     // Rows replaced by a later row of the same batch went in too: drop them.
-    for (size_t row = first; row < impl.flann_rows; ++row) {
-      if (impl.row_id[row] == kInvalidNodeId) {
-        impl.flann->removePoint(row);
-        ++impl.flann_removed;
-      }
+    for (size_t row = first; row < impl.ann_rows; ++row) {
+      if (impl.row_id[row] == kInvalidNodeId) impl.RemoveFromAnn(row);
     }
   }
   impl.MaybeRebuild();
@@ -443,6 +553,14 @@ void EmbeddingIndex::SetChecks(int checks) {
   options.checks = checks;
   options.Check();
   impl_->options = options;
+}
+
+void EmbeddingIndex::SetHnswEf(int ef) {
+  EmbeddingIndexOptions options = impl_->options;
+  options.hnsw_ef = ef;
+  options.Check();
+  impl_->options = options;
+  if (impl_->hnsw) impl_->hnsw->setEf(static_cast<size_t>(ef));
 }
 
 void EmbeddingIndex::Rebuild() { impl_->Rebuild(); }
@@ -475,21 +593,23 @@ void EmbeddingIndex::CheckQueryModel(const EmbeddingModel& query_model) const {
 void EmbeddingIndex::Save(const std::string& path, uint64_t source_version) {
   Impl& impl = *impl_;
   if (!impl.compact) impl.Rebuild();
-  // The FLANN tree first: the vector file records its hash, so that Load
-  // only hands FLANN a tree it wrote itself for exactly these vectors (FLANN
-  // cannot reject a foreign or damaged file safely).
-  const std::string flann_path = path + ".flann";
-  uint64_t flann_hash = 0;
+  // The index (FLANN tree or HNSW graph) first: the vector file records its
+  // hash, so that Load only hands the library a file it wrote itself for
+  // exactly these vectors (neither library can reject a foreign or damaged
+  // file safely).
+  const std::string ann_path = path + (impl.hnsw ? ".hnsw" : ".flann");
+  uint64_t ann_hash = 0;
   std::error_code error;
-  if (impl.flann) {
+  if (impl.has_ann()) {
     try {
-      impl.flann->save(flann_path + ".tmp");
-    } catch (const flann::FLANNException& e) {
-      ThrowInputError(flann_path, std::string("cannot write the FLANN index: ") + e.what());
+      if (impl.flann) impl.flann->save(ann_path + ".tmp");
+      if (impl.hnsw) impl.hnsw->saveIndex(ann_path + ".tmp");
+    } catch (const std::exception& e) {
+      ThrowInputError(ann_path, std::string("cannot write the index: ") + e.what());
     }
-    const std::optional<uint64_t> hash = HashFile(flann_path + ".tmp");
-    if (!hash) ThrowInputError(flann_path, "cannot write the FLANN index");
-    flann_hash = *hash;
+    const std::optional<uint64_t> hash = HashFile(ann_path + ".tmp");
+    if (!hash) ThrowInputError(ann_path, "cannot write the index");
+    ann_hash = *hash;
   }
   const std::string temporary = path + ".tmp";
   {
@@ -508,10 +628,13 @@ void EmbeddingIndex::Save(const std::string& path, uint64_t source_version) {
     WritePod(out, static_cast<int32_t>(impl.options.checks));
     WritePod(out, static_cast<uint64_t>(impl.options.add_batch));
     WritePod(out, impl.options.max_removed_fraction);
+    WritePod(out, static_cast<int32_t>(impl.options.hnsw_m));
+    WritePod(out, static_cast<int32_t>(impl.options.hnsw_ef_construction));
+    WritePod(out, static_cast<int32_t>(impl.options.hnsw_ef));
     WritePod(out, source_version);
     WritePod(out, static_cast<uint64_t>(impl.live));
-    WritePod(out, static_cast<uint8_t>(impl.flann ? 1 : 0));
-    WritePod(out, flann_hash);
+    WritePod(out, static_cast<uint8_t>(impl.has_ann() ? 1 : 0));
+    WritePod(out, ann_hash);
     out.write(reinterpret_cast<const char*>(impl.row_id.data()),
               static_cast<std::streamsize>(impl.row_id.size() * sizeof(NodeId)));
     if (impl.live > 0) {
@@ -520,11 +643,9 @@ void EmbeddingIndex::Save(const std::string& path, uint64_t source_version) {
     }
     if (!out) ThrowInputError(path, "cannot write the embedding index");
   }
-  if (impl.flann) {
-    fs::rename(flann_path + ".tmp", flann_path, error);
-  } else {
-    fs::remove(flann_path, error);
-  }
+  fs::remove(path + ".flann", error);
+  fs::remove(path + ".hnsw", error);
+  if (impl.has_ann()) fs::rename(ann_path + ".tmp", ann_path, error);
   fs::rename(temporary, path, error);
   if (error) ThrowInputError(path, "cannot write the embedding index: " + error.message());
 }
@@ -534,7 +655,8 @@ EmbeddingIndex EmbeddingIndex::Load(const std::string& path, uint64_t* source_ve
   if (!in) ThrowInputError(path, "cannot open the embedding index");
   char magic[sizeof(kMagic)];
   in.read(magic, sizeof(magic));
-  if (!in || std::memcmp(magic, kMagic, sizeof(kMagic)) != 0) {
+  const bool v1 = in && std::memcmp(magic, kMagicV1, sizeof(kMagicV1)) == 0;
+  if (!in || (!v1 && std::memcmp(magic, kMagic, sizeof(kMagic)) != 0)) {
     ThrowInputError(path, "not an mcoo embedding index");
   }
   EmbeddingModel model;
@@ -545,21 +667,26 @@ EmbeddingIndex EmbeddingIndex::Load(const std::string& path, uint64_t* source_ve
   model.dimension = ReadPod<int32_t>(in, path);
   EmbeddingIndexOptions options;
   options.exact_below = ReadPod<uint64_t>(in, path);
-  options.algorithm = static_cast<EmbeddingIndexAlgorithm>(ReadPod<int32_t>(in, path));
+  const int32_t algorithm = ReadPod<int32_t>(in, path);
   options.kmeans_branching = ReadPod<int32_t>(in, path);
   options.kmeans_iterations = ReadPod<int32_t>(in, path);
   options.kdtree_trees = ReadPod<int32_t>(in, path);
   options.checks = ReadPod<int32_t>(in, path);
   options.add_batch = ReadPod<uint64_t>(in, path);
   options.max_removed_fraction = ReadPod<double>(in, path);
+  if (!v1) {
+    options.hnsw_m = ReadPod<int32_t>(in, path);
+    options.hnsw_ef_construction = ReadPod<int32_t>(in, path);
+    options.hnsw_ef = ReadPod<int32_t>(in, path);
+  }
   const uint64_t version = ReadPod<uint64_t>(in, path);
   const uint64_t count = ReadPod<uint64_t>(in, path);
-  const bool has_flann = ReadPod<uint8_t>(in, path) != 0;
-  const uint64_t flann_hash = ReadPod<uint64_t>(in, path);
-  if (options.algorithm != EmbeddingIndexAlgorithm::kKMeans &&
-      options.algorithm != EmbeddingIndexAlgorithm::kKdTree) {
+  const bool has_ann = ReadPod<uint8_t>(in, path) != 0;
+  const uint64_t ann_hash = ReadPod<uint64_t>(in, path);
+  if (algorithm < 0 || algorithm > static_cast<int32_t>(EmbeddingIndexAlgorithm::kHnsw)) {
     ThrowInputError(path, "corrupt embedding index (algorithm)");
   }
+  options.algorithm = static_cast<EmbeddingIndexAlgorithm>(algorithm);
   try {
     model.Check();
     options.Check();
@@ -592,18 +719,25 @@ EmbeddingIndex EmbeddingIndex::Load(const std::string& path, uint64_t* source_ve
   }
   impl.live = count;
   impl.compact = true;
-  const std::string flann_path = path + ".flann";
-  if (has_flann && HashFile(flann_path) == flann_hash) {
+  const bool hnsw = options.algorithm == EmbeddingIndexAlgorithm::kHnsw;
+  const std::string ann_path = path + (hnsw ? ".hnsw" : ".flann");
+  if (has_ann && HashFile(ann_path) == ann_hash) {
     try {
-      impl.flann = std::make_unique<FlannIndex>(flann::Matrix<float>(data, count, impl.dimension),
-                                                flann::SavedIndexParams(flann_path));
-      impl.flann_rows = count;
-    } catch (const flann::FLANNException& e) {
-      ThrowInputError(flann_path, std::string("corrupt FLANN index: ") + e.what());
+      if (hnsw) {
+        impl.hnsw_space = std::make_unique<HnswSpace>(impl.dimension);
+        impl.hnsw = std::make_unique<HnswIndex>(impl.hnsw_space.get(), ann_path, false, count);
+        impl.hnsw->setEf(static_cast<size_t>(options.hnsw_ef));
+      } else {
+        impl.flann = std::make_unique<FlannIndex>(flann::Matrix<float>(data, count, impl.dimension),
+                                                  flann::SavedIndexParams(ann_path));
+      }
+      impl.ann_rows = count;
+    } catch (const std::exception& e) {
+      ThrowInputError(ann_path, std::string("corrupt index: ") + e.what());
     }
   } else if (count >= options.exact_below) {
-    // The tree is missing or not the one saved with these vectors: the
-    // vectors are the truth, rebuild the tree from them.
+    // The index is missing or not the one saved with these vectors: the
+    // vectors are the truth, rebuild it from them.
     impl.Rebuild();
   }
   if (source_version != nullptr) *source_version = version;

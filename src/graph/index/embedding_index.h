@@ -3,13 +3,13 @@
 // Cosine k-nearest-neighbour search over node embeddings.
 //
 // Vectors are L2-normalized on the way in, so cosine similarity ranks like
-// Euclidean distance (cos = 1 - d^2 / 2) and FLANN (which has no cosine
-// metric) answers with L2. Small sets are searched exactly; from
-// `exact_below` vectors on, a FLANN index (hierarchical k-means or
-// randomized kd-trees) answers, and vectors added since its last build wait
-// in a small buffer that is searched exactly, so every added vector is found
-// at once. The index knows its embedding model and refuses vectors and
-// queries of another model or dimension.
+// Euclidean distance (cos = 1 - d^2 / 2) and the approximate indexes answer
+// with L2. Small sets are searched exactly; from `exact_below` vectors on,
+// an approximate index answers: an HNSW graph (hnswlib, the default) or a
+// FLANN index (hierarchical k-means or randomized kd-trees). Vectors added
+// since its last build wait in a small buffer that is searched exactly, so
+// every added vector is found at once. Hits are scored with the exact cosine. The index knows its
+// embedding model and refuses vectors and queries of another model or dimension.
 //
 // Searches (const) may run concurrently; Add, Remove, Rebuild, SetChecks
 // and Save need exclusive access.
@@ -28,17 +28,23 @@ namespace mcoo {
 enum class EmbeddingIndexAlgorithm {
   kKMeans,  // FLANN hierarchical k-means tree
   kKdTree,  // FLANN randomized kd-trees
+  kHnsw,    // hnswlib hierarchical navigable small-world graph
 };
 
-// "kmeans", "kdtree".
+// "kmeans", "kdtree", "hnsw".
 std::string EmbeddingIndexAlgorithmName(EmbeddingIndexAlgorithm algorithm);
+// The inverse; nullopt for an unknown name.
+std::optional<EmbeddingIndexAlgorithm> ParseEmbeddingIndexAlgorithm(const std::string& name);
 
 struct EmbeddingIndexOptions {
   // Below this many vectors searches are exact (brute force); at or above,
-  // a FLANN index is built. >= 1.
+  // an approximate index is built. >= 1.
   size_t exact_below = 4096;
-  // Which FLANN index to build.
-  EmbeddingIndexAlgorithm algorithm = EmbeddingIndexAlgorithm::kKMeans;
+  // Which index to build. HNSW answers ~5x faster than the k-means tree at
+  // a higher recall (0.14 against 0.71 ms, recall@10 0.998 against 0.996 on
+  // 1e5 clustered 512-d vectors) but takes ~3x longer to build (32 against
+  // 9 s on two cores) and keeps a second copy of the vectors (bench/knn_bench).
+  EmbeddingIndexAlgorithm algorithm = EmbeddingIndexAlgorithm::kHnsw;
   // k-means tree: children per node (>= 2) and Lloyd iterations per level
   // (>= 1). Two iterations build twice as fast as five at the same recall
   // (bench/knn_bench.cc).
@@ -50,6 +56,13 @@ struct EmbeddingIndexOptions {
   // (>= 16). 1024 gives recall@10 >= 0.99 at ~1 ms on 1e5 clustered 512-d
   // vectors (bench/knn_bench.cc).
   int checks = 1024;
+  // HNSW: links per node (M, [2, 256]), candidate list while building
+  // (efConstruction, >= 1) and while searching (ef, >= 1; a search uses
+  // max(ef, k)). hnswlib's defaults M 16, efConstruction 200; ef 32 gives
+  // recall@10 0.998 on the clustered benchmark, ef 16 0.96 at 0.10 ms.
+  int hnsw_m = 16;
+  int hnsw_ef_construction = 200;
+  int hnsw_ef = 32;
   // Vectors added after a build reach FLANN in batches of this size (>= 1);
   // until then they are searched exactly.
   size_t add_batch = 1024;
@@ -85,7 +98,8 @@ class EmbeddingIndex {
   const EmbeddingIndexOptions& options() const;
   size_t size() const;
   bool Contains(NodeId id) const;
-  // True when searches go through FLANN (size() reached exact_below).
+  // True when searches go through the approximate index (FLANN or HNSW;
+  // size() reached exact_below).
   bool uses_flann() const;
 
   // Adds a vector, or replaces the vector of `id`. Throws InputError when the
@@ -98,6 +112,8 @@ class EmbeddingIndex {
   bool Remove(NodeId id);
   // Changes the FLANN search budget (options().checks) without a rebuild.
   void SetChecks(int checks);
+  // Changes the HNSW search list (options().hnsw_ef) without a rebuild.
+  void SetHnswEf(int ef);
   // Rebuilds the FLANN index over all current vectors (or drops it below
   // exact_below). Add/Remove call it when needed.
   void Rebuild();
@@ -114,13 +130,14 @@ class EmbeddingIndex {
   // Throws InputError unless `query_model` is this index's model.
   void CheckQueryModel(const EmbeddingModel& query_model) const;
 
-  // Writes the vectors, ids and FLANN index to `path` and `path`.flann
-  // (FLANN saves only its tree; the vectors travel in `path`). `source_version`
+  // Writes the vectors and ids to `path` and the FLANN tree or HNSW graph to
+  // `path`.flann or `path`.hnsw. `source_version`
   // records which map version the index was built from. Compacts first.
   void Save(const std::string& path, uint64_t source_version = 0);
   // Reads an index written by Save; `source_version` (if given) receives the
-  // recorded map version. A missing or stale tree (`path`.flann not the one
+  // recorded map version. A missing or stale tree or graph (not the one
   // saved with these vectors, checked by hash) is rebuilt from the vectors.
+  // Reads files of the previous format (no HNSW fields) too.
   // Throws InputError for a missing or corrupt vector file.
   static EmbeddingIndex Load(const std::string& path, uint64_t* source_version = nullptr);
 
