@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iomanip>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <sstream>
@@ -333,8 +334,13 @@ void RegisterQueryCommand(CLI::App& app, CommandContext& context) {
       if (latest == 0) ThrowInputError(flags->map, "the map is empty (nothing committed yet)");
       version =
           flags->version.empty() ? latest : ParseMapVersion(flags->version, latest, "--version");
+      // One query: an exact scan (~8 ms at 1e5 x 512) beats building any
+      // index first (seconds).
+      EmbeddingIndexOptions index_options;
+      index_options.exact_below = std::numeric_limits<size_t>::max();
       engine = std::make_unique<query::QueryEngine>(
-          std::make_shared<const SceneGraph>(store->Load(version)), version);
+          std::make_shared<const SceneGraph>(store->Load(version)), version, query::QueryLimits{},
+          index_options);
     }
 
     json answer;

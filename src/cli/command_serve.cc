@@ -42,6 +42,7 @@ struct ServeFlags {
   std::string deadline_ms = "2000";
   std::string backlog = "1024";
   std::string max_running = "0";
+  std::string index = "hnsw";
   bool no_access_log = false;
 };
 
@@ -128,6 +129,10 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
       ->add_option("--backlog", flags->backlog,
                    "Pending-connection queue of the listening socket")
       ->capture_default_str();
+  command
+      ->add_option("--index", flags->index,
+                   "Embedding index: hnsw (fastest searches), kmeans (builds ~4x faster) or kdtree")
+      ->capture_default_str();
   command->add_flag("--no-access-log", flags->no_access_log, "No log line per request");
 
   command->callback([flags, &context]() {
@@ -158,6 +163,12 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
     }
     service_options.refresh_interval_s = *refresh;
     service_options.warm_up = true;
+    const std::optional<EmbeddingIndexAlgorithm> algorithm =
+        ParseEmbeddingIndexAlgorithm(flags->index);
+    if (!algorithm) {
+      ThrowInputError("--index", "must be hnsw, kmeans or kdtree, got '" + flags->index + "'");
+    }
+    service_options.index.algorithm = *algorithm;
 
     auto service = query::MapService::Open(flags->map, service_options);
     const MapVersion latest = service->Latest();

@@ -194,6 +194,10 @@ TEST_F(QueryCommandTest, ServeRefusesAnOpenBindWithoutAToken) {
   const CliResult result = RunCli({"serve", "--map", map_, "--host", "0.0.0.0", "--port", "0"});
   EXPECT_EQ(result.code, 1);
   EXPECT_NE(result.err.find("--token"), std::string::npos) << result.err;
+  const CliResult index = RunCli({"serve", "--map", map_, "--port", "0", "--index", "annoy"});
+  EXPECT_EQ(index.code, 1);
+  EXPECT_NE(index.err.find("--index: must be hnsw, kmeans or kdtree"), std::string::npos)
+      << index.err;
 }
 
 // The real binary: serves until SIGTERM, then exits 0.
