@@ -882,7 +882,14 @@ void EventServer::Impl::Sweep(Loop& loop, Clock::time_point now) {
   }
 }
 
+namespace {
+thread_local bool on_loop_thread = false;
+}  // namespace
+
+bool EventServer::OnLoopThread() { return on_loop_thread; }
+
 void EventServer::Impl::RunLoop(Loop& loop) {
+  on_loop_thread = true;
   std::vector<epoll_event> events(256);
   while (!stopping.load()) {
     const int ready = epoll_wait(loop.epoll, events.data(), static_cast<int>(events.size()), 500);

@@ -106,6 +106,9 @@ class EventServer {
   int listen_socket() const;
   // Connections open now, over all loops.
   size_t open_connections() const;
+  // True on an event-loop thread, where requests is_slow() passed run
+  // (false on the worker pool and on any other thread).
+  static bool OnLoopThread();
 
  private:
   struct Impl;

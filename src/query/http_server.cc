@@ -286,14 +286,22 @@ bool HttpServer::Impl::IsSlow(const httplib::Request& req) const {
   if (path == "/api/v1/export") return true;
   if (path == "/api/v1/query" && req.method == "POST") return true;
   if (path == "/api/v1/search") {
-    // Embedding searches scan an index (~1 ms at 1e5 objects, longer while
-    // it is first built); text searches read k rows. A body that merely
-    // mentions the word only costs a hand-over.
-    if (req.has_param("embedding") || req.body.find("\"embedding\"") != std::string::npos) {
-      return true;
-    }
     // A version named in the body may have to be loaded.
     if (req.body.find("\"version\"") != std::string::npos) return true;
+    // Unfiltered embedding searches walk an index (~0.2 ms at 1e5 objects
+    // with the HNSW graph: answered on the loop, which saves two thread
+    // hand-overs) unless it is still being built (seconds) or the version
+    // is not loaded. Filtered ones may score thousands of candidates.
+    // A body that merely mentions the words only costs a hand-over.
+    if (req.has_param("embedding")) return true;
+    if (req.body.find("\"embedding\"") != std::string::npos) {
+      if (req.body.find("\"filters\"") != std::string::npos) return true;
+      try {
+        return !service->Ready(ParseVersionParam(req.params), /*with_indexes=*/true);
+      } catch (...) {
+        return false;  // a bad ?version is refused quickly
+      }
+    }
   }
   if (path == "/api/v1/health" || path == "/api/v1/openapi.json") return false;
   // Everything else reads an engine: slow when that version is not loaded
@@ -440,10 +448,13 @@ void HttpServer::Impl::Install() {
   const auto search = [this](const httplib::Request& req, httplib::Response& res,
                              const json& body) {
     const Deadline deadline = RequestDeadline();
-    // Embedding searches run on worker threads (IsSlow), in arrival order
-    // through the gate.
+    // Embedding searches on worker threads (IsSlow: the index may still be
+    // built) pass the gate in arrival order; on a loop thread (one per
+    // core) they are bounded already, and must not wait for a pass.
     std::optional<AdmissionGate::Pass> pass;
-    if (body.contains("embedding")) pass.emplace(*gate, deadline, "search");
+    if (body.contains("embedding") && !EventServer::OnLoopThread()) {
+      pass.emplace(*gate, deadline, "search");
+    }
     const auto engine = EngineFor(req, &body);
     json answer = RunSearch(*engine, body, deadline);
     answer["took_ms"] = MillisecondsSince(request_start);

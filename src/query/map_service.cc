@@ -77,7 +77,7 @@ MapVersion MapService::Latest() {
   return latest_;
 }
 
-bool MapService::Ready(MapVersion version) {
+bool MapService::Ready(MapVersion version, bool with_indexes) {
   RefreshIfEveryRequest();
   const MapVersion latest = latest_;
   if (version == 0) {
@@ -88,7 +88,7 @@ bool MapService::Ready(MapVersion version) {
   }
   std::lock_guard<std::mutex> lock(mutex_);
   for (const auto& [cached, engine] : cache_) {
-    if (cached == version) return true;
+    if (cached == version) return !with_indexes || engine->IndexesReady();
   }
   return false;
 }

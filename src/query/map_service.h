@@ -66,8 +66,9 @@ class MapService {
   std::shared_ptr<const QueryEngine> Engine(MapVersion version = 0);
   // Whether Engine(version) would answer at once: the version (0: the
   // latest known) is loaded, or does not exist (an error is
-  // quick too). False while it still has to be loaded.
-  bool Ready(MapVersion version = 0);
+  // quick too). False while it still has to be loaded, and with
+  // `with_indexes` also while its embedding indexes are being built.
+  bool Ready(MapVersion version = 0, bool with_indexes = false);
   // The latest version known (as of the last refresh).
   MapVersion Latest();
   const MapStore& store() const { return *store_; }

@@ -216,6 +216,12 @@ const EmbeddingIndex& QueryEngine::Index(SearchLayer layer, const Deadline& dead
   return *indexes_[slot];
 }
 
+bool QueryEngine::IndexesReady() const {
+  if (!graph_->embedding_model()) return true;
+  std::lock_guard<std::mutex> lock(index_mutex_);
+  return indexes_[0] != nullptr && indexes_[1] != nullptr;
+}
+
 void QueryEngine::WarmUp() const {
   if (!graph_->embedding_model()) return;
   for (const SearchLayer layer : {SearchLayer::kObject, SearchLayer::kSegment}) Index(layer);

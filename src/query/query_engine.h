@@ -211,6 +211,9 @@ class QueryEngine {
   // Builds the embedding indexes now instead of at the first embedding
   // search (which would otherwise wait for it: seconds at 1e5 vectors).
   void WarmUp() const;
+  // True when embedding searches would not wait for an index build: the
+  // map has no embedding model, or the indexes of both layers are built.
+  bool IndexesReady() const;
 
   // --- Search --------------------------------------------------------------
   // Most similar first, at most k. Throws InputError for a request without

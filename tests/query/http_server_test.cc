@@ -470,7 +470,23 @@ TEST_F(HttpServerTest, ServiceWarmsUpAndCachesVersions) {
   SearchRequest request;
   request.embedding = std::vector<float>(16, 0.25f);
   EXPECT_EQ(engine->Search(request).method, SearchMethod::kEmbedding);
+  // Once both layers' indexes are built (WarmUp waits for the warm-up
+  // thread's), embedding searches of this version no longer wait, so the
+  // server answers them on its loops.
+  engine->WarmUp();
+  EXPECT_TRUE(engine->IndexesReady());
+  EXPECT_TRUE(service->Ready(1, /*with_indexes=*/true));
   EXPECT_THROW(service->Engine(5), NotFoundError);
+  MapServiceOptions cold_options;
+  cold_options.warm_up = false;
+  auto cold = MapService::Open(map_dir_, cold_options);
+  EXPECT_FALSE(cold->Ready(1));  // not loaded
+  const auto cold_engine = cold->Engine(1);
+  EXPECT_TRUE(cold->Ready(1));
+  EXPECT_FALSE(cold->Ready(1, /*with_indexes=*/true));  // loaded, no index yet
+  EXPECT_FALSE(cold_engine->IndexesReady());
+  cold_engine->WarmUp();
+  EXPECT_TRUE(cold->Ready(1, /*with_indexes=*/true));
   options.cached_versions = 0;
   EXPECT_THROW(options.Check(), InputError);
 }
