@@ -149,11 +149,13 @@ void RunSize(size_t n, const BenchOptions& bench) {
     }
   }
 
-  if (bench.Runs("hnsw")) {
+  for (const bool int8 : {true, false}) {
+    if (!bench.Runs("hnsw")) break;
     // The EmbeddingIndex's HNSW graph (hnswlib with the vectorized L2,
-    // built on every core).
+    // built on every core), on int8 codes (default) or float32.
     EmbeddingIndexOptions options;
     options.algorithm = EmbeddingIndexAlgorithm::kHnsw;
+    options.hnsw_int8 = int8;
     options.exact_below = 1;
     watch = Stopwatch();
     EmbeddingIndex index(model, options);
@@ -161,7 +163,8 @@ void RunSize(size_t n, const BenchOptions& bench) {
     const double build = watch.Seconds();
     for (int ef : {16, 24, 32, 64, 128}) {
       index.SetHnswEf(ef);
-      Print(Measure("hnsw", "M=16 efC=200 ef=" + std::to_string(ef), n, build, queries, dim, truth,
+      Print(Measure(int8 ? "hnsw-int8" : "hnsw-float", "M=16 efC=200 ef=" + std::to_string(ef), n,
+                    build, queries, dim, truth,
                     [&](const float* q) { return Ids(index.Search(query_vector(q), kK)); }));
     }
   }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -59,22 +60,45 @@ struct FastL2 : flann::L2<float> {
 
 using FlannIndex = flann::Index<FastL2>;
 
-// hnswlib's space for unit vectors under squared L2, with the same
-// vectorized distance (hnswlib picks its own SIMD at compile time only).
+// Squared L2 distance of n int8 values (integer sums vectorize as they are).
+__attribute__((target_clones("avx2", "default"))) int32_t SquaredDistanceInt8(const int8_t* a,
+                                                                              const int8_t* b,
+                                                                              size_t n) {
+  int32_t sum = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const int32_t d = static_cast<int32_t>(a[i]) - static_cast<int32_t>(b[i]);
+    sum += d * d;
+  }
+  return sum;
+}
+
+// hnswlib's space for unit vectors under squared L2, with the vectorized
+// distances (hnswlib picks its own SIMD at compile time only): float32, or
+// int8 (each component times a scale, rounded; a quarter of the memory the
+// graph walk reads).
 float HnswDistance(const void* a, const void* b, const void* dimension) {
   return SquaredDistance(static_cast<const float*>(a), static_cast<const float*>(b),
                          *static_cast<const size_t*>(dimension));
 }
 
+float HnswDistanceInt8(const void* a, const void* b, const void* dimension) {
+  return static_cast<float>(SquaredDistanceInt8(static_cast<const int8_t*>(a),
+                                                static_cast<const int8_t*>(b),
+                                                *static_cast<const size_t*>(dimension)));
+}
+
 class HnswSpace : public hnswlib::SpaceInterface<float> {
  public:
-  explicit HnswSpace(size_t dimension) : dimension_(dimension) {}
-  size_t get_data_size() override { return dimension_ * sizeof(float); }
-  hnswlib::DISTFUNC<float> get_dist_func() override { return HnswDistance; }
+  HnswSpace(size_t dimension, bool int8) : dimension_(dimension), int8_(int8) {}
+  size_t get_data_size() override { return dimension_ * (int8_ ? 1 : sizeof(float)); }
+  hnswlib::DISTFUNC<float> get_dist_func() override {
+    return int8_ ? HnswDistanceInt8 : HnswDistance;
+  }
   void* get_dist_func_param() override { return &dimension_; }
 
  private:
   size_t dimension_;
+  bool int8_;
 };
 
 using HnswIndex = hnswlib::HierarchicalNSW<float>;
@@ -258,6 +282,21 @@ struct EmbeddingIndex::Impl {
   // The approximate index: a FLANN index or an HNSW graph (labels = rows).
   std::unique_ptr<FlannIndex> flann;
   std::unique_ptr<HnswSpace> hnsw_space;
+  // int8 storage (options.hnsw_int8): component * hnsw_scale, rounded and
+  // clamped to [-127, 127]; the scale maps the largest component of the
+  // vectors the graph was built from to 127.
+  float hnsw_scale = 0.0f;
+
+  // A row as the graph stores it: the floats, or their int8 codes in `codes`.
+  const void* HnswRow(const float* row, std::vector<int8_t>* codes) const {
+    if (!options.hnsw_int8) return row;
+    codes->resize(dimension);
+    for (size_t i = 0; i < dimension; ++i) {
+      const float code = std::round(row[i] * hnsw_scale);
+      (*codes)[i] = static_cast<int8_t>(std::clamp(code, -127.0f, 127.0f));
+    }
+    return codes->data();
+  }
   std::unique_ptr<HnswIndex> hnsw;
   // Rows [0, ann_rows) are in the index; later rows wait in the open block.
   size_t ann_rows = 0;
@@ -273,7 +312,10 @@ struct EmbeddingIndex::Impl {
       if (hnsw->max_elements_ < first + count) {
         hnsw->resizeIndex(std::max(first + count, hnsw->max_elements_ * 3 / 2));
       }
-      ParallelFor(0, count, [&](size_t i) { hnsw->addPoint(data + i * dimension, first + i); });
+      ParallelFor(0, count, [&](size_t i) {
+        std::vector<int8_t> codes;
+        hnsw->addPoint(HnswRow(data + i * dimension, &codes), first + i);
+      });
     }
     ann_rows = first + count;
   }
@@ -389,7 +431,14 @@ struct EmbeddingIndex::Impl {
   }
 
   void NewHnsw(size_t capacity) {
-    hnsw_space = std::make_unique<HnswSpace>(dimension);
+    float largest = 0.0f;
+    for (size_t row = 0; row < row_data.size(); ++row) {
+      if (row_id[row] == kInvalidNodeId) continue;
+      for (size_t i = 0; i < dimension; ++i)
+        largest = std::max(largest, std::abs(row_data[row][i]));
+    }
+    hnsw_scale = 127.0f / std::max(largest, 1e-6f);
+    hnsw_space = std::make_unique<HnswSpace>(dimension, options.hnsw_int8);
     // A fixed seed: the same vectors give the same graph (up to the order
     // of concurrent insertions).
     hnsw = std::make_unique<HnswIndex>(hnsw_space.get(), std::max<size_t>(capacity, 1),
@@ -415,8 +464,14 @@ struct EmbeddingIndex::Impl {
     const size_t indexed = ann_rows - ann_removed;
     const size_t knn = std::min(k, indexed);
     if (knn > 0 && hnsw) {
-      // ef = max(hnsw_ef, k): a larger k widens the search by itself.
-      auto found = hnsw->searchKnn(query.data(), knn);
+      // ef = max(hnsw_ef, k): a larger k widens the search by itself. The
+      // whole candidate list is re-scored with the float vectors (the int8
+      // distances only choose it).
+      std::vector<int8_t> codes;
+      const size_t wanted =
+          options.hnsw_int8 ? std::min(std::max(knn, static_cast<size_t>(options.hnsw_ef)), indexed)
+                            : knn;
+      auto found = hnsw->searchKnn(HnswRow(query.data(), &codes), wanted);
       for (; !found.empty(); found.pop()) {
         const size_t row = found.top().second;
         if (row >= row_id.size() || row_id[row] == kInvalidNodeId) continue;
@@ -631,6 +686,8 @@ void EmbeddingIndex::Save(const std::string& path, uint64_t source_version) {
     WritePod(out, static_cast<int32_t>(impl.options.hnsw_m));
     WritePod(out, static_cast<int32_t>(impl.options.hnsw_ef_construction));
     WritePod(out, static_cast<int32_t>(impl.options.hnsw_ef));
+    WritePod(out, static_cast<uint8_t>(impl.options.hnsw_int8 ? 1 : 0));
+    WritePod(out, impl.hnsw_scale);
     WritePod(out, source_version);
     WritePod(out, static_cast<uint64_t>(impl.live));
     WritePod(out, static_cast<uint8_t>(impl.has_ann() ? 1 : 0));
@@ -678,7 +735,9 @@ EmbeddingIndex EmbeddingIndex::Load(const std::string& path, uint64_t* source_ve
     options.hnsw_m = ReadPod<int32_t>(in, path);
     options.hnsw_ef_construction = ReadPod<int32_t>(in, path);
     options.hnsw_ef = ReadPod<int32_t>(in, path);
+    options.hnsw_int8 = ReadPod<uint8_t>(in, path) != 0;
   }
+  const float hnsw_scale = v1 ? 0.0f : ReadPod<float>(in, path);
   const uint64_t version = ReadPod<uint64_t>(in, path);
   const uint64_t count = ReadPod<uint64_t>(in, path);
   const bool has_ann = ReadPod<uint8_t>(in, path) != 0;
@@ -724,7 +783,11 @@ EmbeddingIndex EmbeddingIndex::Load(const std::string& path, uint64_t* source_ve
   if (has_ann && HashFile(ann_path) == ann_hash) {
     try {
       if (hnsw) {
-        impl.hnsw_space = std::make_unique<HnswSpace>(impl.dimension);
+        if (options.hnsw_int8 && !(hnsw_scale > 0.0f && std::isfinite(hnsw_scale))) {
+          ThrowInputError(path, "corrupt embedding index (int8 scale)");
+        }
+        impl.hnsw_scale = hnsw_scale;
+        impl.hnsw_space = std::make_unique<HnswSpace>(impl.dimension, options.hnsw_int8);
         impl.hnsw = std::make_unique<HnswIndex>(impl.hnsw_space.get(), ann_path, false, count);
         impl.hnsw->setEf(static_cast<size_t>(options.hnsw_ef));
       } else {

@@ -63,6 +63,10 @@ struct EmbeddingIndexOptions {
   int hnsw_m = 16;
   int hnsw_ef_construction = 200;
   int hnsw_ef = 32;
+  // HNSW: the graph keeps int8 codes of the vectors (a quarter of the
+  // memory its walk reads) and the ef candidates it finds are re-scored
+  // with the float vectors.
+  bool hnsw_int8 = true;
   // Vectors added after a build reach FLANN in batches of this size (>= 1);
   // until then they are searched exactly.
   size_t add_batch = 1024;
