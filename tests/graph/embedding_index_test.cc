@@ -102,6 +102,18 @@ TEST(EmbeddingIndexTest, ApproximateRecallAgainstBruteForce) {
       index.SetHnswEf(128);
       EXPECT_GE(RecallAtK(index, queries, 10), recall - 1e-9);
       EXPECT_THROW(index.SetHnswEf(0), InputError);
+      // The graph on float32 instead of int8 codes: the same recall or more,
+      // and the same exact scores for what both find.
+      options.hnsw_int8 = false;
+      EmbeddingIndex floats(kModel, options);
+      floats.AddBatch(Ids(20000), vectors);
+      EXPECT_GE(RecallAtK(floats, queries, 10), 0.95);
+      const auto a = index.Search(Row(queries, 0), 5);
+      const auto b = floats.Search(Row(queries, 0), 5);
+      ASSERT_EQ(a.size(), 5u);
+      ASSERT_EQ(b.size(), 5u);
+      EXPECT_EQ(a[0].id, b[0].id);
+      EXPECT_FLOAT_EQ(a[0].score, b[0].score);
     }
   }
   for (const EmbeddingIndexAlgorithm algorithm :

@@ -40,10 +40,10 @@ struct EmbeddingIndexOptions {
   // Below this many vectors searches are exact (brute force); at or above,
   // an approximate index is built. >= 1.
   size_t exact_below = 4096;
-  // Which index to build. HNSW answers ~5x faster than the k-means tree at
-  // a higher recall (0.14 against 0.71 ms, recall@10 0.998 against 0.996 on
-  // 1e5 clustered 512-d vectors) but takes ~3x longer to build (32 against
-  // 9 s on two cores) and keeps a second copy of the vectors (bench/knn_bench).
+  // Which index to build. HNSW answers ~5x faster than the k-means tree
+  // (0.14 against 0.70 ms at recall@10 0.987 and 0.999 on 1e5 clustered
+  // 512-d vectors) but takes ~3x longer to build (24 against 7 s on two
+  // cores) and keeps int8 codes of the vectors beside them (bench/knn_bench).
   EmbeddingIndexAlgorithm algorithm = EmbeddingIndexAlgorithm::kHnsw;
   // k-means tree: children per node (>= 2) and Lloyd iterations per level
   // (>= 1). Two iterations build twice as fast as five at the same recall
@@ -59,7 +59,7 @@ struct EmbeddingIndexOptions {
   // HNSW: links per node (M, [2, 256]), candidate list while building
   // (efConstruction, >= 1) and while searching (ef, >= 1; a search uses
   // max(ef, k)). hnswlib's defaults M 16, efConstruction 200; ef 32 gives
-  // recall@10 0.998 on the clustered benchmark, ef 16 0.96 at 0.10 ms.
+  // recall@10 0.987 on the clustered benchmark, ef 16 0.95 at 0.09 ms.
   int hnsw_m = 16;
   int hnsw_ef_construction = 200;
   int hnsw_ef = 32;
