@@ -43,6 +43,7 @@ struct ServeFlags {
   std::string backlog = "1024";
   std::string max_running = "0";
   std::string index = "hnsw";
+  std::string index_cache;
   bool no_access_log = false;
 };
 
@@ -133,6 +134,9 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
       ->add_option("--index", flags->index,
                    "Embedding index: hnsw (fastest searches), kmeans (builds ~4x faster) or kdtree")
       ->capture_default_str();
+  command->add_option("--index-cache", flags->index_cache,
+                      "Keep built embedding indexes in this folder and load them at the next "
+                      "start instead of building them");
   command->add_flag("--no-access-log", flags->no_access_log, "No log line per request");
 
   command->callback([flags, &context]() {
@@ -169,6 +173,7 @@ void RegisterServeCommand(CLI::App& app, CommandContext& context) {
       ThrowInputError("--index", "must be hnsw, kmeans or kdtree, got '" + flags->index + "'");
     }
     service_options.index.algorithm = *algorithm;
+    service_options.index_cache_dir = flags->index_cache;
 
     auto service = query::MapService::Open(flags->map, service_options);
     const MapVersion latest = service->Latest();

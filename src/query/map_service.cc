@@ -129,7 +129,7 @@ std::shared_ptr<const QueryEngine> MapService::Engine(MapVersion version) {
   try {
     auto graph = std::make_shared<const SceneGraph>(store_->Load(version));
     engine = std::make_shared<const QueryEngine>(std::move(graph), version, options_.limits,
-                                                 options_.index);
+                                                 options_.index, options_.index_cache_dir);
   } catch (...) {
     promise.set_exception(std::current_exception());
     lock.lock();

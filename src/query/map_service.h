@@ -42,6 +42,9 @@ struct MapServiceOptions {
   QueryLimits limits;
   // Embedding index options of every engine.
   EmbeddingIndexOptions index;
+  // Where engines keep built embedding indexes for the next start (empty:
+  // nowhere; see QueryEngine).
+  std::string index_cache_dir;
 
   // Throws InputError naming the violated constraint.
   void Check() const;

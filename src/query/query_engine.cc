@@ -2,12 +2,16 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <limits>
 #include <map>
 #include <sstream>
 #include <unordered_map>
 #include <unordered_set>
 #include <utility>
+
+#include <spdlog/spdlog.h>
 
 #include "graph/util/string_util.h"
 #include "query/text_match.h"
@@ -128,8 +132,13 @@ struct QueryEngine::ResolvedFilter {
 };
 
 QueryEngine::QueryEngine(std::shared_ptr<const SceneGraph> graph, uint64_t version,
-                         QueryLimits limits, EmbeddingIndexOptions index_options)
-    : graph_(std::move(graph)), version_(version), limits_(limits), index_options_(index_options) {
+                         QueryLimits limits, EmbeddingIndexOptions index_options,
+                         std::string index_cache_dir)
+    : graph_(std::move(graph)),
+      version_(version),
+      limits_(limits),
+      index_options_(index_options),
+      index_cache_dir_(std::move(index_cache_dir)) {
   if (!graph_) ThrowInputError("QueryEngine", "no graph given");
   limits_.Check();
   index_options_.Check();
@@ -201,8 +210,7 @@ const EmbeddingIndex& QueryEngine::Index(SearchLayer layer, const Deadline& dead
   lock.unlock();
   std::unique_ptr<EmbeddingIndex> built;
   try {
-    built = std::make_unique<EmbeddingIndex>(
-        EmbeddingIndex::FromGraph(*graph_, index_options_, {SearchLayerType(layer)}));
+    built = BuildOrLoadIndex(layer);
   } catch (...) {
     lock.lock();
     index_building_[slot] = false;
@@ -214,6 +222,80 @@ const EmbeddingIndex& QueryEngine::Index(SearchLayer layer, const Deadline& dead
   index_building_[slot] = false;
   index_cv_.notify_all();
   return *indexes_[slot];
+}
+
+namespace {
+
+// FNV-1a over bytes, continued from `hash`.
+uint64_t HashBytes(uint64_t hash, const void* data, size_t size) {
+  const auto* bytes = static_cast<const unsigned char*>(data);
+  for (size_t i = 0; i < size; ++i) hash = (hash ^ bytes[i]) * 1099511628211ULL;
+  return hash;
+}
+
+}  // namespace
+
+std::unique_ptr<EmbeddingIndex> QueryEngine::BuildOrLoadIndex(SearchLayer layer) const {
+  const NodeType type = SearchLayerType(layer);
+  if (index_cache_dir_.empty() || !graph_->embedding_model()) {
+    return std::make_unique<EmbeddingIndex>(
+        EmbeddingIndex::FromGraph(*graph_, index_options_, {type}));
+  }
+  // The key: the model, the options that shape the index, and every (id,
+  // vector) of the layer in id order.
+  const EmbeddingModel& model = *graph_->embedding_model();
+  uint64_t hash = 1469598103934665603ULL;
+  hash = HashBytes(hash, model.name.data(), model.name.size());
+  const int32_t shape[] = {model.dimension,
+                           static_cast<int32_t>(index_options_.algorithm),
+                           index_options_.kmeans_branching,
+                           index_options_.kmeans_iterations,
+                           index_options_.kdtree_trees,
+                           index_options_.hnsw_m,
+                           index_options_.hnsw_ef_construction,
+                           index_options_.hnsw_int8 ? 1 : 0,
+                           static_cast<int32_t>(index_options_.exact_below)};
+  hash = HashBytes(hash, shape, sizeof(shape));
+  size_t count = 0;
+  for (const auto& [id, node] : graph_->nodes()) {
+    if (node.embedding.empty() || node.type() != type) continue;
+    hash = HashBytes(hash, &id, sizeof(id));
+    hash = HashBytes(hash, node.embedding.data(), node.embedding.size() * sizeof(float));
+    ++count;
+  }
+  const std::string prefix = SearchLayerName(layer) + "-";
+  char name[64];
+  std::snprintf(name, sizeof(name), "%s%016llx.idx", prefix.c_str(),
+                static_cast<unsigned long long>(hash));
+  const std::filesystem::path path = std::filesystem::path(index_cache_dir_) / name;
+  std::error_code error;
+  if (std::filesystem::exists(path, error)) {
+    try {
+      auto loaded = std::make_unique<EmbeddingIndex>(EmbeddingIndex::Load(path.string()));
+      if (loaded->size() == count && loaded->model() == model) return loaded;
+      spdlog::warn("embedding index cache {}: not this layer's index; rebuilding", path.string());
+    } catch (const std::exception& e) {
+      spdlog::warn("embedding index cache {}: {}; rebuilding", path.string(), e.what());
+    }
+  }
+  auto built =
+      std::make_unique<EmbeddingIndex>(EmbeddingIndex::FromGraph(*graph_, index_options_, {type}));
+  try {
+    std::filesystem::create_directories(index_cache_dir_);
+    // One index per layer: drop those of earlier embeddings (hundreds of MB
+    // each at 1e5 vectors).
+    for (const auto& entry : std::filesystem::directory_iterator(index_cache_dir_)) {
+      const std::string file = entry.path().filename().string();
+      if (file.rfind(prefix, 0) == 0 && entry.path() != path &&
+          entry.path().string().find(".idx") != std::string::npos) {
+        std::filesystem::remove(entry.path(), error);
+      }
+    }
+    built->Save(path.string(), version_);
+  } catch (const std::exception& e) {
+    spdlog::warn("embedding index cache {}: cannot save ({})", index_cache_dir_, e.what());
+  }
+  return built;
 }
 
 bool QueryEngine::IndexesReady() const {

@@ -198,8 +198,13 @@ struct NodeDetails {
 class QueryEngine {
  public:
   // `graph` is the version to answer from; `version` is reported back.
+  // With `index_cache_dir`, built embedding indexes are saved there, keyed
+  // by a hash of the layer's ids and vectors and of the index options, and
+  // loaded instead of built when the same embeddings come again (a restart,
+  // or a later version that did not change them): ~1 s instead of ~25 s at
+  // 1e5 x 512. A cache that cannot be read or written is only warned about.
   QueryEngine(std::shared_ptr<const SceneGraph> graph, uint64_t version, QueryLimits limits = {},
-              EmbeddingIndexOptions index_options = {});
+              EmbeddingIndexOptions index_options = {}, std::string index_cache_dir = "");
   ~QueryEngine();
   QueryEngine(const QueryEngine&) = delete;
   QueryEngine& operator=(const QueryEngine&) = delete;
@@ -270,6 +275,10 @@ class QueryEngine {
   static const std::string& LabelOf(const Node& node);
 
  private:
+  // Builds the index of `layer`, or loads it from the cache (see the
+  // constructor).
+  std::unique_ptr<EmbeddingIndex> BuildOrLoadIndex(SearchLayer layer) const;
+
   struct LayerTable;
   struct ResolvedFilter;
 
@@ -292,6 +301,7 @@ class QueryEngine {
   uint64_t version_ = 0;
   QueryLimits limits_;
   EmbeddingIndexOptions index_options_;
+  std::string index_cache_dir_;
   std::array<std::unique_ptr<LayerTable>, 2> tables_;
   mutable std::mutex index_mutex_;
   mutable std::condition_variable index_cv_;

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <memory>
 #include <set>
@@ -18,6 +19,7 @@
 
 #include "graph/scene/example_scene.h"
 #include "query/text_match.h"
+#include "test_util.h"
 
 namespace mcoo::query {
 namespace {
@@ -329,6 +331,73 @@ std::vector<std::pair<double, NodeId>> ExactCosine(const SceneGraph& graph, Node
   }
   std::sort(keyed.begin(), keyed.end());
   return keyed;
+}
+
+// Built indexes go to the cache folder and come back from it for the same
+// embeddings; other embeddings get (and keep) their own; a damaged cache
+// file is rebuilt.
+TEST_F(QueryEngineTest, EmbeddingIndexCacheIsReusedForTheSameEmbeddings) {
+  namespace fs = std::filesystem;
+  testing::TempDir dir;
+  const std::string cache = (dir / "cache").string();
+  EmbeddingIndexOptions options;
+  options.exact_below = 8;  // an HNSW graph for the 40 objects
+  SearchRequest request;
+  request.embedding = graph_->GetNode(Objects()[3]).embedding;
+  request.k = 5;
+  const auto answer = [&](const QueryEngine& engine) { return Ids(engine.Search(request).hits); };
+  const auto cached = [&](const std::string& layer) {
+    std::vector<fs::path> files;
+    for (const auto& entry : fs::directory_iterator(cache)) {
+      const std::string name = entry.path().filename().string();
+      if (name.rfind(layer + "-", 0) == 0 && entry.path().extension() == ".idx") {
+        files.push_back(entry.path());
+      }
+    }
+    return files;
+  };
+
+  const QueryEngine first(graph_, 1, {}, options, cache);
+  const std::vector<NodeId> expected = answer(first);
+  ASSERT_EQ(expected.front(), Objects()[3]);
+  ASSERT_EQ(cached("object").size(), 1u);
+  const fs::path file = cached("object").front();
+  EXPECT_TRUE(fs::exists(file.string() + ".hnsw"));
+  const auto written = fs::last_write_time(file);
+
+  // Same embeddings (a restart, or another version): loaded, not rebuilt.
+  const QueryEngine second(graph_, 2, {}, options, cache);
+  EXPECT_EQ(answer(second), expected);
+  EXPECT_EQ(fs::last_write_time(file), written);
+  EXPECT_EQ(cached("object").size(), 1u);
+
+  // Changed embeddings: a new index replaces the old file.
+  SceneGraph changed = *graph_;
+  Node node = changed.GetNode(Objects()[0]);
+  for (float& value : node.embedding) value = -value;
+  changed.UpdateNode(node);
+  const QueryEngine third(std::make_shared<const SceneGraph>(changed), 3, {}, options, cache);
+  EXPECT_EQ(answer(third), expected);  // object 0 was not among them
+  ASSERT_EQ(cached("object").size(), 1u);
+  EXPECT_NE(cached("object").front(), file);
+
+  // Other index options do not take a file built with different ones.
+  EmbeddingIndexOptions kmeans = options;
+  kmeans.algorithm = EmbeddingIndexAlgorithm::kKMeans;
+  const QueryEngine fourth(graph_, 1, {}, kmeans, cache);
+  EXPECT_EQ(answer(fourth).front(), Objects()[3]);
+
+  // A damaged file is rebuilt (and rewritten).
+  const fs::path kmeans_file = cached("object").front();
+  testing::WriteFile(kmeans_file.string(), "MCOOEIX2 damaged");
+  const QueryEngine fifth(graph_, 1, {}, kmeans, cache);
+  EXPECT_EQ(answer(fifth), answer(fourth));
+  EXPECT_NO_THROW(EmbeddingIndex::Load(kmeans_file.string()));
+
+  // An unwritable cache only costs the saving.
+  testing::WriteFile((dir / "file").string(), "not a folder");
+  const QueryEngine unwritable(graph_, 1, {}, options, (dir / "file" / "cache").string());
+  EXPECT_EQ(answer(unwritable), expected);
 }
 
 TEST_F(QueryEngineTest, EmbeddingSearchMatchesExactCosine) {
