@@ -2,7 +2,7 @@
 # HTTP load test: wrk against `mcoo serve` on maps of 1e4 and 1e5 objects
 # (512-d embeddings, written by query_bench --write-only), for
 #   GET  /api/v1/search?q=...&k=10       text search (label method)
-#   POST /api/v1/search {"embedding"}    embedding search (FLANN kNN)
+#   POST /api/v1/search {"embedding"}    embedding search (HNSW kNN)
 #   GET  /api/v1/nodes?type=object&limit=100
 # Prints requests/s, p50/p99 latency, errors (non-2xx, socket errors and
 # timeouts) and the server's resident memory sampled over each run.
@@ -12,8 +12,9 @@
 #        [SERVE_ARGS="--refresh 100000"]
 #        bench/http_bench.sh
 # Needs wrk (Debian package `wrk`) and a build with -DMCOO_BUILD_BENCH=ON.
-# wrk shares the machine with the server (one event loop per core, plus
-# SERVER_THREADS workers for embedding searches); WRK_NICE=-10 (root) gives
+# wrk shares the machine with the server (one event loop per core, which
+# also answers unfiltered embedding searches once the index is built, plus
+# SERVER_THREADS workers for the rest); WRK_NICE=-10 (root) gives
 # the load generator priority when other jobs load the machine.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
