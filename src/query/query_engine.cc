@@ -13,6 +13,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "graph/util/hash.h"
 #include "graph/util/string_util.h"
 #include "query/text_match.h"
 
@@ -224,17 +225,6 @@ const EmbeddingIndex& QueryEngine::Index(SearchLayer layer, const Deadline& dead
   return *indexes_[slot];
 }
 
-namespace {
-
-// FNV-1a over bytes, continued from `hash`.
-uint64_t HashBytes(uint64_t hash, const void* data, size_t size) {
-  const auto* bytes = static_cast<const unsigned char*>(data);
-  for (size_t i = 0; i < size; ++i) hash = (hash ^ bytes[i]) * 1099511628211ULL;
-  return hash;
-}
-
-}  // namespace
-
 std::unique_ptr<EmbeddingIndex> QueryEngine::BuildOrLoadIndex(SearchLayer layer) const {
   const NodeType type = SearchLayerType(layer);
   if (index_cache_dir_.empty() || !graph_->embedding_model()) {
@@ -244,7 +234,7 @@ std::unique_ptr<EmbeddingIndex> QueryEngine::BuildOrLoadIndex(SearchLayer layer)
   // The key: the model, the options that shape the index, and every (id,
   // vector) of the layer in id order.
   const EmbeddingModel& model = *graph_->embedding_model();
-  uint64_t hash = 1469598103934665603ULL;
+  uint64_t hash = kHashSeed;
   hash = HashBytes(hash, model.name.data(), model.name.size());
   const int32_t shape[] = {model.dimension,
                            static_cast<int32_t>(index_options_.algorithm),
@@ -286,8 +276,8 @@ std::unique_ptr<EmbeddingIndex> QueryEngine::BuildOrLoadIndex(SearchLayer layer)
     // each at 1e5 vectors).
     for (const auto& entry : std::filesystem::directory_iterator(index_cache_dir_)) {
       const std::string file = entry.path().filename().string();
-      if (file.rfind(prefix, 0) == 0 && entry.path() != path &&
-          entry.path().string().find(".idx") != std::string::npos) {
+      // The layer's other vector files and their .flann / .hnsw companions.
+      if (file.rfind(prefix, 0) == 0 && file.rfind(path.filename().string(), 0) != 0) {
         std::filesystem::remove(entry.path(), error);
       }
     }

@@ -56,7 +56,7 @@ TEST(EmbeddingIndexTest, SmallSetsAreSearchedExactly) {
   EmbeddingIndex index(kModel);
   const std::vector<float> vectors = ClusteredEmbeddings(500, kDimension, 10, 0.5, 1);
   index.AddBatch(Ids(500), vectors);
-  EXPECT_FALSE(index.uses_flann());
+  EXPECT_FALSE(index.uses_approximate_index());
   EXPECT_EQ(index.size(), 500u);
   const std::vector<float> queries = ClusteredEmbeddings(20, kDimension, 10, 0.5, 2);
   for (size_t q = 0; q < 20; ++q) {
@@ -94,7 +94,7 @@ TEST(EmbeddingIndexTest, ApproximateRecallAgainstBruteForce) {
     if (algorithm == EmbeddingIndexAlgorithm::kKdTree) options.checks = 4096;
     EmbeddingIndex index(kModel, options);
     index.AddBatch(Ids(20000), vectors);
-    EXPECT_TRUE(index.uses_flann());
+    EXPECT_TRUE(index.uses_approximate_index());
     const double recall = RecallAtK(index, queries, 10);
     EXPECT_GE(recall, 0.95) << EmbeddingIndexAlgorithmName(algorithm);
     if (algorithm == EmbeddingIndexAlgorithm::kHnsw) {
@@ -143,7 +143,7 @@ TEST_P(EmbeddingIndexAlgorithmTest, IncrementalAddsRemovalsAndReplacements) {
   EmbeddingIndex index(kModel, Options());
   std::vector<float> first(vectors.begin(), vectors.begin() + 8000 * kDimension);
   index.AddBatch(Ids(8000), first);
-  ASSERT_TRUE(index.uses_flann());
+  ASSERT_TRUE(index.uses_approximate_index());
   // One at a time: they go through the exact buffer, then to FLANN in batches.
   for (size_t row = 8000; row < 12000; ++row) index.Add(row + 1, Row(vectors, row));
   EXPECT_EQ(index.size(), 12000u);
@@ -209,7 +209,7 @@ TEST_P(EmbeddingIndexAlgorithmTest, SaveAndLoadGiveTheSameAnswers) {
   EXPECT_EQ(version, 7u);
   EXPECT_EQ(loaded.model(), kModel);
   EXPECT_EQ(loaded.size(), 5999u);
-  EXPECT_TRUE(loaded.uses_flann());
+  EXPECT_TRUE(loaded.uses_approximate_index());
   EXPECT_EQ(loaded.options().algorithm, GetParam());
   EXPECT_FALSE(loaded.Contains(150));
   for (size_t q = 0; q < 20; ++q) {
@@ -221,7 +221,7 @@ TEST_P(EmbeddingIndexAlgorithmTest, SaveAndLoadGiveTheSameAnswers) {
   // A missing tree or graph, or that of another dataset, is rebuilt from
   // the vectors.
   std::filesystem::remove(graph_path);
-  EXPECT_TRUE(EmbeddingIndex::Load(path).uses_flann());
+  EXPECT_TRUE(EmbeddingIndex::Load(path).uses_approximate_index());
   EmbeddingIndex other(kModel, Options());
   other.AddBatch(Ids(5000), ClusteredEmbeddings(5000, kDimension, 10, 0.6, 10));
   const std::string other_path = (dir / "other.idx").string();

@@ -1,13 +1,10 @@
 #include "graph/index/embedding_index.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstring>
-#include <exception>
 #include <filesystem>
 #include <fstream>
-#include <mutex>
 #include <thread>
 #include <type_traits>
 #include <unordered_map>
@@ -16,6 +13,8 @@
 #include <flann/flann.hpp>
 
 #include "graph/util/error.h"
+#include "graph/util/hash.h"
+#include "graph/util/parallel.h"
 
 namespace mcoo {
 namespace {
@@ -105,35 +104,6 @@ class HnswSpace : public hnswlib::SpaceInterface<float> {
 
 using HnswIndex = hnswlib::HierarchicalNSW<float>;
 
-// Runs body(i) for i in [begin, end) on every core (hnswlib's insertions
-// lock per node, so they may run concurrently).
-template <typename Body>
-void ParallelFor(size_t begin, size_t end, const Body& body) {
-  const size_t threads =
-      std::min<size_t>(std::max(1u, std::thread::hardware_concurrency()), end - begin);
-  if (threads <= 1) {
-    for (size_t i = begin; i < end; ++i) body(i);
-    return;
-  }
-  std::atomic<size_t> next{begin};
-  std::exception_ptr failure;
-  std::mutex failure_mutex;
-  std::vector<std::thread> pool;
-  for (size_t t = 0; t < threads; ++t) {
-    pool.emplace_back([&] {
-      try {
-        for (size_t i = next++; i < end; i = next++) body(i);
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(failure_mutex);
-        failure = std::current_exception();
-        next = end;
-      }
-    });
-  }
-  for (std::thread& thread : pool) thread.join();
-  if (failure) std::rethrow_exception(failure);
-}
-
 // Version 1 files predate the HNSW fields.
 constexpr char kMagic[8] = {'M', 'C', 'O', 'O', 'E', 'I', 'X', '2'};
 constexpr char kMagicV1[8] = {'M', 'C', 'O', 'O', 'E', 'I', 'X', '1'};
@@ -197,27 +167,19 @@ T ReadPod(std::ifstream& in, const std::string& path) {
   return value;
 }
 
-// A 64-bit FNV-1a-style hash of a file, taken 8 bytes at a time (fast
-// enough for index files of hundreds of MB); nullopt when unreadable.
+// A 64-bit hash of a file (HashBytes over it, then its length); nullopt
+// when unreadable.
 std::optional<uint64_t> HashFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return std::nullopt;
-  uint64_t hash = 1469598103934665603ULL;
+  uint64_t hash = kHashSeed;
+  // A multiple of 8 bytes per read: the same value as one HashBytes call.
   std::vector<char> buffer(1 << 20);
   uint64_t total = 0;
   while (in) {
     in.read(buffer.data(), static_cast<std::streamsize>(buffer.size()));
     const size_t got = static_cast<size_t>(in.gcount());
-    size_t i = 0;
-    for (; i + 8 <= got; i += 8) {
-      uint64_t word;
-      std::memcpy(&word, buffer.data() + i, sizeof(word));
-      hash = (hash ^ word) * 1099511628211ULL;
-      hash ^= hash >> 29;
-    }
-    for (; i < got; ++i) {
-      hash = (hash ^ static_cast<unsigned char>(buffer[i])) * 1099511628211ULL;
-    }
+    hash = HashBytes(hash, buffer.data(), got);
     total += got;
   }
   return hash ^ total;
@@ -284,6 +246,7 @@ struct EmbeddingIndex::Impl {
   // The approximate index: a FLANN index or an HNSW graph (labels = rows).
   std::unique_ptr<FlannIndex> flann;
   std::unique_ptr<HnswSpace> hnsw_space;
+  std::unique_ptr<HnswIndex> hnsw;
   // int8 storage (options.hnsw_int8): component * hnsw_scale, rounded and
   // clamped to [-127, 127]; the scale maps the largest component of the
   // vectors the graph was built from to 127.
@@ -299,7 +262,6 @@ struct EmbeddingIndex::Impl {
     }
     return codes->data();
   }
-  std::unique_ptr<HnswIndex> hnsw;
   // Rows [0, ann_rows) are in the index; later rows wait in the open block.
   size_t ann_rows = 0;
   size_t ann_removed = 0;
@@ -314,7 +276,8 @@ struct EmbeddingIndex::Impl {
       if (hnsw->max_elements_ < first + count) {
         hnsw->resizeIndex(std::max(first + count, hnsw->max_elements_ * 3 / 2));
       }
-      ParallelFor(0, count, [&](size_t i) {
+      // hnswlib's insertions lock per node, so they may run concurrently.
+      ParallelFor(count, std::max(1u, std::thread::hardware_concurrency()), [&](size_t i) {
         std::vector<int8_t> codes;
         hnsw->addPoint(HnswRow(data + i * dimension, &codes), first + i);
       });
@@ -327,7 +290,7 @@ struct EmbeddingIndex::Impl {
     if (hnsw) hnsw->markDelete(row);
     ++ann_removed;
   }
-  // True when storage is one block of live rows, all in FLANN (or none).
+  // True when storage is one block of live rows, all in the index (or none).
   bool compact = true;
 
   flann::IndexParams FlannParams() const {
@@ -347,7 +310,7 @@ struct EmbeddingIndex::Impl {
     return blocks.back().get();
   }
 
-  // Sends the open block's rows to FLANN and closes the block.
+  // Sends the open block's rows to the index and closes the block.
   void FlushOpenBlock() {
     if (open_block != nullptr && open_used > 0 && has_ann()) {
       const size_t first = row_data.size() - open_used;
@@ -538,7 +501,7 @@ const EmbeddingModel& EmbeddingIndex::model() const { return impl_->model; }
 const EmbeddingIndexOptions& EmbeddingIndex::options() const { return impl_->options; }
 size_t EmbeddingIndex::size() const { return impl_->live; }
 bool EmbeddingIndex::Contains(NodeId id) const { return impl_->row_of.count(id) != 0; }
-bool EmbeddingIndex::uses_flann() const { return impl_->has_ann(); }
+bool EmbeddingIndex::uses_approximate_index() const { return impl_->has_ann(); }
 
 void EmbeddingIndex::Add(NodeId id, std::vector<float> embedding) {
   const std::vector<float> vector =

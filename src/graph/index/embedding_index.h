@@ -104,7 +104,7 @@ class EmbeddingIndex {
   bool Contains(NodeId id) const;
   // True when searches go through the approximate index (FLANN or HNSW;
   // size() reached exact_below).
-  bool uses_flann() const;
+  bool uses_approximate_index() const;
 
   // Adds a vector, or replaces the vector of `id`. Throws InputError when the
   // dimension is not the model's, or the vector is zero or not finite.
