@@ -60,6 +60,7 @@ add_library(mcoo_slam
   objects/ellipsoid_estimation.cc
   objects/hungarian.cc
   objects/object_mapper.cc
+  objects/ground.cc
   objects/object_graph.cc
   synthetic/gt_scene_graph.cc
 )

@@ -2,12 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
 #include <gtest/gtest.h>
 
 #include "graph/util/error.h"
+#include "slam/objects/ground.h"
 
 namespace mcoo::objects {
 namespace {
@@ -277,6 +279,208 @@ TEST(EllipsoidRefineTest, SizePriorFixesTheDepthWithoutParallax) {
   EXPECT_LT(summary.relative_rms, 0.05);
 }
 
+// An ellipsoid standing on the ground plane z = 0.
+Ellipsoid Grounded() {
+  Ellipsoid e = Truth();
+  e.center.z() = e.semi_axes.z();
+  return e;
+}
+
+TEST(GroundSupportTest, LowestPointHeightMatchesSampledSurface) {
+  std::mt19937_64 rng(21);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    Ellipsoid e;
+    e.center = Eigen::Vector3d(n(rng), n(rng), 2.0 + n(rng));
+    e.semi_axes =
+        Eigen::Vector3d(0.5 + std::abs(n(rng)), 0.3 + std::abs(n(rng)), 0.2 + std::abs(n(rng)));
+    e.rotation = Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized();
+    const Eigen::Vector3d up = Eigen::Vector3d(0.1 * n(rng), 0.1 * n(rng), 1.0).normalized();
+    const GroundPlane ground = GroundPlane::Through(Eigen::Vector3d(0.3, -0.2, 0.1), up);
+    EXPECT_NEAR(ground.Height(Eigen::Vector3d(0.3, -0.2, 0.1)), 0.0, 1e-12);
+    // Brute force: the lowest of many surface points.
+    double lowest = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < 400; ++i) {
+      for (int j = 0; j <= 200; ++j) {
+        const double phi = 2.0 * kPi * i / 400.0;
+        const double theta = kPi * j / 200.0;
+        const Eigen::Vector3d unit(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi),
+                                   std::cos(theta));
+        const Eigen::Vector3d x = e.center + e.rotation * e.semi_axes.cwiseProduct(unit);
+        lowest = std::min(lowest, ground.Height(x));
+      }
+    }
+    EXPECT_NEAR(LowestPointHeight(e, ground), lowest, 2e-3 * e.semi_axes.maxCoeff());
+    EXPECT_LE(LowestPointHeight(e, ground), lowest + 1e-9);
+  }
+}
+
+// Approaching an object from far ahead along the road: the rays barely
+// change direction, so the ray initializer has no parallax and the
+// looming (scale change) alone must fix the depth.
+std::vector<ObjectObservation> Approach(const Ellipsoid& truth, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::vector<ObjectObservation> views;
+  for (int k = 0; k < 6; ++k) {
+    const Eigen::Vector3d eye(truth.center.x() - 40.0 + 2.0 * k, truth.center.y() - 1.5, 1.6);
+    views.push_back(Observe(truth, eye, 0.0005, rng));
+  }
+  return views;
+}
+
+TEST(GroundSupportTest, GroundInitializerPlacesAnObjectWithoutParallax) {
+  const Ellipsoid truth = Grounded();
+  const std::vector<ObjectObservation> views = Approach(truth, 22);
+  const GroundPlane ground;  // z = 0
+  EXPECT_FALSE(InitializeEllipsoidFromRays(Pointers(views)));
+  const std::optional<Ellipsoid> init = InitializeEllipsoidOnGround(Pointers(views), ground);
+  ASSERT_TRUE(init);
+  const double distance =
+      (truth.center - views.front().plane.plane_from_world.Inverse().translation).norm();
+  EXPECT_LT(CentreError(*init, truth), 0.05 * distance);
+  EXPECT_NEAR(LowestPointHeight(*init, ground), 0.0, 1e-6);
+  // One view is enough.
+  const std::optional<Ellipsoid> single =
+      InitializeEllipsoidOnGround(Pointers({views.back()}), ground);
+  ASSERT_TRUE(single);
+  EXPECT_LT(CentreError(*single, truth), 0.05 * distance);
+  // A camera below the ground plane or an object above the horizon: none.
+  EXPECT_FALSE(InitializeEllipsoidOnGround(
+      Pointers(views), GroundPlane::Through(Eigen::Vector3d(0, 0, 5.0), Eigen::Vector3d::UnitZ())));
+}
+
+// Seen from one place, the outlines leave the depth free (as in
+// SizePriorFixesTheDepthWithoutParallax): a projection-equivalent start 0.6
+// times as far stays there, floating above the ground. Resting the object
+// on the ground fixes the depth.
+TEST(GroundSupportTest, GroundResidualFixesTheDepthWithoutParallax) {
+  const Ellipsoid truth = Grounded();
+  const Eigen::Vector3d eye(-6.0, -2.0, 1.6);
+  std::mt19937_64 rng(23);
+  std::vector<ObjectObservation> views;
+  for (int k = 0; k < 5; ++k) views.push_back(Observe(truth, eye, 0.001, rng));
+  Ellipsoid near = truth;
+  near.center = eye + 0.6 * (truth.center - eye);
+  near.semi_axes = 0.6 * truth.semi_axes;
+  const double distance = (truth.center - eye).norm();
+
+  EllipsoidRefineOptions options;
+  options.max_iterations = 100;
+  Ellipsoid free = near;
+  RefineEllipsoid(Pointers(views), std::nullopt, options, &free);
+  EXPECT_GT(CentreError(free, truth), 0.25 * distance);
+  EXPECT_GT(LowestPointHeight(free, GroundPlane()), 0.3);
+
+  options.ground = GroundPlane();
+  Ellipsoid grounded = near;
+  const EllipsoidRefineSummary summary =
+      RefineEllipsoid(Pointers(views), std::nullopt, options, &grounded);
+  EXPECT_EQ(summary.residuals, 5);
+  EXPECT_LT(CentreError(grounded, truth), 0.05 * distance);
+  EXPECT_NEAR(LowestPointHeight(grounded, GroundPlane()), 0.0, 0.05);
+  EXPECT_LT(summary.relative_rms, 0.05);
+  // A ground 0.5 m higher (a raised verge) lifts the object and brings it nearer.
+  options.ground = GroundPlane::Through(Eigen::Vector3d(0, 0, 0.5), Eigen::Vector3d::UnitZ());
+  Ellipsoid raised = near;
+  RefineEllipsoid(Pointers(views), std::nullopt, options, &raised);
+  EXPECT_NEAR(LowestPointHeight(raised, *options.ground), 0.0, 0.05);
+  EXPECT_LT((raised.center - eye).norm(), (grounded.center - eye).norm() - 0.5);
+}
+
+TEST(GroundSupportTest, GroundResidualAndJacobian) {
+  std::mt19937_64 rng(24);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Eigen::Vector3d up = Eigen::Vector3d(0.2 * n(rng), 0.2 * n(rng), 1.0).normalized();
+    const GroundPlane ground = GroundPlane::Through(Eigen::Vector3d(n(rng), n(rng), n(rng)), up);
+    double params[9];
+    for (int k = 0; k < 3; ++k) params[k] = 2.0 * n(rng);
+    for (int k = 3; k < 6; ++k) params[k] = 0.7 * n(rng);
+    for (int k = 6; k < 9; ++k) params[k] = 0.5 * n(rng);
+    const double scale = 7.0;
+    double residual = 0.0;
+    double jacobian[9];
+    EvaluateGroundResidual(ground, scale, params, params + 3, params + 6, &residual, jacobian);
+    // The residual is the scaled height of the lowest point.
+    Ellipsoid e;
+    e.center = Eigen::Vector3d(params[0], params[1], params[2]);
+    const Eigen::Vector3d aa(params[3], params[4], params[5]);
+    e.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(aa.norm(), aa.normalized()));
+    e.semi_axes = Eigen::Vector3d(std::exp(params[6]), std::exp(params[7]), std::exp(params[8]));
+    EXPECT_NEAR(residual, scale * LowestPointHeight(e, ground), 1e-9);
+    for (int p = 0; p < 9; ++p) {
+      double plus[9];
+      double minus[9];
+      std::copy(params, params + 9, plus);
+      std::copy(params, params + 9, minus);
+      const double h = 1e-6;
+      plus[p] += h;
+      minus[p] -= h;
+      double rp = 0.0;
+      double rm = 0.0;
+      EvaluateGroundResidual(ground, scale, plus, plus + 3, plus + 6, &rp, nullptr);
+      EvaluateGroundResidual(ground, scale, minus, minus + 3, minus + 6, &rm, nullptr);
+      EXPECT_NEAR(jacobian[p], (rp - rm) / (2.0 * h), 1e-5 * std::max(1.0, std::abs(jacobian[p])))
+          << "parameter " << p;
+    }
+  }
+}
+
+// A drive over a road with a 2% grade: road points under the car, kerbs,
+// facades and trees beside it, and points on other cars; the body is 1.6 m
+// above the road.
+TEST(GroundSupportTest, BodyHeightFromRoadPoints) {
+  std::mt19937_64 rng(25);
+  std::normal_distribution<double> n(0.0, 1.0);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double grade = 0.02;
+  const auto road = [&](double x) { return grade * x; };
+  std::vector<Rigid3d> poses;
+  for (int k = 0; k < 40; ++k) {
+    const double x = 2.0 * k;
+    const Eigen::Quaterniond pitch(Eigen::AngleAxisd(-std::atan(grade), Eigen::Vector3d::UnitY()));
+    poses.emplace_back(pitch, Eigen::Vector3d(x, 0.2 * n(rng), road(x) + 1.6));
+  }
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 1500; ++i) {  // road, 2 cm noise
+    const double x = 90.0 * (0.5 + 0.5 * u(rng)) - 5.0;
+    points.emplace_back(x, 6.0 * u(rng), road(x) + 0.02 * n(rng));
+  }
+  for (int i = 0; i < 3000; ++i) {  // facades and trees at 7-12 m, from the ground up
+    const double x = 90.0 * (0.5 + 0.5 * u(rng)) - 5.0;
+    const double side = u(rng) > 0 ? 1.0 : -1.0;
+    points.emplace_back(x, side * (7.0 + 2.5 * (1.0 + u(rng))),
+                        road(x) + 8.0 * (0.5 + 0.5 * u(rng)));
+  }
+  for (int i = 0; i < 600; ++i) {  // parked cars beside the road, 0.3-1.5 m high
+    const double x = 90.0 * (0.5 + 0.5 * u(rng)) - 5.0;
+    points.emplace_back(x, 4.0 + 0.8 * u(rng), road(x) + 0.9 + 0.6 * u(rng));
+  }
+  const std::optional<double> height = EstimateBodyHeight(poses, points, Eigen::Vector3d::UnitZ());
+  ASSERT_TRUE(height);
+  EXPECT_NEAR(*height, 1.6, 0.02);
+  // A rig whose body frame has y down finds the same height along -y.
+  std::vector<Rigid3d> y_down;
+  const Eigen::Quaterniond body_from_y_down(Eigen::AngleAxisd(-kPi / 2, Eigen::Vector3d::UnitX()));
+  for (const Rigid3d& pose : poses)
+    y_down.emplace_back(pose.rotation * body_from_y_down, pose.translation);
+  const std::optional<double> height_y =
+      EstimateBodyHeight(y_down, points, -Eigen::Vector3d::UnitY());
+  ASSERT_TRUE(height_y);
+  EXPECT_NEAR(*height_y, *height, 1e-9);
+  // Nothing below the keyframes: no ground.
+  std::vector<Eigen::Vector3d> above;
+  for (const Eigen::Vector3d& p : points) {
+    if (p.z() > road(p.x()) + 2.0) above.push_back(p);
+  }
+  EXPECT_FALSE(EstimateBodyHeight(poses, above, Eigen::Vector3d::UnitZ()));
+  EXPECT_FALSE(EstimateBodyHeight({}, points, Eigen::Vector3d::UnitZ()));
+  BodyHeightOptions bad;
+  bad.bin_m = 0.0;
+  EXPECT_THROW(EstimateBodyHeight(poses, points, Eigen::Vector3d::UnitZ(), bad), InputError);
+  EXPECT_THROW(EstimateBodyHeight(poses, points, Eigen::Vector3d::Zero()), InputError);
+}
+
 TEST(EllipsoidRefineTest, OptionsAreChecked) {
   EllipsoidRefineOptions options;
   options.sigma = 0.0;
@@ -286,6 +490,12 @@ TEST(EllipsoidRefineTest, OptionsAreChecked) {
   EXPECT_THROW(options.Check(), InputError);
   options = EllipsoidRefineOptions();
   options.size_prior_log_sigma = 0.0;
+  EXPECT_THROW(options.Check(), InputError);
+  options = EllipsoidRefineOptions();
+  options.ground_sigma_m = 0.0;
+  EXPECT_THROW(options.Check(), InputError);
+  options = EllipsoidRefineOptions();
+  options.ground = GroundPlane{Eigen::Vector3d(0, 0, 2.0), 0.0};
   EXPECT_THROW(options.Check(), InputError);
   EllipsoidInitOptions init;
   init.min_semi_axis_m = 5.0;

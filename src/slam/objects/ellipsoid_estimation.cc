@@ -99,6 +99,25 @@ struct SizePriorCost {
   }
 };
 
+// sqrt(w) / sigma times the height of the ellipsoid's lowest point above the ground.
+struct GroundCost {
+  Eigen::Vector3d normal;
+  double offset = 0.0;
+  double scale = 1.0;
+  template <typename T>
+  bool operator()(const T* center, const T* angle_axis, const T* log_axes, T* residual) const {
+    const T up[3] = {T(normal.x()), T(normal.y()), T(normal.z())};
+    const T object_from_world[3] = {-angle_axis[0], -angle_axis[1], -angle_axis[2]};
+    T up_object[3];
+    ceres::AngleAxisRotatePoint(object_from_world, up, up_object);
+    T extent2(0.0);
+    for (int k = 0; k < 3; ++k) extent2 += exp(T(2.0) * log_axes[k]) * up_object[k] * up_object[k];
+    const T height = up[0] * center[0] + up[1] * center[1] + up[2] * center[2] + T(offset);
+    residual[0] = T(scale) * (height - sqrt(extent2));
+    return true;
+  }
+};
+
 using WassersteinAutoDiff = ceres::AutoDiffCostFunction<WassersteinCost, 5, 3, 3, 3>;
 
 WassersteinCost MakeCost(const ObjectObservation& observation, double sigma) {
@@ -196,6 +215,16 @@ void EllipsoidRefineOptions::Check() const {
       !std::isfinite(size_prior_weight_per_observation)) {
     ThrowInputError("refine.size_prior_weight_per_observation", "must be finite and >= 0");
   }
+  if (!(ground_sigma_m > 0.0) || !std::isfinite(ground_sigma_m)) {
+    ThrowInputError("refine.ground_sigma_m", "must be finite and > 0");
+  }
+  if (!(ground_weight_per_observation >= 0.0) || !std::isfinite(ground_weight_per_observation)) {
+    ThrowInputError("refine.ground_weight_per_observation", "must be finite and >= 0");
+  }
+  if (ground && (!ground->normal.allFinite() || std::abs(ground->normal.norm() - 1.0) > 1e-6 ||
+                 !std::isfinite(ground->offset))) {
+    ThrowInputError("refine.ground", "must have a finite unit normal and a finite offset");
+  }
   if (max_iterations < 0) ThrowInputError("refine.max_iterations", "must be >= 0");
   if (!(min_semi_axis_m > 0.0 && max_semi_axis_m > min_semi_axis_m)) {
     ThrowInputError("refine.max_semi_axis_m", "must exceed min_semi_axis_m > 0");
@@ -268,19 +297,22 @@ std::optional<Ellipsoid> InitializeEllipsoidFromConics(
   return ellipsoid;
 }
 
-std::optional<Ellipsoid> InitializeEllipsoidFromRays(
-    const std::vector<const ObjectObservation*>& observations,
-    const EllipsoidInitOptions& options) {
-  const std::optional<Eigen::Vector3d> center =
-      IntersectRays(observations, options.min_parallax_deg * kPi / 180.0);
-  if (!center) return std::nullopt;
+namespace {
+
+// The 3x3 covariance S whose projections B_i^T S B_i (B_i: the plane's x, y
+// axes in the world) best match every ellipse scaled by its depth squared,
+// with a weak pull to a sphere of the mean size for unobserved directions.
+std::optional<Ellipsoid> ShapeAboutCentre(const std::vector<const ObjectObservation*>& observations,
+                                          const Eigen::Vector3d& center,
+                                          const EllipsoidInitOptions& options) {
   // Unknowns: S00 S01 S02 S11 S12 S22; per view B^T S B = depth^2 M.
   constexpr int kIndex[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
   Eigen::Matrix<double, 6, 6> normal = Eigen::Matrix<double, 6, 6>::Zero();
   Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
   double mean_variance = 0.0;
   for (const ObjectObservation* o : observations) {
-    const double depth = (o->plane.plane_from_world * *center).z();
+    const double depth = (o->plane.plane_from_world * center).z();
+    if (!(depth > 0.0)) return std::nullopt;
     const Eigen::Matrix<double, 3, 2> basis =
         o->plane.plane_from_world.rotation.conjugate().toRotationMatrix().leftCols<2>();
     const Eigen::Matrix2d target = depth * depth * o->ellipse.ShapeMatrix();
@@ -309,7 +341,86 @@ std::optional<Ellipsoid> InitializeEllipsoidFromRays(
     for (int l = 0; l < 3; ++l) shape(k, l) = s[kIndex[k][l]];
   }
   if (!shape.allFinite()) return std::nullopt;
-  return FromShape(*center, shape, options.min_semi_axis_m, options.max_semi_axis_m);
+  return FromShape(center, shape, options.min_semi_axis_m, options.max_semi_axis_m);
+}
+
+}  // namespace
+
+std::optional<Ellipsoid> InitializeEllipsoidFromRays(
+    const std::vector<const ObjectObservation*>& observations,
+    const EllipsoidInitOptions& options) {
+  const std::optional<Eigen::Vector3d> center =
+      IntersectRays(observations, options.min_parallax_deg * kPi / 180.0);
+  if (!center) return std::nullopt;
+  return ShapeAboutCentre(observations, *center, options);
+}
+
+GroundPlane GroundPlane::Through(const Eigen::Vector3d& point, const Eigen::Vector3d& up) {
+  GroundPlane plane;
+  plane.normal = up.normalized();
+  plane.offset = -plane.normal.dot(point);
+  return plane;
+}
+
+double LowestPointHeight(const Ellipsoid& ellipsoid, const GroundPlane& ground) {
+  const Eigen::Vector3d up_object = ellipsoid.rotation.conjugate() * ground.normal;
+  const double extent = std::sqrt(up_object.cwiseAbs2().dot(ellipsoid.semi_axes.cwiseAbs2()));
+  return ground.Height(ellipsoid.center) - extent;
+}
+
+std::optional<Ellipsoid> InitializeEllipsoidOnGround(
+    const std::vector<const ObjectObservation*>& observations, const GroundPlane& ground,
+    const EllipsoidInitOptions& options) {
+  constexpr int kSamples = 64;
+  std::vector<Eigen::Vector3d> centres;
+  for (const ObjectObservation* o : observations) {
+    const Eigen::Vector3d camera = CameraCentre(o->plane);
+    const double camera_height = ground.Height(camera);
+    if (!(camera_height > 0.0)) return std::nullopt;
+    const Eigen::Matrix3d world_from_plane =
+        o->plane.plane_from_world.rotation.conjugate().toRotationMatrix();
+    // The lowest ray through the ellipse.
+    Eigen::Vector3d lowest = Eigen::Vector3d::Zero();
+    double lowest_dot = 0.0;
+    const Eigen::Matrix2d axes =
+        Eigen::Rotation2Dd(o->ellipse.angle).toRotationMatrix() * o->ellipse.semi_axes.asDiagonal();
+    for (int s = 0; s < kSamples; ++s) {
+      const double t = 2.0 * kPi * s / kSamples;
+      const Eigen::Vector2d p = o->ellipse.center + axes * Eigen::Vector2d(std::cos(t), std::sin(t));
+      const Eigen::Vector3d ray = (world_from_plane * Eigen::Vector3d(p.x(), p.y(), 1.0)).normalized();
+      const double down = ray.dot(ground.normal);
+      if (down < lowest_dot) {
+        lowest_dot = down;
+        lowest = ray;
+      }
+    }
+    if (!(lowest_dot < -1e-4)) continue;  // nothing of it below the horizon
+    const Eigen::Vector3d contact = camera + lowest * (camera_height / -lowest_dot);
+    const Eigen::Vector3d to_contact = contact - camera;
+    const double distance = (to_contact - to_contact.dot(ground.normal) * ground.normal).norm();
+    const Eigen::Vector3d ray = CentreRay(*o);
+    const double horizontal = (ray - ray.dot(ground.normal) * ground.normal).norm();
+    if (!(horizontal > 1e-3)) continue;
+    const Eigen::Vector3d centre = camera + ray * (distance / horizontal);
+    if (!((o->plane.plane_from_world * centre).z() > 0.0)) continue;
+    centres.push_back(centre);
+  }
+  if (centres.empty()) return std::nullopt;
+  Eigen::Vector3d centre;
+  for (int k = 0; k < 3; ++k) {
+    std::vector<double> values;
+    for (const Eigen::Vector3d& c : centres) values.push_back(c[k]);
+    std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+    centre[k] = values[values.size() / 2];
+  }
+  std::optional<Ellipsoid> ellipsoid = ShapeAboutCentre(observations, centre, options);
+  if (!ellipsoid) return std::nullopt;
+  // Rest it on the ground: lift or lower the centre by its lowest point's height.
+  ellipsoid->center -= LowestPointHeight(*ellipsoid, ground) * ground.normal;
+  for (const ObjectObservation* o : observations) {
+    if (!((o->plane.plane_from_world * ellipsoid->center).z() > 0.0)) return std::nullopt;
+  }
+  return ellipsoid;
 }
 
 std::optional<Ellipsoid> InitializeEllipsoidFromPoints(const std::vector<Eigen::Vector3d>& points,
@@ -345,6 +456,20 @@ bool EvaluateWassersteinResidual(const ObjectObservation& observation, double si
     }
   }
   return true;
+}
+
+void EvaluateGroundResidual(const GroundPlane& ground, double scale, const double* center,
+                            const double* angle_axis, const double* log_axes, double* residual,
+                            double* jacobian) {
+  ceres::AutoDiffCostFunction<GroundCost, 1, 3, 3, 3> cost(
+      new GroundCost{ground.normal, ground.offset, scale});
+  const double* parameters[3] = {center, angle_axis, log_axes};
+  if (jacobian == nullptr) {
+    cost.Evaluate(parameters, residual, nullptr);
+    return;
+  }
+  double* jacobians[3] = {jacobian, jacobian + 3, jacobian + 6};
+  cost.Evaluate(parameters, residual, jacobians);
 }
 
 double ObservationSigma(const ObjectObservation& observation,
@@ -460,6 +585,14 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
     auto* cost = new ceres::AutoDiffCostFunction<SizePriorCost, 1, 3>(new SizePriorCost{
         std::log(options.size_prior_m), std::sqrt(weight) / options.size_prior_log_sigma});
     problem.AddResidualBlock(cost, nullptr, log_axes);
+  }
+  if (options.ground && options.ground_weight_per_observation > 0.0) {
+    const double weight =
+        std::max(1.0, options.ground_weight_per_observation * static_cast<double>(used.size()));
+    auto* cost = new ceres::AutoDiffCostFunction<GroundCost, 1, 3, 3, 3>(
+        new GroundCost{options.ground->normal, options.ground->offset,
+                       std::sqrt(weight) / options.ground_sigma_m});
+    problem.AddResidualBlock(cost, nullptr, center, angle_axis, log_axes);
   }
   if (options.gravity_aligned) {
     problem.SetManifold(angle_axis, new ceres::SubsetManifold(3, {0, 1}));

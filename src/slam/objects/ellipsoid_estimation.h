@@ -15,6 +15,23 @@ namespace mcoo::objects {
 // observations' planes must be current (ObjectMapper re-derives them from
 // the keyframe poses before calling these).
 
+// A supporting plane, the ground: the points x with normal.dot(x) + offset
+// = 0, `normal` a unit vector pointing up (away from the ground, towards the
+// cameras).
+struct GroundPlane {
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
+  double offset = 0.0;
+
+  // Signed height of `x` above the plane.
+  double Height(const Eigen::Vector3d& x) const { return normal.dot(x) + offset; }
+  // The plane through `point` with the (normalized) `up` direction.
+  static GroundPlane Through(const Eigen::Vector3d& point, const Eigen::Vector3d& up);
+};
+
+// Height of the lowest point of `ellipsoid` above `ground` (negative when it
+// reaches below): n.c + d - sqrt(n^T R diag(a^2) R^T n).
+double LowestPointHeight(const Ellipsoid& ellipsoid, const GroundPlane& ground);
+
 struct EllipsoidInitOptions {
   double min_parallax_deg = 2.0;  // rays closer in angle than this do not fix the centre
   double min_semi_axis_m = 0.05;  // initial semi-axes are clamped to [min, max]
@@ -42,6 +59,17 @@ std::optional<Ellipsoid> InitializeEllipsoidFromConics(
 // directions no view constrains). nullopt without parallax.
 std::optional<Ellipsoid> InitializeEllipsoidFromRays(
     const std::vector<const ObjectObservation*>& observations,
+    const EllipsoidInitOptions& options = {});
+
+// An object standing on `ground`, from views with or without parallax: in
+// every observation the lowest ray through its ellipse meets the ground at
+// the contact point, whose horizontal distance fixes the depth of the centre
+// along the ray through the ellipse centre; the centre is the median over
+// the observations, the shape is fitted as in InitializeEllipsoidFromRays.
+// One view suffices. nullopt when no ray goes down to the ground in front of
+// its camera or a camera is not above the ground.
+std::optional<Ellipsoid> InitializeEllipsoidOnGround(
+    const std::vector<const ObjectObservation*>& observations, const GroundPlane& ground,
     const EllipsoidInitOptions& options = {});
 
 // Centroid and principal extents (2 standard deviations, clamped) of map
@@ -79,6 +107,17 @@ struct EllipsoidRefineOptions {
   double size_prior_m = 0.0;
   double size_prior_log_sigma = 0.3;
   double size_prior_weight_per_observation = 0.2;
+  // Ground support: an object standing on the ground has its lowest point on
+  // it. With `ground` set, the residual sqrt(w) LowestPointHeight / ground_sigma_m
+  // with w = max(1, ground_weight_per_observation * n). The contact with the
+  // ground fixes the depth of objects seen along nearly one direction (far
+  // ahead), whose looming is biased (far outlines lose their thin parts and
+  // shrink faster than 1/depth), and their vertical extent where the lower
+  // part of the outlines is cut by occluders. ObjectMapper sets it per
+  // object for the labels that stand on the ground (see ObjectMapperOptions).
+  std::optional<GroundPlane> ground;
+  double ground_sigma_m = 0.1;
+  double ground_weight_per_observation = 0.2;
   // Keep the ellipsoid upright (yaw only about world z), for gravity-aligned maps.
   bool gravity_aligned = false;
   int max_iterations = 15;
@@ -108,6 +147,13 @@ struct EllipsoidRefineSummary {
 bool EvaluateWassersteinResidual(const ObjectObservation& observation, double sigma,
                                  const double* center, const double* angle_axis,
                                  const double* log_axes, double* residual, double* jacobian);
+
+// The ground-support residual `scale` * LowestPointHeight at the parameters
+// (as EvaluateWassersteinResidual); `jacobian` (9, nullable) by automatic
+// differentiation, as the optimizer uses it.
+void EvaluateGroundResidual(const GroundPlane& ground, double scale, const double* center,
+                            const double* angle_axis, const double* log_axes, double* residual,
+                            double* jacobian);
 
 // Refines `ellipsoid` over the observations (truncated ones are skipped)
 // plus the centre term towards `point_centroid` when given.

@@ -87,6 +87,22 @@ void ObjectMapperOptions::Check() const {
   if (!(merge_score >= 0.0 && merge_score <= 1.0)) {
     ThrowInputError("merge_score", "must be in [0, 1]");
   }
+  if (!(body_height_m >= 0.0) || !std::isfinite(body_height_m)) {
+    ThrowInputError("body_height_m", "must be finite and >= 0 (0: estimated)");
+  }
+  if (!body_up.allFinite() || !(body_up.norm() > 0.0)) {
+    ThrowInputError("body_up", "must be a finite non-zero vector");
+  }
+  if (!(ground_max_distance_m >= 0.0) || !std::isfinite(ground_max_distance_m)) {
+    ThrowInputError("ground_max_distance_m", "must be finite and >= 0 (0: no limit)");
+  }
+  if (!(local_ground_margin_m >= 0.0) || !std::isfinite(local_ground_margin_m)) {
+    ThrowInputError("local_ground_margin_m", "must be finite and >= 0");
+  }
+  if (!(local_ground_max_step_m >= 0.0) || !std::isfinite(local_ground_max_step_m)) {
+    ThrowInputError("local_ground_max_step_m", "must be finite and >= 0");
+  }
+  if (local_ground_min_points < 1) ThrowInputError("local_ground_min_points", "must be at least 1");
   if (merge_score_observations < 1) {
     ThrowInputError("merge_score_observations", "must be at least 1");
   }
@@ -259,8 +275,119 @@ std::optional<Ellipse2d> ObjectMapper::PredictEllipse(const ObjectLandmark& obje
   return outline;
 }
 
+namespace {
+
+constexpr double kGroundCell = 4.0;  // metres, cells of the ground point grid
+
+int64_t GroundCellKey(int64_t x, int64_t y, int64_t z) {
+  // 21 bits per axis: +-4000 km at 4 m cells.
+  constexpr int64_t kMask = (int64_t{1} << 21) - 1;
+  return ((x & kMask) << 42) | ((y & kMask) << 21) | (z & kMask);
+}
+
+int64_t GroundCellIndex(double value) {
+  return static_cast<int64_t>(std::floor(value / kGroundCell));
+}
+
+}  // namespace
+
+void ObjectMapper::SetGroundPoints(std::vector<Eigen::Vector3d> points_world) {
+  ground_points_.clear();
+  ground_grid_.clear();
+  for (const Eigen::Vector3d& p : points_world) {
+    if (!p.allFinite()) continue;
+    ground_grid_[GroundCellKey(GroundCellIndex(p.x()), GroundCellIndex(p.y()),
+                               GroundCellIndex(p.z()))]
+        .push_back(ground_points_.size());
+    ground_points_.push_back(p);
+  }
+}
+
+void ObjectMapper::SetBodyHeight(double body_height_m) {
+  if (!(body_height_m > 0.0) || !std::isfinite(body_height_m)) {
+    ThrowInputError("body height", "must be finite and > 0");
+  }
+  body_height_m_ = body_height_m;
+}
+
+std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object) const {
+  const double height = options_.body_height_m > 0.0 ? options_.body_height_m : body_height_m_;
+  if (!options_.ground_support || !(height > 0.0) || keyframe_poses_.empty()) return std::nullopt;
+  if (options_.ground_labels.count(object.label) == 0) return std::nullopt;
+  // The keyframe nearest the object (uninitialized: its first observation's).
+  const Rigid3d* nearest = nullptr;
+  if (object.initialized) {
+    double best = std::numeric_limits<double>::infinity();
+    for (const auto& [id, pose] : keyframe_poses_) {
+      const double d = (pose.translation - object.ellipsoid.center).squaredNorm();
+      if (d < best) {
+        best = d;
+        nearest = &pose;
+      }
+    }
+  } else if (!object.observations.empty()) {
+    const auto it = keyframe_poses_.find(object.observations.front().keyframe_id);
+    if (it != keyframe_poses_.end()) nearest = &it->second;
+  }
+  if (nearest == nullptr) return std::nullopt;
+  if (object.initialized && options_.ground_max_distance_m > 0.0) {
+    double closest = std::numeric_limits<double>::infinity();
+    for (const ObjectObservation& o : object.observations) {
+      const Eigen::Vector3d camera = o.plane.plane_from_world.Inverse().translation;
+      closest = std::min(closest, (camera - object.ellipsoid.center).norm());
+    }
+    if (closest > options_.ground_max_distance_m) return std::nullopt;
+  }
+  const Eigen::Vector3d up = (nearest->rotation * options_.body_up).normalized();
+  GroundPlane ground = GroundPlane::Through(nearest->translation - height * up, up);
+  if (!object.initialized || ground_points_.empty()) return ground;
+  // The local ground around the footprint.
+  const Ellipsoid& e = object.ellipsoid;
+  const Eigen::Matrix3d r = e.rotation.toRotationMatrix();
+  double footprint = 0.0;  // largest horizontal extent
+  for (int k = 0; k < 3; ++k) {
+    footprint = std::max(footprint, e.semi_axes[k] * (r.col(k) - r.col(k).dot(up) * up).norm());
+  }
+  const double reach = footprint + options_.local_ground_margin_m;
+  // Candidates: the grid cells of the cube around the centre that holds the
+  // footprint's ring and the ground below the object.
+  const double half = reach + e.semi_axes.maxCoeff() + options_.local_ground_max_step_m;
+  std::vector<double> heights;
+  const int64_t x0 = GroundCellIndex(e.center.x() - half), x1 = GroundCellIndex(e.center.x() + half);
+  const int64_t y0 = GroundCellIndex(e.center.y() - half), y1 = GroundCellIndex(e.center.y() + half);
+  const int64_t z0 = GroundCellIndex(e.center.z() - half), z1 = GroundCellIndex(e.center.z() + half);
+  std::vector<size_t> candidates;
+  for (int64_t x = x0; x <= x1; ++x) {
+    for (int64_t y = y0; y <= y1; ++y) {
+      for (int64_t z = z0; z <= z1; ++z) {
+        const auto cell = ground_grid_.find(GroundCellKey(x, y, z));
+        if (cell != ground_grid_.end()) {
+          candidates.insert(candidates.end(), cell->second.begin(), cell->second.end());
+        }
+      }
+    }
+  }
+  for (const size_t index : candidates) {
+    const Eigen::Vector3d& p = ground_points_[index];
+    const Eigen::Vector3d d = p - e.center;
+    const double along = d.dot(up);
+    if ((d - along * up).squaredNorm() > reach * reach) continue;
+    const double h = ground.Height(p);
+    if (std::abs(h) > options_.local_ground_max_step_m) continue;
+    // Outside the (10% enlarged) ellipsoid: not the object's own points.
+    const Eigen::Vector3d local = r.transpose() * d;
+    if (local.cwiseQuotient(1.1 * e.semi_axes).squaredNorm() <= 1.0) continue;
+    heights.push_back(h);
+  }
+  if (static_cast<int>(heights.size()) < options_.local_ground_min_points) return ground;
+  std::nth_element(heights.begin(), heights.begin() + heights.size() / 2, heights.end());
+  ground.offset -= heights[heights.size() / 2];
+  return ground;
+}
+
 EllipsoidRefineOptions ObjectMapper::RefineOptionsFor(const ObjectLandmark& object) const {
   EllipsoidRefineOptions refine = options_.refine;
+  if (!refine.ground) refine.ground = GroundFor(object);
   if (!options_.use_size_priors) return refine;
   const auto prior = options_.size_priors.find(object.label);
   if (prior != options_.size_priors.end() && refine.size_prior_m == 0.0) {
@@ -618,6 +745,11 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
     }
     if (auto e = InitializeEllipsoidFromRays(subset, options_.init)) starts.push_back(*e);
     if (auto e = InitializeEllipsoidFromPoints(positions, options_.init)) starts.push_back(*e);
+    if (const std::optional<GroundPlane> ground = GroundFor(*object)) {
+      if (auto e = InitializeEllipsoidOnGround(subset, *ground, options_.init)) {
+        starts.push_back(*e);
+      }
+    }
     if (starts.empty()) return;
     const EllipsoidRefineOptions full = RefineOptionsFor(*object);
     EllipsoidRefineOptions quick = full;

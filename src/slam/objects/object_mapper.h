@@ -5,6 +5,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -152,6 +153,38 @@ struct ObjectMapperOptions {
   // Real objects are rounded boxes: the modelled extent is the ellipsoid's
   // outline extent^(1-w) times the box's^w (and the centre in between).
   double box_silhouette_weight = 0.5;
+  // Ground support (EllipsoidRefineOptions::ground, and the ground
+  // initializer InitializeEllipsoidOnGround) for objects whose label is in
+  // `ground_labels`, once the body's height above the ground is known:
+  // `body_height_m` when > 0, else the value given to SetBodyHeight() (the
+  // pipeline estimates it from the map points under the keyframes,
+  // EstimateBodyHeight). The ground under an object is the plane through the
+  // body-frame point -h * body_up of the keyframe nearest the object, normal
+  // to that keyframe's body_up (it follows the road's slope), moved to the
+  // local ground around the object (SetGroundPoints). Poles (street lamps,
+  // traffic signs and lights) are left out by default: their masks lose the
+  // pole beyond 10 m, so the outlines end metres above the ground, and
+  // resting them on it moved them metres off (docs/objects.md).
+  bool ground_support = true;
+  double body_height_m = 0.0;
+  Eigen::Vector3d body_up = Eigen::Vector3d::UnitZ();
+  std::set<std::string> ground_labels = {
+      "car",          "truck",        "bus",       "van",       "motorcycle",   "bicycle",
+      "person",       "tree",         "fire hydrant", "bench",  "trash bin",    "mailbox",
+      "potted plant", "bollard",      "traffic cone"};
+  // ... and only for objects seen from closer than this (0 = any distance):
+  // seen only from far, the contact is a few pixels below the horizon, and
+  // a bottom hidden by what stands in front (parked cars before trees)
+  // moved objects metres off.
+  double ground_max_distance_m = 15.0;
+  // The local ground (SetGroundPoints): the median height above the
+  // keyframe's ground plane of the points within `local_ground_margin_m` of
+  // the object's footprint (outside its ellipsoid) whose height lies in
+  // [-local_ground_max_step_m, +local_ground_max_step_m]; at least
+  // `local_ground_min_points` of them, else the plane as it is.
+  double local_ground_margin_m = 1.5;
+  double local_ground_max_step_m = 0.4;
+  int local_ground_min_points = 8;
   // Merge same-label objects whose ellipsoids overlap this much (3D IoU).
   double merge_iou = 0.25;
   // ... or whose centres are closer than this times the larger of the two
@@ -244,6 +277,17 @@ class ObjectMapper {
   // New keyframe poses (after bundle adjustment or a loop closure): moves
   // every observation's plane. Unknown keyframes are ignored.
   void UpdateKeyframePoses(const std::map<int64_t, Rigid3d>& world_from_body);
+  // The height of the body frame's origin above the ground (metres, > 0),
+  // for ground support when options.body_height_m is not set.
+  void SetBodyHeight(double body_height_m);
+  // Map points (world) for the local ground height: objects beside the road
+  // stand on a kerb or a verge, not at the road's height. GroundFor raises or
+  // lowers the keyframe's ground plane to the median height of the points
+  // around the object's footprint (options.local_ground_*).
+  void SetGroundPoints(std::vector<Eigen::Vector3d> points_world);
+  // The ground under `object` (nullopt: no ground support for it).
+  std::optional<GroundPlane> GroundFor(const ObjectLandmark& object) const;
+
   // New map point positions (ids unknown to an object are ignored).
   void UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>& positions);
 
@@ -316,6 +360,9 @@ class ObjectMapper {
   // Temporal memory, reverse index: (camera, track id) -> object and when seen.
   std::map<std::pair<int, int64_t>, std::pair<ObjectId, int64_t>> track_memory_;
   std::map<int64_t, Rigid3d> keyframe_poses_;  // world_from_body
+  double body_height_m_ = 0.0;  // from SetBodyHeight
+  std::vector<Eigen::Vector3d> ground_points_;
+  std::unordered_map<int64_t, std::vector<size_t>> ground_grid_;  // cell -> ground_points_ indices
   ObjectId next_id_ = 1;
   int64_t keyframe_count_ = 0;
 };

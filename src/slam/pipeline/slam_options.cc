@@ -3,6 +3,7 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <set>
 #include <sstream>
 #include <variant>
 #include <vector>
@@ -23,7 +24,8 @@ void RequireRange(double value, double low, double high, const char* field) {
 }
 
 // One configurable field: its dotted key and where it lives.
-using FieldPointer = std::variant<int*, double*, bool*, RobustLoss*>;
+using LabelSet = std::set<std::string>;
+using FieldPointer = std::variant<int*, double*, bool*, RobustLoss*, LabelSet*>;
 struct Field {
   std::string key;
   FieldPointer pointer;
@@ -99,6 +101,16 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.refine.size_prior_weight_per_observation",
        &ob.refine.size_prior_weight_per_observation},
       {"objects.refine.gravity_aligned", &ob.refine.gravity_aligned},
+      {"objects.refine.ground_sigma_m", &ob.refine.ground_sigma_m},
+      {"objects.refine.ground_weight_per_observation", &ob.refine.ground_weight_per_observation},
+      {"objects.ground_support", &ob.ground_support},
+      {"objects.body_height_m", &ob.body_height_m},
+      {"objects.ground_max_distance_m", &ob.ground_max_distance_m},
+      {"objects.local_ground_margin_m", &ob.local_ground_margin_m},
+      {"objects.local_ground_max_step_m", &ob.local_ground_max_step_m},
+      {"objects.local_ground_min_points", &ob.local_ground_min_points},
+      {"objects.ground_labels", &ob.ground_labels},
+      {"objects.box_labels", &ob.box_labels},
       {"objects.association.accept_score", &ob.association.accept_score},
       {"objects.association.assign_score", &ob.association.assign_score},
   };
@@ -129,11 +141,23 @@ void SetField(const Field& field, const YAML::Node& value, const std::string& so
                                                    (value.IsScalar() ? value.Scalar() : "a map") +
                                                    "'");
   };
+  if (auto* labels = std::get_if<LabelSet*>(&field.pointer)) {
+    if (!value.IsSequence()) fail("a list of labels");
+    LabelSet parsed;
+    for (const YAML::Node& item : value) {
+      if (!item.IsScalar() || item.Scalar().empty()) fail("a list of labels");
+      parsed.insert(item.Scalar());
+    }
+    **labels = std::move(parsed);
+    return;
+  }
   if (!value.IsScalar()) fail("a value");
   std::visit(
       [&](auto* pointer) {
         using T = std::remove_pointer_t<decltype(pointer)>;
-        if constexpr (std::is_same_v<T, RobustLoss>) {
+        if constexpr (std::is_same_v<T, LabelSet>) {
+          // (read above: a list, not a scalar)
+        } else if constexpr (std::is_same_v<T, RobustLoss>) {
           const auto loss = ParseRobustLoss(value.Scalar());
           if (!loss) fail("none, huber or cauchy");
           *pointer = *loss;
@@ -317,7 +341,15 @@ std::string SlamConfigToYaml(const SlamOptions& options) {
     std::visit(
         [&](auto* pointer) {
           using T = std::remove_pointer_t<decltype(pointer)>;
-          if constexpr (std::is_same_v<T, RobustLoss>) {
+          if constexpr (std::is_same_v<T, LabelSet>) {
+            out << "[";
+            for (auto it = pointer->begin(); it != pointer->end(); ++it) {
+              out << (it == pointer->begin() ? "\"" : ", \"");
+              for (const char c : *it) out << (c == '"' || c == '\\' ? "\\" : "") << c;
+              out << '"';
+            }
+            out << "]";
+          } else if constexpr (std::is_same_v<T, RobustLoss>) {
             out << RobustLossName(*pointer);
           } else if constexpr (std::is_same_v<T, bool>) {
             out << (*pointer ? "true" : "false");

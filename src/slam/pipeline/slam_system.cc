@@ -12,6 +12,7 @@
 #include "graph/util/parallel.h"
 #include "slam/geometry/triangulation.h"
 #include "slam/matching/hamming.h"
+#include "slam/objects/ground.h"
 #include "slam/pipeline/local_mapping.h"
 
 namespace mcoo {
@@ -843,6 +844,21 @@ void SlamSystem::TagKeyframeObjects(KeyframeId id) {
 objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions& options) const {
   objects::ObjectMapper mapper(options);
   std::lock_guard<std::mutex> lock(map_mutex_);
+  if (options.ground_support && options.body_height_m <= 0.0) {
+    std::vector<Rigid3d> poses;
+    for (const auto& [id, keyframe] : map_.keyframes()) poses.push_back(keyframe.world_from_body);
+    std::vector<Eigen::Vector3d> points;
+    for (const auto& [id, point] : map_.points()) points.push_back(point.position_world);
+    if (const std::optional<double> height =
+            objects::EstimateBodyHeight(poses, points, options.body_up)) {
+      spdlog::info("objects: body {:.2f} m above the ground (from {} map points)", *height,
+                   points.size());
+      mapper.SetBodyHeight(*height);
+      mapper.SetGroundPoints(std::move(points));
+    } else {
+      spdlog::info("objects: ground not found under the keyframes; no ground support");
+    }
+  }
   std::vector<const Keyframe*> ordered;
   for (const auto& [id, perception] : keyframe_perception_) {
     if (map_.HasKeyframe(id)) ordered.push_back(&map_.keyframe(id));
