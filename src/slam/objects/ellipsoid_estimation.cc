@@ -386,8 +386,10 @@ std::optional<Ellipsoid> InitializeEllipsoidOnGround(
         Eigen::Rotation2Dd(o->ellipse.angle).toRotationMatrix() * o->ellipse.semi_axes.asDiagonal();
     for (int s = 0; s < kSamples; ++s) {
       const double t = 2.0 * kPi * s / kSamples;
-      const Eigen::Vector2d p = o->ellipse.center + axes * Eigen::Vector2d(std::cos(t), std::sin(t));
-      const Eigen::Vector3d ray = (world_from_plane * Eigen::Vector3d(p.x(), p.y(), 1.0)).normalized();
+      const Eigen::Vector2d p =
+          o->ellipse.center + axes * Eigen::Vector2d(std::cos(t), std::sin(t));
+      const Eigen::Vector3d ray =
+          (world_from_plane * Eigen::Vector3d(p.x(), p.y(), 1.0)).normalized();
       const double down = ray.dot(ground.normal);
       if (down < lowest_dot) {
         lowest_dot = down;

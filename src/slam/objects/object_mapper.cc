@@ -353,9 +353,12 @@ std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object)
   // footprint's ring and the ground below the object.
   const double half = reach + e.semi_axes.maxCoeff() + options_.local_ground_max_step_m;
   std::vector<double> heights;
-  const int64_t x0 = GroundCellIndex(e.center.x() - half), x1 = GroundCellIndex(e.center.x() + half);
-  const int64_t y0 = GroundCellIndex(e.center.y() - half), y1 = GroundCellIndex(e.center.y() + half);
-  const int64_t z0 = GroundCellIndex(e.center.z() - half), z1 = GroundCellIndex(e.center.z() + half);
+  const int64_t x0 = GroundCellIndex(e.center.x() - half),
+                x1 = GroundCellIndex(e.center.x() + half);
+  const int64_t y0 = GroundCellIndex(e.center.y() - half),
+                y1 = GroundCellIndex(e.center.y() + half);
+  const int64_t z0 = GroundCellIndex(e.center.z() - half),
+                z1 = GroundCellIndex(e.center.z() + half);
   std::vector<size_t> candidates;
   for (int64_t x = x0; x <= x1; ++x) {
     for (int64_t y = y0; y <= y1; ++y) {

@@ -168,10 +168,10 @@ struct ObjectMapperOptions {
   bool ground_support = true;
   double body_height_m = 0.0;
   Eigen::Vector3d body_up = Eigen::Vector3d::UnitZ();
-  std::set<std::string> ground_labels = {
-      "car",          "truck",        "bus",       "van",       "motorcycle",   "bicycle",
-      "person",       "tree",         "fire hydrant", "bench",  "trash bin",    "mailbox",
-      "potted plant", "bollard",      "traffic cone"};
+  std::set<std::string> ground_labels = {"car",          "truck",   "bus",         "van",
+                                         "motorcycle",   "bicycle", "person",      "tree",
+                                         "fire hydrant", "bench",   "trash bin",   "mailbox",
+                                         "potted plant", "bollard", "traffic cone"};
   // ... and only for objects seen from closer than this (0 = any distance):
   // seen only from far, the contact is a few pixels below the horizon, and
   // a bottom hidden by what stands in front (parked cars before trees)
@@ -360,7 +360,7 @@ class ObjectMapper {
   // Temporal memory, reverse index: (camera, track id) -> object and when seen.
   std::map<std::pair<int, int64_t>, std::pair<ObjectId, int64_t>> track_memory_;
   std::map<int64_t, Rigid3d> keyframe_poses_;  // world_from_body
-  double body_height_m_ = 0.0;  // from SetBodyHeight
+  double body_height_m_ = 0.0;                 // from SetBodyHeight
   std::vector<Eigen::Vector3d> ground_points_;
   std::unordered_map<int64_t, std::vector<size_t>> ground_grid_;  // cell -> ground_points_ indices
   ObjectId next_id_ = 1;
