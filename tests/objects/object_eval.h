@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <map>
 #include <set>
 #include <tuple>
@@ -47,8 +48,11 @@ inline Eigen::Vector3d Sorted(const Eigen::Vector3d& v) {
   return s;
 }
 
-inline ObjectMapper RunMapper(const Stream& stream, const ObjectMapperOptions& options) {
+// `setup` (optional) prepares the mapper before the first keyframe.
+inline ObjectMapper RunMapper(const Stream& stream, const ObjectMapperOptions& options,
+                              const std::function<void(ObjectMapper*)>& setup = nullptr) {
   ObjectMapper mapper(options);
+  if (setup) setup(&mapper);
   for (const StreamKeyframe& kf : stream.keyframes) {
     mapper.AddKeyframe(kf.id, kf.timestamp_ns, kf.world_from_body, stream.rig, kf.cameras,
                        kf.points.empty() ? nullptr : &kf.points);

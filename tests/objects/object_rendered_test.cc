@@ -7,13 +7,16 @@
 // on realistic outlines (box-like silhouettes, partial views), not only on exact ellipsoid
 // outlines.
 
+#include <cmath>
 #include <cstdio>
+#include <optional>
 #include <vector>
 
 #include <gtest/gtest.h>
 
 #include "objects/object_eval.h"
 #include "objects/object_rendered_stream.h"
+#include "slam/objects/ground.h"
 
 namespace mcoo::objects {
 namespace {
@@ -46,6 +49,56 @@ TEST(ObjectRenderedTest, DefaultDetectorErrors) {
     EXPECT_LT(ev.median_centre_error_m, 1.0);
     EXPECT_GE(ev.median_iou, 0.15);
   }
+}
+
+// Ground support on the same stream: the body height comes from the map
+// points under the keyframes, as the pipeline estimates it, and the local
+// ground from the points beside each object.
+TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
+  const testing::Stream stream = testing::MakeRenderedStream(testing::RenderedStreamOptions{});
+  std::vector<Rigid3d> poses;
+  std::vector<Eigen::Vector3d> points;
+  for (const testing::StreamKeyframe& kf : stream.keyframes) {
+    poses.push_back(kf.world_from_body);
+    for (const auto& camera : kf.points) {
+      for (const DetectionPoints& inside : camera) {
+        points.insert(points.end(), inside.positions.begin(), inside.positions.end());
+      }
+    }
+  }
+  const std::optional<double> height = EstimateBodyHeight(poses, points, Eigen::Vector3d::UnitZ());
+  ASSERT_TRUE(height);
+  // The synthetic rig's body origin is 1.6 m above the road (docs/synthetic.md);
+  // these points are only those inside detection boxes, many of them on the
+  // 0.15 m kerbs beside the objects.
+  EXPECT_NEAR(*height, 1.6, 0.05);
+
+  ObjectMapperOptions off;
+  off.ground_support = false;
+  const testing::Evaluation without = testing::Evaluate(stream, testing::RunMapper(stream, off));
+  testing::Print("no ground", without);
+  const ObjectMapper mapper =
+      testing::RunMapper(stream, ObjectMapperOptions{}, [&](ObjectMapper* m) {
+        m->SetBodyHeight(*height);
+        m->SetGroundPoints(points);
+      });
+  const testing::Evaluation with = testing::Evaluate(stream, mapper);
+  testing::Print("ground", with);
+  EXPECT_GT(with.median_iou, without.median_iou + 0.01);
+  EXPECT_LT(with.median_centre_error_m, without.median_centre_error_m);
+  EXPECT_GE(with.object_recall, without.object_recall - 0.02);
+  EXPECT_GE(with.pair_f1, without.pair_f1 - 0.01);
+  // Supported objects rest on the local ground: their lowest points lie
+  // within a few centimetres of it.
+  std::vector<double> gaps;
+  for (const auto& [id, object] : mapper.objects()) {
+    const std::optional<GroundPlane> ground = mapper.GroundFor(object);
+    if (object.initialized && ground) {
+      gaps.push_back(std::abs(LowestPointHeight(object.ellipsoid, *ground)));
+    }
+  }
+  ASSERT_GT(gaps.size(), 10u);
+  EXPECT_LT(testing::Median(gaps), 0.1);
 }
 
 }  // namespace
