@@ -1,5 +1,8 @@
 #include "slam/pipeline/slam_options.h"
 
+#include <set>
+#include <string>
+
 #include <gtest/gtest.h>
 
 #include "graph/util/error.h"
@@ -38,6 +41,10 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_DOUBLE_EQ(options.objects.min_parallax_span_deg, 10.0);
   EXPECT_DOUBLE_EQ(options.objects.refine.shape_prior_weight, 0.25);
   EXPECT_DOUBLE_EQ(options.objects.association.assign_score, 0.4);
+  ParseSlamConfig("objects: {ground_labels: [car, street lamp], body_height_m: 1.2}\n",
+                  "ground.yaml", &options);
+  EXPECT_EQ(options.objects.ground_labels, (std::set<std::string>{"car", "street lamp"}));
+  EXPECT_DOUBLE_EQ(options.objects.body_height_m, 1.2);
   EXPECT_EQ(options.features.max_features, 640);  // kept from the first file
   const SlamOptions defaults;
   EXPECT_EQ(options.tracking.min_inliers, defaults.tracking.min_inliers);
@@ -50,6 +57,8 @@ TEST(SlamOptions, EffectiveConfigRoundTrips) {
   options.tracking.refinement.loss = RobustLoss::kCauchy;
   options.keyframes.max_rotation_deg = 12.5;
   options.mapping.async = false;
+  options.objects.ground_labels = {"tree", "say \"cheese\"", "back\\slash"};
+  options.objects.refine.ground_sigma_m = 0.25;
   const std::string yaml = SlamConfigToYaml(options);
   SlamOptions read;
   ParseSlamConfig(yaml, "effective.yaml", &read);
@@ -57,6 +66,9 @@ TEST(SlamOptions, EffectiveConfigRoundTrips) {
   EXPECT_EQ(read.tracking.refinement.loss, RobustLoss::kCauchy);
   EXPECT_DOUBLE_EQ(read.keyframes.max_rotation_deg, 12.5);
   EXPECT_FALSE(read.mapping.async);
+  EXPECT_EQ(read.objects.ground_labels, options.objects.ground_labels);
+  EXPECT_EQ(read.objects.box_labels, options.objects.box_labels);
+  EXPECT_DOUBLE_EQ(read.objects.refine.ground_sigma_m, 0.25);
   EXPECT_EQ(SlamConfigToYaml(read), yaml);
 }
 
@@ -86,6 +98,11 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("features: {max_features: 10", "malformed YAML");
   ExpectConfigError("objects: {min_init_observations: 1}", "objects.min_init_observations");
   ExpectConfigError("objects: {use_size_priors: often}", "true or false");
+  ExpectConfigError("objects: {ground_labels: tree}", "a list of labels");
+  ExpectConfigError("objects: {ground_labels: [tree, [car]]}", "a list of labels");
+  ExpectConfigError("objects: {refine: {ground_sigma_m: 0}}", "ground_sigma_m");
+  ExpectConfigError("objects: {body_height_m: -1}", "body_height_m");
+  ExpectConfigError("objects: {ground_max_distance_m: -5}", "ground_max_distance_m");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {
