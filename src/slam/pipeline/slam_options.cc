@@ -98,6 +98,8 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.box_silhouette_weight", &ob.box_silhouette_weight},
       {"objects.use_size_priors", &ob.use_size_priors},
       {"objects.refine.shape_prior_weight", &ob.refine.shape_prior_weight},
+      {"objects.refine.centre_weight_per_observation", &ob.refine.centre_weight_per_observation},
+      {"objects.refine.max_centre_weight", &ob.refine.max_centre_weight},
       {"objects.refine.size_prior_weight_per_observation",
        &ob.refine.size_prior_weight_per_observation},
       {"objects.refine.gravity_aligned", &ob.refine.gravity_aligned},
