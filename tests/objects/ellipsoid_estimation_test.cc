@@ -248,15 +248,26 @@ TEST(EllipsoidRefineTest, GravityAlignedStaysUprightAndCentreTermPulls) {
 // Seen from one place only, the outlines fix the angular size and leave the
 // depth free: an ellipsoid 0.6 times as large at 0.6 times the distance
 // projects the same. The class size prior picks the depth.
+// Five views of `truth` from `eye`, and the projection-equivalent ellipsoid
+// 0.6 times as large at 0.6 times the distance.
+struct OnePlace {
+  std::vector<ObjectObservation> views;
+  Ellipsoid near;
+};
+OnePlace ViewsFromOnePlace(const Ellipsoid& truth, const Eigen::Vector3d& eye, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  OnePlace place;
+  for (int k = 0; k < 5; ++k) place.views.push_back(Observe(truth, eye, 0.001, rng));
+  place.near = truth;
+  place.near.center = eye + 0.6 * (truth.center - eye);
+  place.near.semi_axes = 0.6 * truth.semi_axes;
+  return place;
+}
+
 TEST(EllipsoidRefineTest, SizePriorFixesTheDepthWithoutParallax) {
   const Ellipsoid truth = Truth();
   const Eigen::Vector3d eye(-6.0, -2.0, 1.6);
-  std::mt19937_64 rng(11);
-  std::vector<ObjectObservation> views;
-  for (int k = 0; k < 5; ++k) views.push_back(Observe(truth, eye, 0.001, rng));
-  Ellipsoid near = truth;
-  near.center = eye + 0.6 * (truth.center - eye);
-  near.semi_axes = 0.6 * truth.semi_axes;
+  const auto [views, near] = ViewsFromOnePlace(truth, eye, 11);
   const double true_size = std::cbrt(truth.semi_axes.prod());
 
   EllipsoidRefineOptions options;
@@ -356,12 +367,7 @@ TEST(GroundSupportTest, GroundInitializerPlacesAnObjectWithoutParallax) {
 TEST(GroundSupportTest, GroundResidualFixesTheDepthWithoutParallax) {
   const Ellipsoid truth = Grounded();
   const Eigen::Vector3d eye(-6.0, -2.0, 1.6);
-  std::mt19937_64 rng(23);
-  std::vector<ObjectObservation> views;
-  for (int k = 0; k < 5; ++k) views.push_back(Observe(truth, eye, 0.001, rng));
-  Ellipsoid near = truth;
-  near.center = eye + 0.6 * (truth.center - eye);
-  near.semi_axes = 0.6 * truth.semi_axes;
+  const auto [views, near] = ViewsFromOnePlace(truth, eye, 23);
   const double distance = (truth.center - eye).norm();
 
   EllipsoidRefineOptions options;
