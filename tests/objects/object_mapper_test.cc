@@ -261,6 +261,46 @@ TEST_F(ObjectMapperStreamTest, ReportsStagesAndKeepsPoints) {
   }
 }
 
+// A detection whose box another one overlaps from in front (reaching lower
+// in an upright camera) has those sides marked cut; the one in front and a
+// detection apart have none.
+TEST_F(ObjectMapperStreamTest, OccludedSidesAreMarked) {
+  const auto rectangle = [](double x0, double y0, double x1, double y1) {
+    Detection d;
+    d.label = "car";
+    d.score = 0.9;
+    d.bbox = {x0, y0, x1, y1};
+    d.contour = {{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}};
+    return d;
+  };
+  std::vector<CameraPerception> cameras(1);
+  cameras[0].camera_index = 0;  // the front camera, upright
+  cameras[0].detections = {rectangle(300, 200, 340, 240), rectangle(320, 210, 380, 260),
+                           rectangle(100, 200, 140, 240), rectangle(500, 200, 540, 240),
+                           rectangle(480, 190, 520, 250)};
+  ObjectMapper mapper;
+  mapper.AddKeyframe(0, 0, Rigid3d::Identity(), stream_->rig, cameras);
+  std::map<int, int> sides;
+  for (const auto& [id, object] : mapper.objects()) {
+    for (const ObjectObservation& o : object.observations) sides[o.detection] = o.cut_sides;
+  }
+  ASSERT_EQ(sides.size(), 5u);
+  EXPECT_EQ(sides[0], kCutRight | kCutBottom);
+  EXPECT_EQ(sides[1], 0);
+  EXPECT_EQ(sides[2], 0);
+  EXPECT_EQ(sides[3], kCutLeft | kCutTop | kCutBottom);  // the 4th covers its left part, top to bottom
+  EXPECT_EQ(sides[4], 0);
+  ObjectMapperOptions off;
+  off.occlusion_passes = 0;
+  ObjectMapper plain(off);
+  plain.AddKeyframe(0, 0, Rigid3d::Identity(), stream_->rig, cameras);
+  for (const auto& [id, object] : plain.objects()) {
+    for (const ObjectObservation& o : object.observations) EXPECT_EQ(o.cut_sides, 0);
+  }
+  off.occlusion_passes = -1;
+  EXPECT_THROW(off.Check(), InputError);
+}
+
 TEST(ObjectMapperTest, OptionsAndBadInput) {
   ObjectMapperOptions options;
   options.association.wasserstein_scale = 0.0;

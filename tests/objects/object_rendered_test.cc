@@ -73,15 +73,19 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   // 0.15 m kerbs beside the objects.
   EXPECT_NEAR(*height, 1.6, 0.05);
 
+  // Ground support alone (no widening of occluded outlines, below).
   ObjectMapperOptions off;
   off.ground_support = false;
+  off.occlusion_passes = 0;
   const testing::Evaluation without = testing::Evaluate(stream, testing::RunMapper(stream, off));
   testing::Print("no ground", without);
-  const ObjectMapper mapper =
-      testing::RunMapper(stream, ObjectMapperOptions{}, [&](ObjectMapper* m) {
-        m->SetBodyHeight(*height);
-        m->SetGroundPoints(points);
-      });
+  ObjectMapperOptions ground_only;
+  ground_only.occlusion_passes = 0;
+  const auto setup = [&](ObjectMapper* m) {
+    m->SetBodyHeight(*height);
+    m->SetGroundPoints(points);
+  };
+  const ObjectMapper mapper = testing::RunMapper(stream, ground_only, setup);
   const testing::Evaluation with = testing::Evaluate(stream, mapper);
   testing::Print("ground", with);
   EXPECT_GT(with.median_iou, without.median_iou + 0.01);
@@ -99,6 +103,23 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   }
   ASSERT_GT(gaps.size(), 10u);
   EXPECT_LT(testing::Median(gaps), 0.1);
+
+  // Occluded outlines: the stream has them (parked cars, trees behind
+  // objects). Widening their cut sides to the prediction in the last
+  // refinement (the default) places objects better and, since it runs after
+  // the merging, keeps the association.
+  const ObjectMapper widened = testing::RunMapper(stream, ObjectMapperOptions{}, setup);
+  int cut = 0;
+  for (const auto& [id, object] : widened.objects()) {
+    for (const ObjectObservation& o : object.observations) cut += o.cut_sides != 0;
+  }
+  EXPECT_GT(cut, 20);
+  const testing::Evaluation full = testing::Evaluate(stream, widened);
+  testing::Print("ground+cuts", full);
+  EXPECT_GT(full.median_iou, with.median_iou + 0.05);
+  EXPECT_LE(full.median_centre_error_m, with.median_centre_error_m);
+  EXPECT_GE(full.object_recall, with.object_recall - 0.02);
+  EXPECT_GE(full.pair_f1, with.pair_f1 - 0.01);
 }
 
 }  // namespace

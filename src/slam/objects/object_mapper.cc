@@ -96,6 +96,7 @@ void ObjectMapperOptions::Check() const {
   if (!(ground_max_distance_m >= 0.0) || !std::isfinite(ground_max_distance_m)) {
     ThrowInputError("ground_max_distance_m", "must be finite and >= 0 (0: no limit)");
   }
+  if (occlusion_passes < 0) ThrowInputError("occlusion_passes", "must be >= 0 (0: off)");
   if (!(local_ground_margin_m >= 0.0) || !std::isfinite(local_ground_margin_m)) {
     ThrowInputError("local_ground_margin_m", "must be finite and >= 0");
   }
@@ -135,6 +136,54 @@ std::optional<Eigen::Vector3d> ObjectLandmark::PointCentroid() const {
 }
 
 namespace {
+
+// The sides of detection `index`'s box that a detection in front (reaching
+// lower in an upright camera's image) overlaps: ObjectObservation::cut_sides.
+uint8_t CutSides(const std::vector<Detection>& detections, size_t index, double min_score) {
+  const std::array<double, 4>& box = detections[index].bbox;
+  const double width = box[2] - box[0];
+  const double height = box[3] - box[1];
+  if (!(width > 0.0 && height > 0.0)) return 0;
+  uint8_t sides = 0;
+  for (size_t k = 0; k < detections.size(); ++k) {
+    if (k == index || detections[k].score < min_score) continue;
+    const std::array<double, 4>& other = detections[k].bbox;
+    if (!(other[3] > box[3] + 1.0)) continue;  // not in front
+    const double w = std::min(box[2], other[2]) - std::max(box[0], other[0]);
+    const double h = std::min(box[3], other[3]) - std::max(box[1], other[1]);
+    if (!(w > 0.0 && h > 0.0)) continue;
+    if (h >= 0.3 * height) {
+      if (other[0] <= box[0] + 1.0 && other[2] > box[0]) sides |= kCutLeft;
+      if (other[2] >= box[2] - 1.0 && other[0] < box[2]) sides |= kCutRight;
+    }
+    if (w >= 0.3 * width) {
+      if (other[1] < box[3] && other[3] > box[3]) sides |= kCutBottom;
+      if (other[1] <= box[1] + 1.0) sides |= kCutTop;
+    }
+  }
+  return sides;
+}
+
+// `observation` with its cut sides (axis-aligned extent) widened to
+// `predicted` where that reaches farther out.
+ObjectObservation WidenCutSides(const ObjectObservation& observation, const Ellipse2d& predicted) {
+  ObjectObservation widened = observation;
+  if (observation.cut_sides == 0 || observation.ellipse.angle != 0.0) return widened;
+  const Eigen::Matrix2d shape = predicted.ShapeMatrix();
+  const Eigen::Vector2d reach(std::sqrt(shape(0, 0)), std::sqrt(shape(1, 1)));
+  Eigen::Vector2d low = observation.ellipse.center - observation.ellipse.semi_axes;
+  Eigen::Vector2d high = observation.ellipse.center + observation.ellipse.semi_axes;
+  const Eigen::Vector2d predicted_low = predicted.center - reach;
+  const Eigen::Vector2d predicted_high = predicted.center + reach;
+  if (observation.cut_sides & kCutLeft) low.x() = std::min(low.x(), predicted_low.x());
+  if (observation.cut_sides & kCutRight) high.x() = std::max(high.x(), predicted_high.x());
+  if (observation.cut_sides & kCutTop) low.y() = std::min(low.y(), predicted_low.y());
+  if (observation.cut_sides & kCutBottom) high.y() = std::max(high.y(), predicted_high.y());
+  widened.ellipse.center = 0.5 * (low + high);
+  widened.ellipse.semi_axes = 0.5 * (high - low);
+  widened.gaussian = EllipseToGaussian(widened.ellipse);
+  return widened;
+}
 
 // At most `count` of the observations, evenly spread over the list (which
 // is in time order), the newest always included.
@@ -407,21 +456,39 @@ bool ObjectMapper::IsBoxLike(const ObjectLandmark& object) const {
 void ObjectMapper::RefineBoxSilhouette(ObjectLandmark* object,
                                        const std::vector<const ObjectObservation*>& observations,
                                        const std::optional<Eigen::Vector3d>& centroid,
-                                       int max_iterations) {
-  if (!IsBoxLike(*object)) return;
+                                       int max_iterations, bool widen_cut_sides) {
+  const bool box_like = IsBoxLike(*object);
+  bool cut = false;
+  for (const ObjectObservation* o : observations) cut = cut || o->cut_sides != 0;
+  if (!widen_cut_sides || options_.occlusion_passes == 0) cut = false;
+  if (!box_like && !cut) return;
   Ellipsoid ellipsoid = object->ellipsoid;
   EllipsoidRefineOptions refine = RefineOptionsFor(*object);
   refine.max_iterations = max_iterations;
   EllipsoidRefineSummary summary;
   // Fixed point: the correction depends on the estimate (its orientation
-  // relative to each view), the estimate on the corrected outlines.
-  for (int pass = 0; pass < options_.box_passes; ++pass) {
+  // relative to each view, what of it the occluders hide), the estimate on
+  // the corrected outlines.
+  const int passes = std::max(box_like ? options_.box_passes : 0, cut ? options_.occlusion_passes : 0);
+  for (int pass = 0; pass < passes; ++pass) {
     std::vector<ObjectObservation> corrected;
     corrected.reserve(observations.size());
+    ObjectLandmark probe;
+    probe.initialized = true;
+    probe.label = object->label;
+    probe.ellipsoid = ellipsoid;
     for (const ObjectObservation* o : observations) {
-      if (std::optional<ObjectObservation> c =
-              BoxToEllipsoidObservation(*o, ellipsoid, options_.box_silhouette_weight)) {
-        corrected.push_back(std::move(*c));
+      ObjectObservation c = *o;
+      if (cut && o->cut_sides != 0) {
+        if (const std::optional<Ellipse2d> predicted = PredictEllipse(probe, *o)) {
+          c = WidenCutSides(*o, *predicted);
+        }
+      }
+      if (!box_like) {
+        corrected.push_back(std::move(c));
+      } else if (std::optional<ObjectObservation> b =
+                     BoxToEllipsoidObservation(c, ellipsoid, options_.box_silhouette_weight)) {
+        corrected.push_back(std::move(*b));
       }
     }
     if (corrected.size() < 3) return;
@@ -534,6 +601,11 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
                       "no such camera in the rig (" + std::to_string(rig.size()) + " cameras)");
     }
     const RigCamera& rig_camera = rig.camera(static_cast<size_t>(camera));
+    // Occlusion is judged on image rows and columns when the camera is
+    // upright (its y axis within 30 degrees of the body's down).
+    const Eigen::Vector3d up_in_camera =
+        rig_camera.body_from_cam.rotation.conjugate() * options_.body_up.normalized();
+    const bool upright = -up_in_camera.y() > std::cos(30.0 * 3.14159265358979323846 / 180.0);
     for (size_t k = 0; k < perception.detections.size(); ++k) {
       const Detection& detection = perception.detections[k];
       DetectionAssociation entry;
@@ -545,6 +617,10 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
           MakeObservation(detection, *rig_camera.model, world_from_body, rig_camera.body_from_cam,
                           options_.observation);
       if (!observation) continue;
+      if (upright && options_.occlusion_passes > 0) {
+        observation->cut_sides =
+            CutSides(perception.detections, k, association.min_detection_score);
+      }
       observation->keyframe_id = keyframe_id;
       observation->timestamp_ns = timestamp_ns;
       observation->camera = camera;
@@ -778,7 +854,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
     object->relative_rms = best_cost;
     object->initialized = true;
     object->observations_at_refine = count;
-    RefineBoxSilhouette(object, subset, centroid, options_.incremental_iterations);
+    RefineBoxSilhouette(object, subset, centroid, options_.incremental_iterations, false);
     return;
   }
   const int grown = count - object->observations_at_refine;
@@ -799,7 +875,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
   object->rms_wasserstein = summary.rms_wasserstein;
   object->relative_rms = summary.relative_rms;
   object->observations_at_refine = count;
-  RefineBoxSilhouette(object, subset, centroid, refine.max_iterations);
+  RefineBoxSilhouette(object, subset, centroid, refine.max_iterations, widen_cut_sides_);
 }
 
 void ObjectMapper::UpdateKeyframePoses(const std::map<int64_t, Rigid3d>& world_from_body) {
@@ -829,6 +905,17 @@ void ObjectMapper::UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>
 void ObjectMapper::Optimize() {
   for (auto& [id, object] : objects_) Estimate(&object, true);
   MergeDuplicates();
+  // The occluded outlines' cut sides widened in a last refinement, after the
+  // merging: the association and the merging see the outlines as they are.
+  if (options_.occlusion_passes > 0) {
+    widen_cut_sides_ = true;
+    for (auto& [id, object] : objects_) {
+      const bool any_cut = std::any_of(object.observations.begin(), object.observations.end(),
+                                       [](const ObjectObservation& o) { return o.cut_sides != 0; });
+      if (any_cut) Estimate(&object, true);
+    }
+    widen_cut_sides_ = false;
+  }
   Prune(false);
 }
 

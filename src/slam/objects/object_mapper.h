@@ -185,6 +185,10 @@ struct ObjectMapperOptions {
   double local_ground_margin_m = 1.5;
   double local_ground_max_step_m = 0.4;
   int local_ground_min_points = 8;
+  // Fixed-point passes widening the cut sides of occluded outlines
+  // (ObjectObservation::cut_sides) to the current estimate's prediction
+  // before each refinement (0 = off).
+  int occlusion_passes = 2;
   // Merge same-label objects whose ellipsoids overlap this much (3D IoU).
   double merge_iou = 0.25;
   // ... or whose centres are closer than this times the larger of the two
@@ -343,7 +347,8 @@ class ObjectMapper {
   // The box-silhouette passes of the refinement (see box_labels).
   void RefineBoxSilhouette(ObjectLandmark* object,
                            const std::vector<const ObjectObservation*>& observations,
-                           const std::optional<Eigen::Vector3d>& centroid, int max_iterations);
+                           const std::optional<Eigen::Vector3d>& centroid, int max_iterations,
+                           bool widen_cut_sides);
   // Largest angle (degrees) between the rays from the observing cameras to
   // the object's centre (over a spread subset of its observations).
   double ParallaxSpanDeg(const ObjectLandmark& object) const;
@@ -360,6 +365,7 @@ class ObjectMapper {
   // Temporal memory, reverse index: (camera, track id) -> object and when seen.
   std::map<std::pair<int, int64_t>, std::pair<ObjectId, int64_t>> track_memory_;
   std::map<int64_t, Rigid3d> keyframe_poses_;  // world_from_body
+  bool widen_cut_sides_ = false;  // during Optimize's last refinement
   double body_height_m_ = 0.0;                 // from SetBodyHeight
   std::vector<Eigen::Vector3d> ground_points_;
   std::unordered_map<int64_t, std::vector<size_t>> ground_grid_;  // cell -> ground_points_ indices

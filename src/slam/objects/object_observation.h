@@ -20,6 +20,9 @@ constexpr ObjectId kNoObject = -1;
 
 // One detection turned into a measurement of an object: its outline's
 // ellipse on the local normalized plane of that (camera, keyframe).
+// ObjectObservation::cut_sides bits: the extent's -x, +x, -y (top), +y (bottom) sides.
+constexpr uint8_t kCutLeft = 1, kCutRight = 2, kCutTop = 4, kCutBottom = 8;
+
 struct ObjectObservation {
   int64_t keyframe_id = -1;
   int64_t timestamp_ns = 0;
@@ -36,6 +39,13 @@ struct ObjectObservation {
   // The outline touched the image border (or left the lens's valid region):
   // the fit extrapolates, so estimation ignores it; association still uses it.
   bool truncated = false;
+  // Sides of the outline's extent cut by a detection in front (its box
+  // overlaps that edge and reaches lower in the image: nearer on the
+  // ground), as kCut* bits on the plane's axes: the object may continue
+  // behind the occluder, so there the outline bounds its extent from inside
+  // only (ObjectMapper widens those sides to the prediction when it is
+  // larger).
+  uint8_t cut_sides = 0;
   double fit_inlier_ratio = 0.0;
   std::vector<int64_t> point_ids;                // map points inside the detection
   std::vector<Eigen::Vector3d> point_positions;  // their world positions (same order)
