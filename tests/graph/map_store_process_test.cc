@@ -225,10 +225,14 @@ TEST(MapStoreProcessTest, SigkillMidCommitLeavesThePreviousVersionIntact) {
           break;
         }
       }
+      // What it announced before the kill landed: during the delay it may
+      // have finished that commit and begun (or even finished) the next.
       while (true) {
         const std::string line = child.ReadLine(100);
         if (line.empty()) break;
-        if (StartsWith(line, "end")) last_ended = *ParseInt(SplitWhitespace(line)[1]);
+        const uint64_t version = static_cast<uint64_t>(*ParseInt(SplitWhitespace(line)[1]));
+        if (StartsWith(line, "end")) last_ended = version;
+        if (StartsWith(line, "begin")) last_begun = version;
       }
     }
     // Reopen as the writer (recovers the log) and check every version.
