@@ -458,11 +458,12 @@ void ObjectMapper::RefineBoxSilhouette(ObjectLandmark* object,
                                        const std::optional<Eigen::Vector3d>& centroid,
                                        int max_iterations, bool widen_cut_sides) {
   const bool box_like = IsBoxLike(*object);
-  bool cut = false;
-  for (const ObjectObservation* o : observations) cut = cut || o->cut_sides != 0;
-  if (!widen_cut_sides || options_.occlusion_passes == 0) cut = false;
+  const bool cut = widen_cut_sides && options_.occlusion_passes > 0 &&
+                   std::any_of(observations.begin(), observations.end(),
+                               [](const ObjectObservation* o) { return o->cut_sides != 0; });
   if (!box_like && !cut) return;
   Ellipsoid ellipsoid = object->ellipsoid;
+  // Options for the object as it is now (its ground follows the estimate).
   EllipsoidRefineOptions refine = RefineOptionsFor(*object);
   refine.max_iterations = max_iterations;
   EllipsoidRefineSummary summary;
@@ -786,7 +787,7 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
   return report;
 }
 
-void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
+void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_sides) {
   std::vector<const ObjectObservation*> usable;
   std::set<std::pair<int64_t, int>> views;
   std::set<int64_t> keyframes;
@@ -875,7 +876,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force) {
   object->rms_wasserstein = summary.rms_wasserstein;
   object->relative_rms = summary.relative_rms;
   object->observations_at_refine = count;
-  RefineBoxSilhouette(object, subset, centroid, refine.max_iterations, widen_cut_sides_);
+  RefineBoxSilhouette(object, subset, centroid, refine.max_iterations, widen_cut_sides);
 }
 
 void ObjectMapper::UpdateKeyframePoses(const std::map<int64_t, Rigid3d>& world_from_body) {
@@ -908,13 +909,11 @@ void ObjectMapper::Optimize() {
   // The occluded outlines' cut sides widened in a last refinement, after the
   // merging: the association and the merging see the outlines as they are.
   if (options_.occlusion_passes > 0) {
-    widen_cut_sides_ = true;
     for (auto& [id, object] : objects_) {
       const bool any_cut = std::any_of(object.observations.begin(), object.observations.end(),
                                        [](const ObjectObservation& o) { return o.cut_sides != 0; });
-      if (any_cut) Estimate(&object, true);
+      if (any_cut) Estimate(&object, true, /*widen_cut_sides=*/true);
     }
-    widen_cut_sides_ = false;
   }
   Prune(false);
 }

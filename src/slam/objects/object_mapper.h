@@ -339,7 +339,9 @@ class ObjectMapper {
   void AddObservation(ObjectLandmark* object, ObjectObservation observation);
   void UpdateLabel(ObjectLandmark* object) const;
   // Initializes or refines the object's ellipsoid; `force` refines regardless of the interval.
-  void Estimate(ObjectLandmark* object, bool force);
+  // `widen_cut_sides`: the box-silhouette passes also widen occluded
+  // outlines (Optimize's last refinement).
+  void Estimate(ObjectLandmark* object, bool force, bool widen_cut_sides = false);
   bool IsDegenerate(const ObjectLandmark& object) const;
   bool IsBoxLike(const ObjectLandmark& object) const;
   // options_.refine with the size prior of the object's label.
@@ -365,7 +367,6 @@ class ObjectMapper {
   // Temporal memory, reverse index: (camera, track id) -> object and when seen.
   std::map<std::pair<int, int64_t>, std::pair<ObjectId, int64_t>> track_memory_;
   std::map<int64_t, Rigid3d> keyframe_poses_;  // world_from_body
-  bool widen_cut_sides_ = false;  // during Optimize's last refinement
   double body_height_m_ = 0.0;                 // from SetBodyHeight
   std::vector<Eigen::Vector3d> ground_points_;
   std::unordered_map<int64_t, std::vector<size_t>> ground_grid_;  // cell -> ground_points_ indices
