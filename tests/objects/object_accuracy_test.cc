@@ -90,6 +90,52 @@ TEST(ObjectAccuracyTest, OutlineOffsetRecoversTheMaskSilhouette) {
   EXPECT_THROW(bad.Check(), InputError);
 }
 
+// A street lamp whose mask is in two parts (the thin pole breaks up): its
+// contour is the head alone, its box the whole lamp. The box is used.
+TEST(ObjectAccuracyTest, AFragmentOfTheMaskGivesWayToTheBox) {
+  const Rig rig = MonoPinhole();
+  const CameraModel& camera = *rig.camera(0).model;
+  const double cx = std::round(0.5 * (camera.width() - 1));
+  const double cy = std::round(0.5 * (camera.height() - 1));
+  Detection lamp;
+  lamp.label = "street lamp";
+  lamp.score = 0.9;
+  lamp.bbox = {cx - 5.5, cy - 60.5, cx + 5.5, cy + 60.5};
+  // The head: the box's full width, its top 16 rows (pixel centres).
+  lamp.contour = {Eigen::Vector2d(cx - 5, cy - 60), Eigen::Vector2d(cx + 5, cy - 60),
+                  Eigen::Vector2d(cx + 5, cy - 45), Eigen::Vector2d(cx - 5, cy - 45)};
+  EXPECT_NEAR(OutlineBoxCoverage(lamp.contour, lamp.bbox), 16.0 / 121.0, 1e-9);
+  Detection box_only = lamp;
+  box_only.contour.clear();
+  const ObservationOptions options;
+  ObservationOptions keep_outline;
+  keep_outline.min_box_coverage = 0.0;
+  const std::optional<ObjectObservation> fragment =
+      MakeObservation(lamp, camera, Rigid3d::Identity(), Rigid3d::Identity(), options);
+  const std::optional<ObjectObservation> box =
+      MakeObservation(box_only, camera, Rigid3d::Identity(), Rigid3d::Identity(), options);
+  const std::optional<ObjectObservation> head =
+      MakeObservation(lamp, camera, Rigid3d::Identity(), Rigid3d::Identity(), keep_outline);
+  ASSERT_TRUE(fragment && box && head);
+  // Same ellipse as the box's (the planes may differ by the outline's mean
+  // bearing, so compare the bearings of the centres and the extents).
+  EXPECT_NEAR(fragment->ellipse.semi_axes.y(), box->ellipse.semi_axes.y(),
+              1e-6 * box->ellipse.semi_axes.y());
+  EXPECT_NEAR(fragment->ellipse.semi_axes.x(), box->ellipse.semi_axes.x(),
+              1e-6 * box->ellipse.semi_axes.x());
+  // The head alone is less than a fifth as tall and sits near the top.
+  EXPECT_LT(head->ellipse.semi_axes.y(), 0.2 * box->ellipse.semi_axes.y());
+  // A whole outline (pixel centres one pixel inside the box) keeps its own fit.
+  Detection whole = lamp;
+  whole.contour = {Eigen::Vector2d(cx - 5, cy - 60), Eigen::Vector2d(cx + 5, cy - 60),
+                   Eigen::Vector2d(cx + 5, cy + 60), Eigen::Vector2d(cx - 5, cy + 60)};
+  EXPECT_NEAR(OutlineBoxCoverage(whole.contour, whole.bbox), 1.0, 1e-9);
+  EXPECT_DOUBLE_EQ(OutlineBoxCoverage(whole.contour, {0.0, 0.0, 0.0, 0.0}), 1.0);  // no box
+  ObservationOptions bad;
+  bad.min_box_coverage = 1.5;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
 // One object seen by a forward camera while the body drives along x; the
 // tracker id switches at `switch_keyframe` (no re-assignment: a split).
 struct Drive {

@@ -41,8 +41,11 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_DOUBLE_EQ(options.objects.min_parallax_span_deg, 10.0);
   EXPECT_DOUBLE_EQ(options.objects.refine.shape_prior_weight, 0.25);
   EXPECT_DOUBLE_EQ(options.objects.association.assign_score, 0.4);
-  ParseSlamConfig("objects: {ground_labels: [car, street lamp], body_height_m: 1.2}\n",
-                  "ground.yaml", &options);
+  ParseSlamConfig(
+      "objects: {ground_labels: [car, street lamp], body_height_m: 1.2,"
+      " observation: {min_box_coverage: 0.5}}\n",
+      "ground.yaml", &options);
+  EXPECT_DOUBLE_EQ(options.objects.observation.min_box_coverage, 0.5);
   EXPECT_EQ(options.objects.ground_labels, (std::set<std::string>{"car", "street lamp"}));
   EXPECT_DOUBLE_EQ(options.objects.body_height_m, 1.2);
   EXPECT_EQ(options.features.max_features, 640);  // kept from the first file
@@ -103,6 +106,7 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {refine: {ground_sigma_m: 0}}", "ground_sigma_m");
   ExpectConfigError("objects: {body_height_m: -1}", "body_height_m");
   ExpectConfigError("objects: {ground_max_distance_m: -5}", "ground_max_distance_m");
+  ExpectConfigError("objects: {observation: {min_box_coverage: 2}}", "min_box_coverage");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {

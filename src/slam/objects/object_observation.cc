@@ -103,6 +103,22 @@ std::optional<EllipseFitResult> MomentEllipse(const std::vector<Eigen::Vector2d>
 
 }  // namespace
 
+double OutlineBoxCoverage(const Polygon2d& outline, const std::array<double, 4>& bbox) {
+  if (outline.empty()) return 0.0;
+  Eigen::Vector2d low = outline.front();
+  Eigen::Vector2d high = outline.front();
+  for (const Eigen::Vector2d& p : outline) {
+    low = low.cwiseMin(p);
+    high = high.cwiseMax(p);
+  }
+  // Outlines run through boundary pixel centres, the box along pixel edges.
+  const double width = bbox[2] - bbox[0];
+  const double height = bbox[3] - bbox[1];
+  if (!(width > 0.0 && height > 0.0)) return 1.0;
+  return std::min(std::min(1.0, (high.x() - low.x() + 1.0) / width),
+                  std::min(1.0, (high.y() - low.y() + 1.0) / height));
+}
+
 void ObservationOptions::Check() const {
   if (contour_samples < 12 || contour_samples > 4096) {
     ThrowInputError("observation.contour_samples", "must be in [12, 4096]");
@@ -110,6 +126,9 @@ void ObservationOptions::Check() const {
   if (!(border_margin_px >= 0.0)) ThrowInputError("observation.border_margin_px", "must be >= 0");
   if (!(outline_offset_px >= 0.0 && outline_offset_px <= 10.0)) {
     ThrowInputError("observation.outline_offset_px", "must be in [0, 10]");
+  }
+  if (!(min_box_coverage >= 0.0 && min_box_coverage <= 1.0)) {
+    ThrowInputError("observation.min_box_coverage", "must be in [0, 1]");
   }
   if (!(max_dropped_fraction >= 0.0 && max_dropped_fraction < 1.0)) {
     ThrowInputError("observation.max_dropped_fraction", "must be in [0, 1)");
@@ -159,7 +178,8 @@ std::optional<ObjectObservation> MakeObservation(const Detection& detection,
   }
   if (outline.size() < 3) outline = detection.contour;
   // The box's edges already are the silhouette's (pixel edges, not centres).
-  const bool from_box = outline.size() < 3;
+  const bool from_box =
+      outline.size() < 3 || OutlineBoxCoverage(outline, detection.bbox) < options.min_box_coverage;
   if (from_box) outline = InscribedBoxEllipse(detection.bbox, options.contour_samples);
   std::vector<Eigen::Vector2d> pixels = ResamplePolygon(outline, options.contour_samples);
   if (pixels.empty()) return std::nullopt;

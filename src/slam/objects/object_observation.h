@@ -77,6 +77,11 @@ struct ObservationOptions {
   double outline_offset_px = 0.5;
   double border_margin_px = 2.0;       // outline points this close to the image edge are dropped
   double max_dropped_fraction = 0.15;  // more dropped outline points than this = truncated
+  // An outline spanning less than this share of its box's width or height
+  // is one part of a mask in several (a thin pole between head and base, an
+  // object cut in two by an occluder in front): the box, which holds every
+  // part, is used instead. 0 keeps every outline.
+  double min_box_coverage = 0.9;
   double min_plane_z = 0.1;     // bearings at or beyond ~84 deg off the plane axis are dropped
   double max_semi_axis = 2.5;   // larger fitted ellipses (plane units) are refused
   double min_semi_axis = 1e-3;  // smaller ones too
@@ -91,7 +96,8 @@ struct ObservationOptions {
 
 // Builds the observation of `detection` seen by `camera` at world_from_cam:
 // resamples its outline (the contour, else the mask's outer contour, else
-// the ellipse inscribed in the box), back-projects it with the inverse
+// the ellipse inscribed in the box; the box too when the outline covers
+// less than min_box_coverage of it), back-projects it with the inverse
 // camera model, puts the bearings on the local plane through their mean
 // direction (well-conditioned at any angle off the optical axis, beyond 90
 // degrees included) and fits an ellipse robustly. nullopt when too little of
@@ -105,5 +111,10 @@ std::optional<ObjectObservation> MakeObservation(const Detection& detection,
 
 // Points uniformly spaced along a closed polygon's perimeter.
 std::vector<Eigen::Vector2d> ResamplePolygon(const Polygon2d& polygon, int count);
+
+// The smaller of the shares of the box's width and height that the
+// outline's extent (through pixel centres, so one pixel is added) spans, at
+// most 1; 1 for an empty box.
+double OutlineBoxCoverage(const Polygon2d& outline, const std::array<double, 4>& bbox);
 
 }  // namespace mcoo::objects

@@ -114,6 +114,7 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.local_ground_min_points", &ob.local_ground_min_points},
       {"objects.ground_labels", &ob.ground_labels},
       {"objects.box_labels", &ob.box_labels},
+      {"objects.observation.min_box_coverage", &ob.observation.min_box_coverage},
       {"objects.association.accept_score", &ob.association.accept_score},
       {"objects.association.assign_score", &ob.association.assign_score},
   };
