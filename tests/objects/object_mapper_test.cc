@@ -301,6 +301,29 @@ TEST_F(ObjectMapperStreamTest, OccludedSidesAreMarked) {
   EXPECT_THROW(off.Check(), InputError);
 }
 
+// Objects are estimated in parallel; each estimation is the object's
+// own, so the map does not depend on the thread count.
+TEST_F(ObjectMapperStreamTest, ThreadCountDoesNotChangeTheMap) {
+  ObjectMapperOptions one = ExactOutlineOptions();
+  one.threads = 1;
+  ObjectMapperOptions three = one;
+  three.threads = 3;
+  const ObjectMapper a = RunMapper(*stream_, one);
+  const ObjectMapper b = RunMapper(*stream_, three);
+  ASSERT_EQ(a.objects().size(), b.objects().size());
+  ASSERT_GT(a.objects().size(), 5u);
+  for (const auto& [id, object] : a.objects()) {
+    const ObjectLandmark* other = b.FindObject(id);
+    ASSERT_NE(other, nullptr) << id;
+    EXPECT_EQ(object.observations.size(), other->observations.size());
+    EXPECT_EQ(object.ellipsoid.center, other->ellipsoid.center) << id;
+    EXPECT_EQ(object.ellipsoid.semi_axes, other->ellipsoid.semi_axes) << id;
+  }
+  ObjectMapperOptions bad;
+  bad.threads = -1;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
 TEST(ObjectMapperTest, OptionsAndBadInput) {
   ObjectMapperOptions options;
   options.association.wasserstein_scale = 0.0;

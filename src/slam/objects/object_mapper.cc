@@ -3,9 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <thread>
 #include <tuple>
 
 #include "graph/util/error.h"
+#include "graph/util/parallel.h"
 #include "slam/objects/hungarian.h"
 
 namespace mcoo::objects {
@@ -97,6 +99,7 @@ void ObjectMapperOptions::Check() const {
     ThrowInputError("ground_max_distance_m", "must be finite and >= 0 (0: no limit)");
   }
   if (occlusion_passes < 0) ThrowInputError("occlusion_passes", "must be >= 0 (0: off)");
+  if (threads < 0 || threads > 256) ThrowInputError("threads", "must be in [0, 256] (0: all)");
   if (!(local_ground_margin_m >= 0.0) || !std::isfinite(local_ground_margin_m)) {
     ThrowInputError("local_ground_margin_m", "must be finite and >= 0");
   }
@@ -782,7 +785,10 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
     }
     touched.insert(group.object);
   }
-  for (const ObjectId id : touched) Estimate(&objects_.at(id), false);
+  std::vector<ObjectLandmark*> estimated;
+  estimated.reserve(touched.size());
+  for (const ObjectId id : touched) estimated.push_back(&objects_.at(id));
+  EstimateAll(estimated, /*force=*/false, /*widen_cut_sides=*/false);
   Prune(false);
   return report;
 }
@@ -903,17 +909,34 @@ void ObjectMapper::UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>
   }
 }
 
+void ObjectMapper::EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force,
+                               bool widen_cut_sides) {
+  const size_t threads = options_.threads > 0
+                             ? static_cast<size_t>(options_.threads)
+                             : std::max(1u, std::thread::hardware_concurrency());
+  // Each estimation reads the shared state (poses, ground) and writes only
+  // its own object.
+  ParallelFor(objects.size(), threads,
+              [&](size_t i) { Estimate(objects[i], force, widen_cut_sides); });
+}
+
 void ObjectMapper::Optimize() {
-  for (auto& [id, object] : objects_) Estimate(&object, true);
+  std::vector<ObjectLandmark*> all;
+  all.reserve(objects_.size());
+  for (auto& [id, object] : objects_) all.push_back(&object);
+  EstimateAll(all, /*force=*/true, /*widen_cut_sides=*/false);
   MergeDuplicates();
   // The occluded outlines' cut sides widened in a last refinement, after the
   // merging: the association and the merging see the outlines as they are.
   if (options_.occlusion_passes > 0) {
+    std::vector<ObjectLandmark*> cut;
     for (auto& [id, object] : objects_) {
-      const bool any_cut = std::any_of(object.observations.begin(), object.observations.end(),
-                                       [](const ObjectObservation& o) { return o.cut_sides != 0; });
-      if (any_cut) Estimate(&object, true, /*widen_cut_sides=*/true);
+      if (std::any_of(object.observations.begin(), object.observations.end(),
+                      [](const ObjectObservation& o) { return o.cut_sides != 0; })) {
+        cut.push_back(&object);
+      }
     }
+    EstimateAll(cut, /*force=*/true, /*widen_cut_sides=*/true);
   }
   Prune(false);
 }

@@ -189,6 +189,10 @@ struct ObjectMapperOptions {
   // (ObjectObservation::cut_sides) to the current estimate's prediction
   // before each refinement (0 = off).
   int occlusion_passes = 2;
+  // Threads for the objects' estimations after each keyframe's association
+  // and in Optimize() (each object's alone: the results do not depend on
+  // the count); 0 = every hardware thread.
+  int threads = 0;
   // Merge same-label objects whose ellipsoids overlap this much (3D IoU).
   double merge_iou = 0.25;
   // ... or whose centres are closer than this times the larger of the two
@@ -342,6 +346,8 @@ class ObjectMapper {
   // `widen_cut_sides`: the box-silhouette passes also widen occluded
   // outlines (Optimize's last refinement).
   void Estimate(ObjectLandmark* object, bool force, bool widen_cut_sides = false);
+  // Estimate() for each of `objects` (distinct), on `threads` threads.
+  void EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force, bool widen_cut_sides);
   bool IsDegenerate(const ObjectLandmark& object) const;
   bool IsBoxLike(const ObjectLandmark& object) const;
   // options_.refine with the size prior of the object's label.

@@ -109,6 +109,7 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.body_height_m", &ob.body_height_m},
       {"objects.ground_max_distance_m", &ob.ground_max_distance_m},
       {"objects.occlusion_passes", &ob.occlusion_passes},
+      {"objects.threads", &ob.threads},
       {"objects.local_ground_margin_m", &ob.local_ground_margin_m},
       {"objects.local_ground_max_step_m", &ob.local_ground_max_step_m},
       {"objects.local_ground_min_points", &ob.local_ground_min_points},

@@ -1,6 +1,7 @@
 #include "slam/pipeline/slam_system.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <set>
 
@@ -842,6 +843,11 @@ void SlamSystem::TagKeyframeObjects(KeyframeId id) {
 }
 
 objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions& options) const {
+  using Clock = std::chrono::steady_clock;
+  const auto seconds_since = [](Clock::time_point start) {
+    return std::chrono::duration<double>(Clock::now() - start).count();
+  };
+  const Clock::time_point start = Clock::now();
   objects::ObjectMapper mapper(options);
   std::lock_guard<std::mutex> lock(map_mutex_);
   if (options.ground_support && options.body_height_m <= 0.0) {
@@ -859,6 +865,9 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
       spdlog::info("objects: ground not found under the keyframes; no ground support");
     }
   }
+  const double ground_s = seconds_since(start);
+  double points_s = 0.0;
+  double keyframes_s = 0.0;
   std::vector<const Keyframe*> ordered;
   for (const auto& [id, perception] : keyframe_perception_) {
     if (map_.HasKeyframe(id)) ordered.push_back(&map_.keyframe(id));
@@ -867,6 +876,7 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
     return a->timestamp_ns < b->timestamp_ns;
   });
   for (const Keyframe* keyframe : ordered) {
+    const Clock::time_point keyframe_start = Clock::now();
     const FramePerception& perception = keyframe_perception_.at(keyframe->id);
     std::vector<CameraPerception> cameras(rig_.size());
     objects::PointsInDetections points(rig_.size());
@@ -890,11 +900,19 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
         points[c].push_back(std::move(inside));
       }
     }
+    const Clock::time_point add_start = Clock::now();
+    points_s += std::chrono::duration<double>(add_start - keyframe_start).count();
     mapper.AddKeyframe(static_cast<int64_t>(keyframe->id), keyframe->timestamp_ns,
                        keyframe->world_from_body, rig_, cameras, &points);
+    keyframes_s += seconds_since(add_start);
   }
+  const Clock::time_point optimize_start = Clock::now();
   mapper.Optimize();
   mapper.Prune(/*final=*/true);
+  spdlog::debug(
+      "objects: ground {:.2f} s, points in detections {:.2f} s, association and incremental "
+      "estimation {:.2f} s ({} keyframes), final optimization {:.2f} s",
+      ground_s, points_s, keyframes_s, ordered.size(), seconds_since(optimize_start));
   return mapper;
 }
 
