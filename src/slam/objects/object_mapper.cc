@@ -911,9 +911,8 @@ void ObjectMapper::UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>
 
 void ObjectMapper::EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force,
                                bool widen_cut_sides) {
-  const size_t threads = options_.threads > 0
-                             ? static_cast<size_t>(options_.threads)
-                             : std::max(1u, std::thread::hardware_concurrency());
+  const size_t threads = options_.threads > 0 ? static_cast<size_t>(options_.threads)
+                                              : std::max(1u, std::thread::hardware_concurrency());
   // Each estimation reads the shared state (poses, ground) and writes only
   // its own object.
   ParallelFor(objects.size(), threads,
