@@ -238,6 +238,47 @@ TEST(ObjectAccuracyTest, MergesAPieceTheWholeExplains) {
   EXPECT_EQ(mapper.objects().size(), 2u);
 }
 
+// A part of an object sighted under its own track id (a car's rear seen
+// over the last keyframes) forms a small object of its own; its outline
+// rays pass through the whole, so it merges into it. A separate object,
+// off to the side, does not.
+TEST(ObjectAccuracyTest, MergesAPieceWhoseRaysPointAtTheWhole) {
+  const Drive drive = StraightDrive(16, 0.8);
+  const Eigen::Vector3d forward = Forward(drive.rig);
+  const Eigen::Vector3d centre = 20.0 * forward + Eigen::Vector3d(0.0, 3.0, 0.0);
+  Ellipsoid part = Box(centre + Eigen::Vector3d(0.0, 0.0, 0.1));
+  part.semi_axes *= 0.5;
+  ObjectMapperOptions options = SplitOptions(0.0);  // only the ray test may merge
+  ObjectMapperOptions off = options;
+  off.merge_ray_max_observations = 0;
+  for (const bool ray_test : {false, true}) {
+    ObjectMapper mapper(ray_test ? options : off);
+    Feed(drive, {{Box(centre), 1, 0, 11}, {part, 2, 12, 15}}, &mapper);
+    ASSERT_EQ(mapper.objects().size(), 2u) << "the part is an object of its own";
+    mapper.Optimize();
+    mapper.Prune(true);
+    ASSERT_EQ(mapper.objects().size(), ray_test ? 1u : 2u);
+    if (ray_test) {
+      const ObjectLandmark& object = mapper.objects().begin()->second;
+      EXPECT_EQ(object.observation_count(), 16);
+      EXPECT_LT((object.ellipsoid.center - centre).norm(), 0.3);
+    }
+  }
+  // Four sightings of another car 5 m to the side: their rays miss the first.
+  Ellipsoid other = Box(centre + Eigen::Vector3d(0.0, -5.0, 0.0));
+  ObjectMapper mapper(options);
+  Feed(drive, {{Box(centre), 1, 0, 11}, {other, 2, 12, 15}}, &mapper);
+  mapper.Optimize();
+  mapper.Prune(true);
+  EXPECT_EQ(mapper.objects().size(), 2u);
+  ObjectMapperOptions bad;
+  bad.merge_ray_max_observations = -1;
+  EXPECT_THROW(bad.Check(), InputError);
+  bad = ObjectMapperOptions();
+  bad.merge_ray_max_size_ratio = 0.0;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
 TEST(ObjectAccuracyTest, FinalPruneNeedsParallax) {
   // Driving 8.8 m past an object 3 m to the side and 14 m ahead: the rays
   // to it turn by atan(3/5.2) - atan(3/14) = 18 degrees.

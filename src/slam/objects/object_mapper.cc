@@ -100,6 +100,10 @@ void ObjectMapperOptions::Check() const {
   }
   if (occlusion_passes < 0) ThrowInputError("occlusion_passes", "must be >= 0 (0: off)");
   if (threads < 0 || threads > 256) ThrowInputError("threads", "must be in [0, 256] (0: all)");
+  if (merge_ray_max_observations < 0) {
+    ThrowInputError("merge_ray_max_observations", "must be >= 0 (0: off)");
+  }
+  if (!(merge_ray_max_size_ratio > 0.0)) ThrowInputError("merge_ray_max_size_ratio", "must be > 0");
   if (!(local_ground_margin_m >= 0.0) || !std::isfinite(local_ground_margin_m)) {
     ThrowInputError("local_ground_margin_m", "must be finite and >= 0");
   }
@@ -1019,6 +1023,30 @@ void ObjectMapper::MergeInto(ObjectLandmark* kept, ObjectLandmark* merged) {
   kept->first_keyframe = std::min(kept->first_keyframe, merged->first_keyframe);
 }
 
+bool ObjectMapper::RaysPointAt(const ObjectLandmark& piece, const ObjectLandmark& object) const {
+  if (piece.observations.empty()) return false;
+  const Ellipsoid& e = object.ellipsoid;
+  const double radius = std::cbrt(e.semi_axes.prod());
+  const double reach = e.semi_axes.maxCoeff();
+  int pointing = 0;
+  for (const ObjectObservation& o : piece.observations) {
+    const Rigid3d world_from_plane = o.plane.plane_from_world.Inverse();
+    const Eigen::Vector3d in_plane(o.ellipse.center.x(), o.ellipse.center.y(), 1.0);
+    const Eigen::Vector3d direction = (world_from_plane.rotation * in_plane).normalized();
+    const Eigen::Vector3d to_centre = e.center - world_from_plane.translation;
+    const double depth = to_centre.dot(direction);
+    if (!(depth > 0.0)) continue;
+    // The ray passes through the object ...
+    if ((to_centre - depth * direction).norm() > reach + std::max(1.0, 0.05 * depth)) continue;
+    // ... and the outline, at its depth, is no larger than the object (a
+    // piece may see part of it).
+    const double size = std::sqrt(o.ellipse.semi_axes.prod()) / in_plane.squaredNorm() * depth;
+    if (size > options_.merge_ray_max_size_ratio * radius) continue;
+    ++pointing;
+  }
+  return pointing >= static_cast<int>(std::ceil(0.8 * piece.observations.size()));
+}
+
 double ObjectMapper::ExplainScore(const ObjectLandmark& explainer, const ObjectLandmark& explained,
                                   double threshold) const {
   std::vector<const ObjectObservation*> all;
@@ -1090,6 +1118,21 @@ std::vector<std::pair<ObjectId, ObjectId>> ObjectMapper::MergeDuplicates() {
             merged = &b->second;
             if (merged->observation_count() > kept->observation_count()) std::swap(kept, merged);
             break;
+          }
+          // ... or a small piece's outlines look at the other object
+          // (merge_ray_max_observations).
+          {
+            ObjectLandmark* big = &a->second;
+            ObjectLandmark* small = &b->second;
+            if (small->observation_count() > big->observation_count()) std::swap(big, small);
+            if (options_.merge_ray_max_observations > 0 &&
+                small->observation_count() <= options_.merge_ray_max_observations &&
+                small->observation_count() * 3 <= big->observation_count() &&
+                RaysPointAt(*small, *big)) {
+              kept = big;
+              merged = small;
+              break;
+            }
           }
           // ... or one explains the other's outlines.
           const double threshold = options_.merge_score;

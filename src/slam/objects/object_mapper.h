@@ -209,6 +209,18 @@ struct ObjectMapperOptions {
   // Observations of the explained object the merge score is taken over
   // (evenly spread over its history).
   int merge_score_observations = 12;
+  // ... or when an object of at most this many observations (and a third
+  // of the other's at most), never seen in one image with the other, is a
+  // piece of it: at least 80% of its outlines' centre rays pass the other's
+  // centre within its largest semi-axis plus max(1 m, 5% of the depth), and
+  // the outlines, at that depth, are at most `merge_ray_max_size_ratio`
+  // times the other's size (cube root of the semi-axes' product; smaller is
+  // fine: a piece may see a part). These are the sightings of a part of an
+  // object (a tree's trunk between parked cars, a car seen far off at the
+  // start of a loop) that form an object of their own, placed metres off,
+  // which the outline-based explain test misses (0 = off).
+  int merge_ray_max_observations = 10;
+  double merge_ray_max_size_ratio = 2.0;
 
   // Throws InputError naming the field that is out of range.
   void Check() const;
@@ -365,6 +377,8 @@ class ObjectMapper {
   // Mean score of `explained`'s observations (a spread subset) against
   // `explainer`'s ellipsoid; stops early when the first one scores far
   // below `threshold`.
+  // Whether `piece`'s outlines look at `object` (merge_ray_max_observations).
+  bool RaysPointAt(const ObjectLandmark& piece, const ObjectLandmark& object) const;
   double ExplainScore(const ObjectLandmark& explainer, const ObjectLandmark& explained,
                       double threshold) const;
 

@@ -95,6 +95,8 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.min_parallax_span_deg", &ob.min_parallax_span_deg},
       {"objects.merge_iou", &ob.merge_iou},
       {"objects.merge_score", &ob.merge_score},
+      {"objects.merge_ray_max_observations", &ob.merge_ray_max_observations},
+      {"objects.merge_ray_max_size_ratio", &ob.merge_ray_max_size_ratio},
       {"objects.box_silhouette_weight", &ob.box_silhouette_weight},
       {"objects.use_size_priors", &ob.use_size_priors},
       {"objects.refine.shape_prior_weight", &ob.refine.shape_prior_weight},
