@@ -43,9 +43,11 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_DOUBLE_EQ(options.objects.association.assign_score, 0.4);
   ParseSlamConfig(
       "objects: {ground_labels: [car, street lamp], body_height_m: 1.2,"
-      " observation: {min_box_coverage: 0.5}}\n",
+      " observation: {min_box_coverage: 0.5}, merge_ray_max_observations: 6, threads: 1}\n",
       "ground.yaml", &options);
   EXPECT_DOUBLE_EQ(options.objects.observation.min_box_coverage, 0.5);
+  EXPECT_EQ(options.objects.merge_ray_max_observations, 6);
+  EXPECT_EQ(options.objects.threads, 1);
   EXPECT_EQ(options.objects.ground_labels, (std::set<std::string>{"car", "street lamp"}));
   EXPECT_DOUBLE_EQ(options.objects.body_height_m, 1.2);
   EXPECT_EQ(options.features.max_features, 640);  // kept from the first file
@@ -107,6 +109,8 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {body_height_m: -1}", "body_height_m");
   ExpectConfigError("objects: {ground_max_distance_m: -5}", "ground_max_distance_m");
   ExpectConfigError("objects: {observation: {min_box_coverage: 2}}", "min_box_coverage");
+  ExpectConfigError("objects: {threads: -2}", "threads");
+  ExpectConfigError("objects: {merge_ray_max_size_ratio: 0}", "merge_ray_max_size_ratio");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {
