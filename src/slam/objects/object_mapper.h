@@ -161,17 +161,19 @@ struct ObjectMapperOptions {
   // EstimateBodyHeight). The ground under an object is the plane through the
   // body-frame point -h * body_up of the keyframe nearest the object, normal
   // to that keyframe's body_up (it follows the road's slope), moved to the
-  // local ground around the object (SetGroundPoints). Poles (street lamps,
-  // traffic signs and lights) are left out by default: their masks lose the
-  // pole beyond 10 m, so the outlines end metres above the ground, and
-  // resting them on it moved them metres off (docs/objects.md).
+  // local ground around the object (SetGroundPoints). Street lamps
+  // and poles stand on it too (their thin poles break up in the masks, but
+  // the boxes span them: ObservationOptions::min_box_coverage). Traffic
+  // signs and lights are left out: a detector's box often holds the plate
+  // or the light head alone, metres above the ground.
   bool ground_support = true;
   double body_height_m = 0.0;
   Eigen::Vector3d body_up = Eigen::Vector3d::UnitZ();
   std::set<std::string> ground_labels = {"car",          "truck",   "bus",         "van",
                                          "motorcycle",   "bicycle", "person",      "tree",
                                          "fire hydrant", "bench",   "trash bin",   "mailbox",
-                                         "potted plant", "bollard", "traffic cone"};
+                                         "potted plant", "bollard", "traffic cone", "street lamp",
+                                         "pole"};
   // ... and only for objects seen from closer than this (0 = any distance):
   // seen only from far, the contact is a few pixels below the horizon, and
   // a bottom hidden by what stands in front (parked cars before trees)
