@@ -26,6 +26,7 @@
 
 #include "graph/export/map_export.h"
 #include "graph/util/error.h"
+#include "graph/util/parallel.h"
 #include "graph/util/string_util.h"
 #include "query/admission.h"
 #include "query/event_server.h"
@@ -381,16 +382,11 @@ void HttpServer::Impl::Respond(const httplib::Request& req, httplib::Response& r
 }
 
 void HttpServer::Impl::Install() {
-  const int running =
-      options.max_running_queries > 0
-          ? options.max_running_queries
-          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int running = WorkerCount(options.max_running_queries);
   gate = std::make_unique<AdmissionGate>(std::min(running, options.threads));
 
   EventServerOptions front;
-  front.io_threads = options.io_threads > 0
-                         ? options.io_threads
-                         : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  front.io_threads = WorkerCount(options.io_threads);
   front.worker_threads = options.threads;
   front.max_body_bytes = options.max_body_bytes;
   front.read_timeout_s = options.read_timeout_s;

@@ -17,6 +17,13 @@
 
 namespace mcoo {
 
+// The number of threads to use for `requested` (0 or less = every hardware
+// thread, at least one).
+inline int WorkerCount(int requested) {
+  if (requested > 0) return requested;
+  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
+
 template <typename Fn>
 void ParallelFor(size_t count, size_t threads, const Fn& fn) {
   std::atomic<size_t> next{0};

@@ -130,16 +130,6 @@ WassersteinCost MakeCost(const ObjectObservation& observation, double sigma) {
   return cost;
 }
 
-Eigen::Vector3d CameraCentre(const LocalPlane& plane) {
-  return plane.plane_from_world.Inverse().translation;
-}
-
-Eigen::Vector3d CentreRay(const ObjectObservation& observation) {
-  const Eigen::Vector3d in_plane(observation.ellipse.center.x(), observation.ellipse.center.y(),
-                                 1.0);
-  return (observation.plane.plane_from_world.rotation.conjugate() * in_plane).normalized();
-}
-
 Ellipsoid FromShape(const Eigen::Vector3d& center, const Eigen::Matrix3d& shape, double min_axis,
                     double max_axis) {
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(0.5 * (shape + shape.transpose()));

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <thread>
 #include <tuple>
 
 #include "graph/util/error.h"
@@ -389,7 +388,7 @@ std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object)
   if (object.initialized && options_.ground_max_distance_m > 0.0) {
     double closest = std::numeric_limits<double>::infinity();
     for (const ObjectObservation& o : object.observations) {
-      const Eigen::Vector3d camera = o.plane.plane_from_world.Inverse().translation;
+      const Eigen::Vector3d camera = CameraCentre(o.plane);
       closest = std::min(closest, (camera - object.ellipsoid.center).norm());
     }
     if (closest > options_.ground_max_distance_m) return std::nullopt;
@@ -915,11 +914,9 @@ void ObjectMapper::UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>
 
 void ObjectMapper::EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force,
                                bool widen_cut_sides) {
-  const size_t threads = options_.threads > 0 ? static_cast<size_t>(options_.threads)
-                                              : std::max(1u, std::thread::hardware_concurrency());
   // Each estimation reads the shared state (poses, ground) and writes only
   // its own object.
-  ParallelFor(objects.size(), threads,
+  ParallelFor(objects.size(), static_cast<size_t>(WorkerCount(options_.threads)),
               [&](size_t i) { Estimate(objects[i], force, widen_cut_sides); });
 }
 
@@ -959,7 +956,7 @@ double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {
   for (const ObjectObservation& o : object.observations) all.push_back(&o);
   std::vector<Eigen::Vector3d> rays;
   for (const ObjectObservation* o : SpreadSubset(all, 2 * options_.max_refine_observations)) {
-    const Eigen::Vector3d camera = o->plane.plane_from_world.Inverse().translation;
+    const Eigen::Vector3d camera = CameraCentre(o->plane);
     const Eigen::Vector3d ray = object.ellipsoid.center - camera;
     if (ray.norm() > 1e-9) rays.push_back(ray.normalized());
   }
@@ -1030,17 +1027,16 @@ bool ObjectMapper::RaysPointAt(const ObjectLandmark& piece, const ObjectLandmark
   const double reach = e.semi_axes.maxCoeff();
   int pointing = 0;
   for (const ObjectObservation& o : piece.observations) {
-    const Rigid3d world_from_plane = o.plane.plane_from_world.Inverse();
-    const Eigen::Vector3d in_plane(o.ellipse.center.x(), o.ellipse.center.y(), 1.0);
-    const Eigen::Vector3d direction = (world_from_plane.rotation * in_plane).normalized();
-    const Eigen::Vector3d to_centre = e.center - world_from_plane.translation;
+    const Eigen::Vector3d direction = CentreRay(o);
+    const Eigen::Vector3d to_centre = e.center - CameraCentre(o.plane);
     const double depth = to_centre.dot(direction);
     if (!(depth > 0.0)) continue;
     // The ray passes through the object ...
     if ((to_centre - depth * direction).norm() > reach + std::max(1.0, 0.05 * depth)) continue;
     // ... and the outline, at its depth, is no larger than the object (a
-    // piece may see part of it).
-    const double size = std::sqrt(o.ellipse.semi_axes.prod()) / in_plane.squaredNorm() * depth;
+    // piece may see part of it). Plane units shrink by cos^2 off the axis.
+    const double off_axis = 1.0 + o.ellipse.center.squaredNorm();
+    const double size = std::sqrt(o.ellipse.semi_axes.prod()) / off_axis * depth;
     if (size > options_.merge_ray_max_size_ratio * radius) continue;
     ++pointing;
   }

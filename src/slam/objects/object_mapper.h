@@ -376,11 +376,11 @@ class ObjectMapper {
   double ParallaxSpanDeg(const ObjectLandmark& object) const;
   void RemoveObject(ObjectId id);
   void MergeInto(ObjectLandmark* kept, ObjectLandmark* merged);
+  // Whether `piece`'s outlines look at `object` (merge_ray_max_observations).
+  bool RaysPointAt(const ObjectLandmark& piece, const ObjectLandmark& object) const;
   // Mean score of `explained`'s observations (a spread subset) against
   // `explainer`'s ellipsoid; stops early when the first one scores far
   // below `threshold`.
-  // Whether `piece`'s outlines look at `object` (merge_ray_max_observations).
-  bool RaysPointAt(const ObjectLandmark& piece, const ObjectLandmark& object) const;
   double ExplainScore(const ObjectLandmark& explainer, const ObjectLandmark& explained,
                       double threshold) const;
 

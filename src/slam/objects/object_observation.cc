@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include "graph/util/error.h"
 #include "slam/sequence/mask_codec.h"
@@ -50,15 +51,21 @@ std::vector<Eigen::Vector2d> OffsetOutline(const std::vector<Eigen::Vector2d>& p
   return moved;
 }
 
-// The axis-aligned ellipse inscribed in the points' extent.
-std::optional<EllipseFitResult> ExtentEllipse(const std::vector<Eigen::Vector2d>& points) {
-  if (points.size() < 3) return std::nullopt;
+// The axis-aligned extent (low, high corners) of non-empty points.
+std::pair<Eigen::Vector2d, Eigen::Vector2d> Extent(const std::vector<Eigen::Vector2d>& points) {
   Eigen::Vector2d low = points.front();
   Eigen::Vector2d high = points.front();
   for (const Eigen::Vector2d& p : points) {
     low = low.cwiseMin(p);
     high = high.cwiseMax(p);
   }
+  return {low, high};
+}
+
+// The axis-aligned ellipse inscribed in the points' extent.
+std::optional<EllipseFitResult> ExtentEllipse(const std::vector<Eigen::Vector2d>& points) {
+  if (points.size() < 3) return std::nullopt;
+  const auto [low, high] = Extent(points);
   EllipseFitResult result;
   result.ellipse.center = 0.5 * (low + high);
   result.ellipse.semi_axes = 0.5 * (high - low);
@@ -103,14 +110,19 @@ std::optional<EllipseFitResult> MomentEllipse(const std::vector<Eigen::Vector2d>
 
 }  // namespace
 
+Eigen::Vector3d CameraCentre(const LocalPlane& plane) {
+  return plane.plane_from_world.Inverse().translation;
+}
+
+Eigen::Vector3d CentreRay(const ObjectObservation& observation) {
+  const Eigen::Vector3d in_plane(observation.ellipse.center.x(), observation.ellipse.center.y(),
+                                 1.0);
+  return (observation.plane.plane_from_world.rotation.conjugate() * in_plane).normalized();
+}
+
 double OutlineBoxCoverage(const Polygon2d& outline, const std::array<double, 4>& bbox) {
   if (outline.empty()) return 0.0;
-  Eigen::Vector2d low = outline.front();
-  Eigen::Vector2d high = outline.front();
-  for (const Eigen::Vector2d& p : outline) {
-    low = low.cwiseMin(p);
-    high = high.cwiseMax(p);
-  }
+  const auto [low, high] = Extent(outline);
   // Outlines run through boundary pixel centres, the box along pixel edges.
   const double width = bbox[2] - bbox[0];
   const double height = bbox[3] - bbox[1];

@@ -109,6 +109,11 @@ std::optional<ObjectObservation> MakeObservation(const Detection& detection,
                                                  const Rigid3d& body_from_cam,
                                                  const ObservationOptions& options = {});
 
+// The camera centre of the plane's (camera, keyframe), in the world.
+Eigen::Vector3d CameraCentre(const LocalPlane& plane);
+// The unit world direction of the ray through the observation's ellipse centre.
+Eigen::Vector3d CentreRay(const ObjectObservation& observation);
+
 // Points uniformly spaced along a closed polygon's perimeter.
 std::vector<Eigen::Vector2d> ResamplePolygon(const Polygon2d& polygon, int count);
 

@@ -116,9 +116,7 @@ SlamSystem::SlamSystem(Rig rig, SlamOptions options)
     }
   }
   body_from_cam_ = map_.body_from_cam();
-  tracking_threads_ = options_.threads > 0
-                          ? options_.threads
-                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  tracking_threads_ = WorkerCount(options_.threads);
   for (const RigCamera& camera : rig_.cameras()) {
     cv::Mat mask;
     if (!camera.mask_path.empty()) {
@@ -900,8 +898,8 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
         points[c].push_back(std::move(inside));
       }
     }
+    points_s += seconds_since(keyframe_start);
     const Clock::time_point add_start = Clock::now();
-    points_s += std::chrono::duration<double>(add_start - keyframe_start).count();
     mapper.AddKeyframe(static_cast<int64_t>(keyframe->id), keyframe->timestamp_ns,
                        keyframe->world_from_body, rig_, cameras, &points);
     keyframes_s += seconds_since(add_start);

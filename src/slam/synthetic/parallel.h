@@ -8,11 +8,7 @@
 
 namespace mcoo::synthetic {
 
-// The number of worker threads to use for `requested` (0 = all hardware threads).
-inline int WorkerCount(int requested) {
-  if (requested > 0) return requested;
-  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-}
+using mcoo::WorkerCount;
 
 // Runs task(i) for i in [0, count) on `threads` threads, handing out indices
 // dynamically (mcoo::ParallelFor with int indices). Tasks must be
