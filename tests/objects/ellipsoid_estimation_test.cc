@@ -290,6 +290,113 @@ TEST(EllipsoidRefineTest, SizePriorFixesTheDepthWithoutParallax) {
   EXPECT_LT(summary.relative_rms, 0.05);
 }
 
+TEST(AspectPriorTest, ZeroAtTheClassAspectInAnyYawAndJacobianMatchesNumeric) {
+  // A sign plate's proportions: 0.7 x 0.1 x 2.5 m, upright.
+  const double t_v = std::log(1.25 / std::sqrt(0.35 * 0.05));
+  const double t_h = std::log(0.35 / 0.05);
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  double residual[3];
+  for (const double yaw : {0.0, 0.7, -2.0}) {
+    for (const bool swapped : {false, true}) {
+      // The long horizontal axis first or second: the outlines decide which.
+      const double log_axes[3] = {std::log(swapped ? 0.05 : 0.35), std::log(swapped ? 0.35 : 0.05),
+                                  std::log(1.25)};
+      const double angle_axis[3] = {0.0, 0.0, yaw};
+      EvaluateAspectPriorResidual(up, t_v, t_h, 2.0, angle_axis, log_axes, residual, nullptr);
+      for (int k = 0; k < 3; ++k) EXPECT_NEAR(residual[k], 0.0, 1e-12) << "yaw " << yaw;
+    }
+  }
+  // The vertical axis found by the rotation: the same plate lying along x
+  // (its third axis) and turned up by 90 degrees about y.
+  {
+    const double log_axes[3] = {std::log(1.25), std::log(0.05), std::log(0.35)};
+    const double angle_axis[3] = {0.0, 0.5 * kPi, 0.0};
+    EvaluateAspectPriorResidual(up, t_v, t_h, 1.0, angle_axis, log_axes, residual, nullptr);
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(residual[k], 0.0, 1e-9);
+  }
+  // A round target is the plain shape prior: each log axis minus their mean.
+  {
+    const double log_axes[3] = {0.3, -0.2, 1.1};
+    const double angle_axis[3] = {0.2, -0.1, 0.4};
+    EvaluateAspectPriorResidual(up, 0.0, 0.0, 3.0, angle_axis, log_axes, residual, nullptr);
+    const double mean = (0.3 - 0.2 + 1.1) / 3.0;
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(residual[k], 3.0 * (log_axes[k] - mean), 1e-12);
+  }
+  // A wrong aspect costs: a round ellipsoid against the plate's.
+  {
+    const double log_axes[3] = {0.0, 0.0, 0.0};
+    const double angle_axis[3] = {0.0, 0.0, 0.0};
+    EvaluateAspectPriorResidual(up, t_v, t_h, 1.0, angle_axis, log_axes, residual, nullptr);
+    EXPECT_NEAR(residual[2], -2.0 / 3.0 * t_v, 1e-12);
+    EXPECT_GT(std::abs(residual[0] - residual[1]), t_h - 1e-9);
+  }
+  // Jacobian against central differences, away from the axis switches.
+  std::mt19937_64 rng(31);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Eigen::Vector3d tilted_up = Eigen::Vector3d(0.1 * n(rng), 0.1 * n(rng), 1.0).normalized();
+    double params[6] = {0.2 * n(rng),        0.2 * n(rng),        3.0 * n(rng),
+                        -1.0 + 0.1 * n(rng), -2.0 + 0.1 * n(rng), 0.5 + 0.1 * n(rng)};
+    double jacobian[18];
+    EvaluateAspectPriorResidual(tilted_up, t_v, t_h, 1.7, params, params + 3, residual, jacobian);
+    for (int p = 0; p < 6; ++p) {
+      double plus[6];
+      double minus[6];
+      std::copy(params, params + 6, plus);
+      std::copy(params, params + 6, minus);
+      const double h = 1e-6;
+      plus[p] += h;
+      minus[p] -= h;
+      double rp[3];
+      double rm[3];
+      EvaluateAspectPriorResidual(tilted_up, t_v, t_h, 1.7, plus, plus + 3, rp, nullptr);
+      EvaluateAspectPriorResidual(tilted_up, t_v, t_h, 1.7, minus, minus + 3, rm, nullptr);
+      for (int r = 0; r < 3; ++r) {
+        EXPECT_NEAR(jacobian[6 * r + p], (rp[r] - rm[r]) / (2.0 * h), 1e-6)
+            << "residual " << r << " parameter " << p;
+      }
+    }
+  }
+}
+
+// A sign plate beside the street, seen from the road: its face is in every
+// view, its thickness in none. The round shape prior makes the plate a
+// slab; the class aspect keeps it thin.
+TEST(AspectPriorTest, KeepsAPlateThinThatTheViewsLeaveFree) {
+  Ellipsoid plate;
+  plate.center = Eigen::Vector3d(10.0, 4.0, 1.6);
+  plate.semi_axes = Eigen::Vector3d(0.35, 0.05, 1.25);
+  plate.rotation = Eigen::Quaterniond::Identity();  // face towards the road (-y)
+  std::mt19937_64 rng(32);
+  std::vector<ObjectObservation> views;
+  for (int k = 0; k < 8; ++k) {
+    views.push_back(Observe(plate, Eigen::Vector3d(4.0 + 1.5 * k, -6.0, 1.6), 0.002, rng));
+  }
+  Ellipsoid start = plate;
+  start.center += Eigen::Vector3d(0.1, -0.1, 0.05);
+  start.semi_axes = Eigen::Vector3d(0.5, 0.5, 1.0);
+  EllipsoidRefineOptions options;
+  options.max_iterations = 100;
+  Ellipsoid round = start;
+  RefineEllipsoid(Pointers(views), std::nullopt, options, &round);
+  options.up = Eigen::Vector3d::UnitZ();
+  options.shape_prior_log_aspect = std::log(1.25 / std::sqrt(0.35 * 0.05));
+  options.shape_prior_log_horizontal_aspect = std::log(0.35 / 0.05);
+  Ellipsoid aspect = start;
+  const EllipsoidRefineSummary summary =
+      RefineEllipsoid(Pointers(views), std::nullopt, options, &aspect);
+  const double round_thickness = SortedAxes(round)[0];
+  const double aspect_thickness = SortedAxes(aspect)[0];
+  EXPECT_GT(round_thickness, 3.0 * plate.semi_axes.y());
+  EXPECT_LT(aspect_thickness, 2.0 * plate.semi_axes.y());
+  EXPECT_GT(EllipsoidIoU(aspect, plate), EllipsoidIoU(round, plate) + 0.2);
+  EXPECT_GT(EllipsoidIoU(aspect, plate), 0.5);
+  // The face is what the views see, with or without the prior.
+  EXPECT_NEAR(SortedAxes(aspect)[1], plate.semi_axes.x(), 0.1);
+  EXPECT_NEAR(SortedAxes(aspect)[2], plate.semi_axes.z(), 0.15);
+  EXPECT_LT(summary.relative_rms, 0.1);
+}
+
 // An ellipsoid standing on the ground plane z = 0.
 Ellipsoid Grounded() {
   Ellipsoid e = Truth();
@@ -502,6 +609,15 @@ TEST(EllipsoidRefineTest, OptionsAreChecked) {
   EXPECT_THROW(options.Check(), InputError);
   options = EllipsoidRefineOptions();
   options.ground = GroundPlane{Eigen::Vector3d(0, 0, 2.0), 0.0};
+  EXPECT_THROW(options.Check(), InputError);
+  options = EllipsoidRefineOptions();
+  options.shape_prior_log_aspect = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(options.Check(), InputError);
+  options = EllipsoidRefineOptions();
+  options.shape_prior_log_horizontal_aspect = -0.5;
+  EXPECT_THROW(options.Check(), InputError);
+  options = EllipsoidRefineOptions();
+  options.up = Eigen::Vector3d::Zero();
   EXPECT_THROW(options.Check(), InputError);
   EllipsoidInitOptions init;
   init.min_semi_axis_m = 5.0;

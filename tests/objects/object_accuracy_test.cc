@@ -205,6 +205,7 @@ ObjectMapperOptions SplitOptions(double merge_score) {
   options.merge_centre_factor = 0.0;
   options.merge_score = merge_score;
   options.min_parallax_span_deg = 0.0;
+  options.use_aspect_priors = false;  // the test boxes have no car's proportions
   return options;
 }
 

@@ -338,6 +338,18 @@ TEST(ObjectMapperTest, OptionsAndBadInput) {
   EXPECT_NEAR(options.size_priors.at("car").semi_axis_m, std::cbrt(2.25 * 0.9 * 0.75), 1e-9);
   EXPECT_GT(options.size_priors.at("car").semi_axis_m, options.size_priors.at("bench").semi_axis_m);
   EXPECT_GT(options.size_priors.at("truck").semi_axis_m, options.size_priors.at("car").semi_axis_m);
+  // Aspects: a car is flat and long, a lamp a pole, a sign a plate, a tree
+  // has none (plants grow to no standard shape).
+  EXPECT_NEAR(options.size_priors.at("car").log_aspect, std::log(1.5 / std::sqrt(4.5 * 1.8)), 1e-9);
+  EXPECT_NEAR(options.size_priors.at("car").log_horizontal_aspect, std::log(2.5), 1e-9);
+  EXPECT_GT(options.size_priors.at("street lamp").log_aspect, 2.5);
+  EXPECT_NEAR(options.size_priors.at("street lamp").log_horizontal_aspect, 0.0, 1e-12);
+  EXPECT_GT(options.size_priors.at("traffic sign").log_horizontal_aspect, 1.9);
+  EXPECT_EQ(options.size_priors.at("tree").log_aspect, 0.0);
+  EXPECT_EQ(options.size_priors.at("tree").log_horizontal_aspect, 0.0);
+  options.size_priors["bench"].log_horizontal_aspect = -1.0;
+  EXPECT_THROW(options.Check(), InputError);
+  options = ObjectMapperOptions{};
   options.size_priors["car"].log_sigma = 0.0;
   try {
     options.Check();

@@ -88,8 +88,11 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   const ObjectMapper mapper = testing::RunMapper(stream, ground_only, setup);
   const testing::Evaluation with = testing::Evaluate(stream, mapper);
   testing::Print("ground", with);
-  EXPECT_GT(with.median_iou, without.median_iou + 0.01);
-  EXPECT_LT(with.median_centre_error_m, without.median_centre_error_m);
+  // Ground support moves objects to the right place (median centre error
+  // 0.47 -> 0.40 m); since the class aspect priors the extents are right
+  // without it too (median IoU 0.36 -> 0.37; before them 0.32 -> 0.36).
+  EXPECT_GE(with.median_iou, without.median_iou - 0.01);
+  EXPECT_LT(with.median_centre_error_m, without.median_centre_error_m - 0.03);
   EXPECT_GE(with.object_recall, without.object_recall - 0.02);
   EXPECT_GE(with.pair_f1, without.pair_f1 - 0.01);
   // Supported objects rest on the local ground: their lowest points lie

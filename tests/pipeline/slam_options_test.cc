@@ -33,11 +33,13 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   ParseSlamConfig(
       "objects:\n"
       "  use_size_priors: true\n"
+      "  use_aspect_priors: false\n"
       "  min_parallax_span_deg: 10\n"
       "  refine: {shape_prior_weight: 0.25}\n"
       "  association: {assign_score: 0.4}\n",
       "objects.yaml", &options);
   EXPECT_TRUE(options.objects.use_size_priors);
+  EXPECT_FALSE(options.objects.use_aspect_priors);
   EXPECT_DOUBLE_EQ(options.objects.min_parallax_span_deg, 10.0);
   EXPECT_DOUBLE_EQ(options.objects.refine.shape_prior_weight, 0.25);
   EXPECT_DOUBLE_EQ(options.objects.association.assign_score, 0.4);

@@ -89,6 +89,43 @@ struct ShapePriorCost {
   }
 };
 
+// The shape prior towards a class aspect along `up`: axis k's deviation
+// from the mean log axis is pulled to t_v (u_k^2 - 1/3) + s_k t_h / 2
+// (1 - u_k^2), u_k the up component of that axis (sum u_k^2 = 1), s_k +1
+// for the longer of the two most horizontal axes, -1 for the shorter and 0
+// for the vertical. For an upright ellipsoid that is (-t_v/3 + t_h/2,
+// -t_v/3 - t_h/2, 2 t_v/3): vertical over horizontal mean t_v, long over
+// short horizontal t_h (which horizontal axis is the long one the
+// outlines decide). At t_v = t_h = 0 it is ShapePriorCost.
+struct AspectPriorCost {
+  Eigen::Vector3d up;
+  double log_aspect = 0.0;             // t_v
+  double log_horizontal_aspect = 0.0;  // t_h
+  double sqrt_weight = 1.0;
+  template <typename T>
+  bool operator()(const T* angle_axis, const T* log_axes, T* residual) const {
+    const T world_up[3] = {T(up.x()), T(up.y()), T(up.z())};
+    const T object_from_world[3] = {-angle_axis[0], -angle_axis[1], -angle_axis[2]};
+    T u[3];
+    ceres::AngleAxisRotatePoint(object_from_world, world_up, u);
+    int vertical = 0;
+    for (int k = 1; k < 3; ++k) {
+      if (u[k] * u[k] > u[vertical] * u[vertical]) vertical = k;
+    }
+    const int first = vertical == 0 ? 1 : 0;
+    const int second = vertical == 2 ? 1 : 2;
+    const int longer = log_axes[first] >= log_axes[second] ? first : second;
+    const T mean = (log_axes[0] + log_axes[1] + log_axes[2]) / T(3.0);
+    for (int k = 0; k < 3; ++k) {
+      const double side = k == vertical ? 0.0 : (k == longer ? 0.5 : -0.5);
+      const T target = T(log_aspect) * (u[k] * u[k] - T(1.0 / 3.0)) +
+                       T(side * log_horizontal_aspect) * (T(1.0) - u[k] * u[k]);
+      residual[k] = T(sqrt_weight) * (log_axes[k] - mean - target);
+    }
+    return true;
+  }
+};
+
 struct SizePriorCost {
   double log_size = 0.0;
   double scale = 1.0;  // sqrt(weight) / log_sigma
@@ -187,6 +224,15 @@ void EllipsoidInitOptions::Check() const {
 }
 
 void EllipsoidRefineOptions::Check() const {
+  if (!std::isfinite(shape_prior_log_aspect)) {
+    ThrowInputError("refine.shape_prior_log_aspect", "must be finite");
+  }
+  if (!(shape_prior_log_horizontal_aspect >= 0.0) ||
+      !std::isfinite(shape_prior_log_horizontal_aspect)) {
+    ThrowInputError("refine.shape_prior_log_horizontal_aspect", "must be finite and >= 0");
+  }
+  if (up && !(up->allFinite() && up->norm() > 0.0))
+    ThrowInputError("refine.up", "must be a finite non-zero vector");
   if (!(sigma > 0.0)) ThrowInputError("refine.sigma", "must be > 0");
   if (!(relative_sigma >= 0.0)) ThrowInputError("refine.relative_sigma", "must be >= 0");
   if (!(huber_scale > 0.0)) ThrowInputError("refine.huber_scale", "must be > 0");
@@ -464,6 +510,28 @@ void EvaluateGroundResidual(const GroundPlane& ground, double scale, const doubl
   cost.Evaluate(parameters, residual, jacobians);
 }
 
+void EvaluateAspectPriorResidual(const Eigen::Vector3d& up, double log_aspect,
+                                 double log_horizontal_aspect, double sqrt_weight,
+                                 const double* angle_axis, const double* log_axes, double* residual,
+                                 double* jacobian) {
+  ceres::AutoDiffCostFunction<AspectPriorCost, 3, 3, 3> cost(
+      new AspectPriorCost{up.normalized(), log_aspect, log_horizontal_aspect, sqrt_weight});
+  const double* parameters[2] = {angle_axis, log_axes};
+  if (jacobian == nullptr) {
+    cost.Evaluate(parameters, residual, nullptr);
+    return;
+  }
+  double blocks[2][9];
+  double* jacobians[2] = {blocks[0], blocks[1]};
+  cost.Evaluate(parameters, residual, jacobians);
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) {
+      jacobian[6 * r + c] = blocks[0][3 * r + c];
+      jacobian[6 * r + 3 + c] = blocks[1][3 * r + c];
+    }
+  }
+}
+
 double ObservationSigma(const ObjectObservation& observation,
                         const EllipsoidRefineOptions& options) {
   const double size = std::sqrt(observation.ellipse.semi_axes.prod());
@@ -567,9 +635,19 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
     }
   }
   if (options.shape_prior_weight > 0.0) {
-    auto* cost = new ceres::AutoDiffCostFunction<ShapePriorCost, 3, 3>(new ShapePriorCost{
-        std::sqrt(options.shape_prior_weight * static_cast<double>(used.size()))});
-    problem.AddResidualBlock(cost, nullptr, log_axes);
+    const double sqrt_weight =
+        std::sqrt(options.shape_prior_weight * static_cast<double>(used.size()));
+    if (options.up && (options.shape_prior_log_aspect != 0.0 ||
+                       options.shape_prior_log_horizontal_aspect != 0.0)) {
+      auto* cost = new ceres::AutoDiffCostFunction<AspectPriorCost, 3, 3, 3>(
+          new AspectPriorCost{options.up->normalized(), options.shape_prior_log_aspect,
+                              options.shape_prior_log_horizontal_aspect, sqrt_weight});
+      problem.AddResidualBlock(cost, nullptr, angle_axis, log_axes);
+    } else {
+      auto* cost =
+          new ceres::AutoDiffCostFunction<ShapePriorCost, 3, 3>(new ShapePriorCost{sqrt_weight});
+      problem.AddResidualBlock(cost, nullptr, log_axes);
+    }
   }
   if (options.size_prior_m > 0.0) {
     const double weight =

@@ -95,6 +95,20 @@ struct EllipsoidRefineOptions {
   // 0.5 since the full-run measurements (docs/objects.md): most objects are
   // seen from one side, and a weaker prior lets the depth extent run off.
   double shape_prior_weight = 0.5;
+  // The shape prior's target: the class's typical aspect, the log of its
+  // vertical semi-axis over the geometric mean of the horizontal two (0 =
+  // round; a street lamp's 3.0, a car's -0.64), along `up` (world frame,
+  // unit). Each axis is pulled towards the share of that target its
+  // alignment with `up` gives it, so the prior follows the ellipsoid's
+  // rotation. Thin objects (poles, sign plates) are seen from the road from
+  // one side: their depth extent is free but for this prior, and a round
+  // target makes it 2-3 times the truth. Unset `up` = round.
+  double shape_prior_log_aspect = 0.0;
+  // ... and the log of the longer horizontal semi-axis over the shorter
+  // (>= 0; a car's 0.92, a sign plate's 1.95), which of the two is the
+  // longer left to the outlines.
+  double shape_prior_log_horizontal_aspect = 0.0;
+  std::optional<Eigen::Vector3d> up;
   // Class size prior: the geometric mean of the semi-axes is log-normal
   // about `size_prior_m` with spread `size_prior_log_sigma`, the residual
   // sqrt(w) (mean log a - log size_prior_m) / log_sigma with
@@ -154,6 +168,16 @@ bool EvaluateWassersteinResidual(const ObjectObservation& observation, double si
 void EvaluateGroundResidual(const GroundPlane& ground, double scale, const double* center,
                             const double* angle_axis, const double* log_axes, double* residual,
                             double* jacobian);
+
+// The aspect-prior residual (3) at angle-axis world_from_object and log
+// semi-axes, towards vertical-over-horizontal `log_aspect` and long-over-
+// short horizontal `log_horizontal_aspect` along `up` (see
+// EllipsoidRefineOptions::shape_prior_log_aspect), scaled by sqrt_weight;
+// `jacobian` (3x6 row-major, nullable) by automatic differentiation.
+void EvaluateAspectPriorResidual(const Eigen::Vector3d& up, double log_aspect,
+                                 double log_horizontal_aspect, double sqrt_weight,
+                                 const double* angle_axis, const double* log_axes, double* residual,
+                                 double* jacobian);
 
 // Refines `ellipsoid` over the observations (truncated ones are skipped)
 // plus the centre term towards `point_centroid` when given.

@@ -37,25 +37,43 @@ void AssociationOptions::Check() const {
 std::map<std::string, ObjectSizePrior> DefaultObjectSizePriors() {
   // Geometric mean of the half dimensions (see the header).
   const auto size = [](double length, double width, double height, double log_sigma) {
-    return ObjectSizePrior{std::cbrt(length * width * height / 8.0), log_sigma};
+    return ObjectSizePrior{std::cbrt(length * width * height / 8.0), log_sigma,
+                           std::log(height / std::sqrt(length * width)),
+                           std::log(std::max(length, width) / std::min(length, width))};
+  };
+  // Plants grow to no standard shape: no aspect prior (round).
+  const auto shapeless = [](ObjectSizePrior prior) {
+    prior.log_aspect = prior.log_horizontal_aspect = 0.0;
+    return prior;
   };
   return {
-      {"car", size(4.5, 1.8, 1.5, 0.2)},         {"truck", size(8.0, 2.5, 3.2, 0.35)},
-      {"bus", size(12.0, 2.5, 3.2, 0.25)},       {"van", size(5.0, 2.0, 2.2, 0.25)},
-      {"motorcycle", size(2.1, 0.8, 1.2, 0.25)}, {"bicycle", size(1.8, 0.6, 1.1, 0.25)},
-      {"person", size(0.5, 0.4, 1.75, 0.25)},    {"tree", size(4.0, 4.0, 6.0, 0.45)},
-      {"street lamp", size(0.3, 0.3, 6.0, 0.45)}, {"traffic sign", size(0.7, 0.1, 2.5, 0.35)},
-      {"traffic light", size(0.4, 0.4, 3.5, 0.35)}, {"fire hydrant", size(0.4, 0.4, 0.8, 0.25)},
-      {"bench", size(1.6, 0.6, 0.8, 0.25)},      {"trash bin", size(0.6, 0.6, 1.0, 0.25)},
-      {"mailbox", size(0.5, 0.5, 1.2, 0.25)},    {"potted plant", size(0.6, 0.6, 1.0, 0.35)},
-      {"bollard", size(0.2, 0.2, 1.0, 0.3)},     {"traffic cone", size(0.35, 0.35, 0.7, 0.25)},
+      {"car", size(4.5, 1.8, 1.5, 0.2)},
+      {"truck", size(8.0, 2.5, 3.2, 0.35)},
+      {"bus", size(12.0, 2.5, 3.2, 0.25)},
+      {"van", size(5.0, 2.0, 2.2, 0.25)},
+      {"motorcycle", size(2.1, 0.8, 1.2, 0.25)},
+      {"bicycle", size(1.8, 0.6, 1.1, 0.25)},
+      {"person", size(0.5, 0.4, 1.75, 0.25)},
+      {"tree", shapeless(size(4.0, 4.0, 6.0, 0.45))},
+      {"street lamp", size(0.3, 0.3, 6.0, 0.45)},
+      {"traffic sign", size(0.7, 0.1, 2.5, 0.35)},
+      {"traffic light", size(0.4, 0.4, 3.5, 0.35)},
+      {"fire hydrant", size(0.4, 0.4, 0.8, 0.25)},
+      {"bench", size(1.6, 0.6, 0.8, 0.25)},
+      {"trash bin", size(0.6, 0.6, 1.0, 0.25)},
+      {"mailbox", size(0.5, 0.5, 1.2, 0.25)},
+      {"potted plant", shapeless(size(0.6, 0.6, 1.0, 0.35))},
+      {"bollard", size(0.2, 0.2, 1.0, 0.3)},
+      {"traffic cone", size(0.35, 0.35, 0.7, 0.25)},
   };
 }
 
 void ObjectMapperOptions::Check() const {
   for (const auto& [label, prior] : size_priors) {
     if (!(prior.semi_axis_m > 0.0) || !std::isfinite(prior.semi_axis_m) ||
-        !(prior.log_sigma > 0.0) || !std::isfinite(prior.log_sigma)) {
+        !(prior.log_sigma > 0.0) || !std::isfinite(prior.log_sigma) ||
+        !std::isfinite(prior.log_aspect) || !(prior.log_horizontal_aspect >= 0.0) ||
+        !std::isfinite(prior.log_horizontal_aspect)) {
       ThrowInputError("size_priors." + label, "size and spread must be finite and > 0");
     }
   }
@@ -365,11 +383,7 @@ void ObjectMapper::SetBodyHeight(double body_height_m) {
   body_height_m_ = body_height_m;
 }
 
-std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object) const {
-  const double height = options_.body_height_m > 0.0 ? options_.body_height_m : body_height_m_;
-  if (!options_.ground_support || !(height > 0.0) || keyframe_poses_.empty()) return std::nullopt;
-  if (options_.ground_labels.count(object.label) == 0) return std::nullopt;
-  // The keyframe nearest the object (uninitialized: its first observation's).
+const Rigid3d* ObjectMapper::NearestKeyframe(const ObjectLandmark& object) const {
   const Rigid3d* nearest = nullptr;
   if (object.initialized) {
     double best = std::numeric_limits<double>::infinity();
@@ -384,6 +398,14 @@ std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object)
     const auto it = keyframe_poses_.find(object.observations.front().keyframe_id);
     if (it != keyframe_poses_.end()) nearest = &it->second;
   }
+  return nearest;
+}
+
+std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object) const {
+  const double height = options_.body_height_m > 0.0 ? options_.body_height_m : body_height_m_;
+  if (!options_.ground_support || !(height > 0.0) || keyframe_poses_.empty()) return std::nullopt;
+  if (options_.ground_labels.count(object.label) == 0) return std::nullopt;
+  const Rigid3d* nearest = NearestKeyframe(object);
   if (nearest == nullptr) return std::nullopt;
   if (object.initialized && options_.ground_max_distance_m > 0.0) {
     double closest = std::numeric_limits<double>::infinity();
@@ -446,8 +468,15 @@ std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object)
 EllipsoidRefineOptions ObjectMapper::RefineOptionsFor(const ObjectLandmark& object) const {
   EllipsoidRefineOptions refine = options_.refine;
   if (!refine.ground) refine.ground = GroundFor(object);
-  if (!options_.use_size_priors) return refine;
   const auto prior = options_.size_priors.find(object.label);
+  if (options_.use_aspect_priors && prior != options_.size_priors.end() && !refine.up) {
+    if (const Rigid3d* nearest = NearestKeyframe(object)) {
+      refine.up = (nearest->rotation * options_.body_up).normalized();
+      refine.shape_prior_log_aspect = prior->second.log_aspect;
+      refine.shape_prior_log_horizontal_aspect = prior->second.log_horizontal_aspect;
+    }
+  }
+  if (!options_.use_size_priors) return refine;
   if (prior != options_.size_priors.end() && refine.size_prior_m == 0.0) {
     refine.size_prior_m = prior->second.semi_axis_m;
     refine.size_prior_log_sigma = prior->second.log_sigma;

@@ -67,6 +67,11 @@ struct AssociationOptions {
 struct ObjectSizePrior {
   double semi_axis_m = 1.0;  // geometric mean of the three semi-axes
   double log_sigma = 0.3;    // spread of its logarithm
+  // log(vertical semi-axis / geometric mean of the horizontal two): the
+  // class's aspect, the shape prior's target (EllipsoidRefineOptions::
+  // shape_prior_log_aspect) when use_aspect_priors is set.
+  double log_aspect = 0.0;
+  double log_horizontal_aspect = 0.0;  // log(longer / shorter horizontal semi-axis), >= 0
 };
 
 // Typical sizes of road-side object classes: full dimensions (length x
@@ -146,6 +151,11 @@ struct ObjectMapperOptions {
   // with the final shapes), and it drags an object of unusual size for its
   // label (docs/objects.md).
   bool use_size_priors = false;
+  // The shape prior pulls each labelled object towards its class's aspect
+  // (ObjectSizePrior::log_aspect) along the nearest keyframe's up instead
+  // of towards a sphere: a lamp's pole or a sign's plate keeps a thin depth
+  // extent that no view from the road observes (docs/objects.md).
+  bool use_aspect_priors = true;
   std::map<std::string, ObjectSizePrior> size_priors = DefaultObjectSizePriors();
   std::set<std::string> box_labels = {"car",   "truck",   "bus",      "van",
                                       "bench", "mailbox", "trash bin"};
@@ -220,8 +230,11 @@ struct ObjectMapperOptions {
   // fine: a piece may see a part). These are the sightings of a part of an
   // object (a tree's trunk between parked cars, a car seen far off at the
   // start of a loop) that form an object of their own, placed metres off,
-  // which the outline-based explain test misses (0 = off).
-  int merge_ray_max_observations = 10;
+  // which the outline-based explain test misses, or the sightings of a
+  // truck passed at 3 m at the end of a loop, truncated in most images,
+  // that the association split off (0 = off). 15 since the aspect priors:
+  // that truck's piece has 12.
+  int merge_ray_max_observations = 15;
   double merge_ray_max_size_ratio = 2.0;
 
   // Throws InputError naming the field that is out of range.
@@ -309,6 +322,9 @@ class ObjectMapper {
   void SetGroundPoints(std::vector<Eigen::Vector3d> points_world);
   // The ground under `object` (nullopt: no ground support for it).
   std::optional<GroundPlane> GroundFor(const ObjectLandmark& object) const;
+  // The keyframe pose nearest the object's centre (uninitialized: its first
+  // observation's keyframe); nullptr when there is none.
+  const Rigid3d* NearestKeyframe(const ObjectLandmark& object) const;
 
   // New map point positions (ids unknown to an object are ignored).
   void UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>& positions);

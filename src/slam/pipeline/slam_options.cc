@@ -99,6 +99,7 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.merge_ray_max_size_ratio", &ob.merge_ray_max_size_ratio},
       {"objects.box_silhouette_weight", &ob.box_silhouette_weight},
       {"objects.use_size_priors", &ob.use_size_priors},
+      {"objects.use_aspect_priors", &ob.use_aspect_priors},
       {"objects.refine.shape_prior_weight", &ob.refine.shape_prior_weight},
       {"objects.refine.centre_weight_per_observation", &ob.refine.centre_weight_per_observation},
       {"objects.refine.max_centre_weight", &ob.refine.max_centre_weight},
