@@ -36,13 +36,14 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
       "  use_aspect_priors: false\n"
       "  min_parallax_span_deg: 10\n"
       "  refine: {shape_prior_weight: 0.25}\n"
-      "  association: {assign_score: 0.4}\n",
+      "  association: {assign_score: 0.4, score: wasserstein}\n",
       "objects.yaml", &options);
   EXPECT_TRUE(options.objects.use_size_priors);
   EXPECT_FALSE(options.objects.use_aspect_priors);
   EXPECT_DOUBLE_EQ(options.objects.min_parallax_span_deg, 10.0);
   EXPECT_DOUBLE_EQ(options.objects.refine.shape_prior_weight, 0.25);
   EXPECT_DOUBLE_EQ(options.objects.association.assign_score, 0.4);
+  EXPECT_EQ(options.objects.association.score, objects::AssociationScore::kWasserstein);
   ParseSlamConfig(
       "objects: {ground_labels: [car, street lamp], body_height_m: 1.2,"
       " observation: {min_box_coverage: 0.5}, merge_ray_max_observations: 6, threads: 1}\n",
@@ -105,6 +106,7 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("features: {max_features: 10", "malformed YAML");
   ExpectConfigError("objects: {min_init_observations: 1}", "objects.min_init_observations");
   ExpectConfigError("objects: {use_size_priors: often}", "true or false");
+  ExpectConfigError("objects: {association: {score: best}}", "weighted, iou or wasserstein");
   ExpectConfigError("objects: {ground_labels: tree}", "a list of labels");
   ExpectConfigError("objects: {ground_labels: [tree, [car]]}", "a list of labels");
   ExpectConfigError("objects: {refine: {ground_sigma_m: 0}}", "ground_sigma_m");

@@ -25,7 +25,8 @@ void RequireRange(double value, double low, double high, const char* field) {
 
 // One configurable field: its dotted key and where it lives.
 using LabelSet = std::set<std::string>;
-using FieldPointer = std::variant<int*, double*, bool*, RobustLoss*, LabelSet*>;
+using FieldPointer =
+    std::variant<int*, double*, bool*, RobustLoss*, objects::AssociationScore*, LabelSet*>;
 struct Field {
   std::string key;
   FieldPointer pointer;
@@ -119,6 +120,10 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.ground_labels", &ob.ground_labels},
       {"objects.box_labels", &ob.box_labels},
       {"objects.observation.min_box_coverage", &ob.observation.min_box_coverage},
+      {"objects.association.score", &ob.association.score},
+      {"objects.association.wasserstein_scale", &ob.association.wasserstein_scale},
+      {"objects.association.relative_wasserstein_scale",
+       &ob.association.relative_wasserstein_scale},
       {"objects.association.accept_score", &ob.association.accept_score},
       {"objects.association.assign_score", &ob.association.assign_score},
   };
@@ -169,6 +174,10 @@ void SetField(const Field& field, const YAML::Node& value, const std::string& so
           const auto loss = ParseRobustLoss(value.Scalar());
           if (!loss) fail("none, huber or cauchy");
           *pointer = *loss;
+        } else if constexpr (std::is_same_v<T, objects::AssociationScore>) {
+          const auto score = objects::ParseAssociationScore(value.Scalar());
+          if (!score) fail("weighted, iou or wasserstein");
+          *pointer = *score;
         } else {
           try {
             *pointer = value.as<T>();
@@ -359,6 +368,8 @@ std::string SlamConfigToYaml(const SlamOptions& options) {
             out << "]";
           } else if constexpr (std::is_same_v<T, RobustLoss>) {
             out << RobustLossName(*pointer);
+          } else if constexpr (std::is_same_v<T, objects::AssociationScore>) {
+            out << objects::AssociationScoreName(*pointer);
           } else if constexpr (std::is_same_v<T, bool>) {
             out << (*pointer ? "true" : "false");
           } else if constexpr (std::is_same_v<T, double>) {
