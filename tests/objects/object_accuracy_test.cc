@@ -17,6 +17,7 @@
 
 #include "graph/util/error.h"
 #include "objects/object_test_util.h"
+#include "slam/objects/ellipsoid.h"
 #include "slam/objects/object_mapper.h"
 #include "slam/objects/object_observation.h"
 #include "slam/rig/rig_presets.h"
@@ -237,6 +238,52 @@ TEST(ObjectAccuracyTest, MergesAPieceTheWholeExplains) {
   mapper.Optimize();
   mapper.Prune(true);
   EXPECT_EQ(mapper.objects().size(), 2u);
+}
+
+// A car ahead, seen from behind along nearly one direction: its length is
+// in no outline. The round shape prior makes it about as long as it is
+// wide; the class aspect (4.5 x 1.8 x 1.5 m) gives it a car's length.
+TEST(ObjectAccuracyTest, TheClassAspectGivesACarSeenFromBehindItsLength) {
+  const Drive drive = StraightDrive(12, 0.8);
+  const Eigen::Vector3d forward = Forward(drive.rig);
+  Ellipsoid car;
+  car.center = 16.0 * forward + Eigen::Vector3d(0.0, 3.0, 0.0);
+  car.semi_axes = Eigen::Vector3d(2.25, 0.9, 0.75);
+  car.rotation = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitX(), forward);
+  double round_length = 0.0;
+  double round_iou = 0.0;
+  for (const bool aspect : {false, true}) {
+    ObjectMapperOptions options = SplitOptions(0.0);
+    options.use_aspect_priors = aspect;
+    options.box_passes = 0;  // exact ellipsoid outlines
+    ObjectMapper mapper(options);
+    Feed(drive, {{car, 1, 0, 11}}, &mapper);
+    mapper.Optimize();
+    mapper.Prune(true);
+    ASSERT_EQ(mapper.objects().size(), 1u);
+    const Ellipsoid& e = mapper.objects().begin()->second.ellipsoid;
+    // The semi-axis closest to the driving direction.
+    const Eigen::Matrix3d r = e.rotation.toRotationMatrix();
+    int along = 0;
+    for (int k = 1; k < 3; ++k) {
+      if (std::abs(r.col(k).dot(forward)) > std::abs(r.col(along).dot(forward))) along = k;
+    }
+    const double length = e.semi_axes[along];
+    const double iou = EllipsoidIoU(e, car);
+    std::printf("aspect %d: length %.2f m (truth 2.25), IoU %.3f, centre off %.2f m\n", aspect,
+                length, iou, (e.center - car.center).norm());
+    if (!aspect) {
+      round_length = length;
+      round_iou = iou;
+      continue;
+    }
+    // (This car has the prior's proportions exactly: 1.22 m, IoU 0.41 and
+    // 0.69 m off with the round prior; 2.25 m, IoU 0.997 with the aspect.)
+    EXPECT_GT(length, round_length + 0.5);
+    EXPECT_NEAR(length, 2.25, 0.25);
+    EXPECT_GT(iou, std::max(0.8, round_iou + 0.2));
+    EXPECT_LT((e.center - car.center).norm(), 0.2);
+  }
 }
 
 // A part of an object sighted under its own track id (a car's rear seen
