@@ -252,11 +252,14 @@ TEST(ObjectAccuracyTest, TheClassAspectGivesACarSeenFromBehindItsLength) {
   car.rotation = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitX(), forward);
   double round_length = 0.0;
   double round_iou = 0.0;
-  for (const bool aspect : {false, true}) {
+  // (Without a known body height, body_up is not trusted: no aspect prior.)
+  for (const int run : {0, 1, 2}) {
     ObjectMapperOptions options = SplitOptions(0.0);
-    options.use_aspect_priors = aspect;
+    options.use_aspect_priors = run != 0;
     options.box_passes = 0;  // exact ellipsoid outlines
+    options.ground_support = false;
     ObjectMapper mapper(options);
+    if (run != 1) mapper.SetBodyHeight(1.5);
     Feed(drive, {{car, 1, 0, 11}}, &mapper);
     mapper.Optimize();
     mapper.Prune(true);
@@ -270,11 +273,15 @@ TEST(ObjectAccuracyTest, TheClassAspectGivesACarSeenFromBehindItsLength) {
     }
     const double length = e.semi_axes[along];
     const double iou = EllipsoidIoU(e, car);
-    std::printf("aspect %d: length %.2f m (truth 2.25), IoU %.3f, centre off %.2f m\n", aspect,
-                length, iou, (e.center - car.center).norm());
-    if (!aspect) {
+    std::printf("run %d: length %.2f m (truth 2.25), IoU %.3f, centre off %.2f m\n", run, length,
+                iou, (e.center - car.center).norm());
+    if (run == 0) {
       round_length = length;
       round_iou = iou;
+      continue;
+    }
+    if (run == 1) {
+      EXPECT_NEAR(length, round_length, 1e-6) << "an untrusted up gave an aspect prior";
       continue;
     }
     // (This car has the prior's proportions exactly: 1.22 m, IoU 0.41 and

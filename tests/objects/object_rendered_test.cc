@@ -74,17 +74,20 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   EXPECT_NEAR(*height, 1.6, 0.05);
 
   // Ground support alone (no widening of occluded outlines, below).
-  ObjectMapperOptions off;
-  off.ground_support = false;
-  off.occlusion_passes = 0;
-  const testing::Evaluation without = testing::Evaluate(stream, testing::RunMapper(stream, off));
-  testing::Print("no ground", without);
-  ObjectMapperOptions ground_only;
-  ground_only.occlusion_passes = 0;
+  // (The body height also confirms the body's up for the aspect priors:
+  // given to every run.)
   const auto setup = [&](ObjectMapper* m) {
     m->SetBodyHeight(*height);
     m->SetGroundPoints(points);
   };
+  ObjectMapperOptions off;
+  off.ground_support = false;
+  off.occlusion_passes = 0;
+  const testing::Evaluation without =
+      testing::Evaluate(stream, testing::RunMapper(stream, off, setup));
+  testing::Print("no ground", without);
+  ObjectMapperOptions ground_only;
+  ground_only.occlusion_passes = 0;
   const ObjectMapper mapper = testing::RunMapper(stream, ground_only, setup);
   const testing::Evaluation with = testing::Evaluate(stream, mapper);
   testing::Print("ground", with);

@@ -469,7 +469,12 @@ EllipsoidRefineOptions ObjectMapper::RefineOptionsFor(const ObjectLandmark& obje
   EllipsoidRefineOptions refine = options_.refine;
   if (!refine.ground) refine.ground = GroundFor(object);
   const auto prior = options_.size_priors.find(object.label);
-  if (options_.use_aspect_priors && prior != options_.size_priors.end() && !refine.up) {
+  // The up of a body frame is trusted once the ground was found beneath it
+  // (a body height given or estimated along body_up): a rig whose body
+  // frame is not z-up (KITTI's cam0, z forward) gets no aspect prior.
+  const bool up_trusted = options_.body_height_m > 0.0 || body_height_m_ > 0.0;
+  if (options_.use_aspect_priors && up_trusted && prior != options_.size_priors.end() &&
+      !refine.up) {
     if (const Rigid3d* nearest = NearestKeyframe(object)) {
       refine.up = (nearest->rotation * options_.body_up).normalized();
       refine.shape_prior_log_aspect = prior->second.log_aspect;

@@ -154,7 +154,10 @@ struct ObjectMapperOptions {
   // The shape prior pulls each labelled object towards its class's aspect
   // (ObjectSizePrior::log_aspect) along the nearest keyframe's up instead
   // of towards a sphere: a lamp's pole or a sign's plate keeps a thin depth
-  // extent that no view from the road observes (docs/objects.md).
+  // extent that no view from the road observes (docs/objects.md). Only once
+  // the body's height above the ground is known (body_height_m, or
+  // SetBodyHeight after the pipeline found the ground along body_up), which
+  // confirms that body_up is up.
   bool use_aspect_priors = true;
   std::map<std::string, ObjectSizePrior> size_priors = DefaultObjectSizePriors();
   std::set<std::string> box_labels = {"car",   "truck",   "bus",      "van",

@@ -848,7 +848,7 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
   const Clock::time_point start = Clock::now();
   objects::ObjectMapper mapper(options);
   std::lock_guard<std::mutex> lock(map_mutex_);
-  if (options.ground_support && options.body_height_m <= 0.0) {
+  if ((options.ground_support || options.use_aspect_priors) && options.body_height_m <= 0.0) {
     std::vector<Rigid3d> poses;
     for (const auto& [id, keyframe] : map_.keyframes()) poses.push_back(keyframe.world_from_body);
     std::vector<Eigen::Vector3d> points;
@@ -860,7 +860,9 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
       mapper.SetBodyHeight(*height);
       mapper.SetGroundPoints(std::move(points));
     } else {
-      spdlog::info("objects: ground not found under the keyframes; no ground support");
+      spdlog::info(
+          "objects: ground not found under the keyframes along the body's up; no ground support "
+          "and no aspect priors");
     }
   }
   const double ground_s = seconds_since(start);
