@@ -348,7 +348,13 @@ TEST(ObjectMapperTest, OptionsAndBadInput) {
   EXPECT_EQ(options.size_priors.at("tree").log_aspect, 0.0);
   EXPECT_EQ(options.size_priors.at("tree").log_horizontal_aspect, 0.0);
   options.size_priors["bench"].log_horizontal_aspect = -1.0;
-  EXPECT_THROW(options.Check(), InputError);
+  try {
+    options.Check();
+    ADD_FAILURE() << "a negative horizontal aspect was accepted";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("size_priors.bench"), std::string::npos);
+    EXPECT_NE(std::string(error.what()).find("aspects"), std::string::npos);
+  }
   options = ObjectMapperOptions{};
   options.size_priors["car"].log_sigma = 0.0;
   try {

@@ -71,10 +71,13 @@ std::map<std::string, ObjectSizePrior> DefaultObjectSizePriors() {
 void ObjectMapperOptions::Check() const {
   for (const auto& [label, prior] : size_priors) {
     if (!(prior.semi_axis_m > 0.0) || !std::isfinite(prior.semi_axis_m) ||
-        !(prior.log_sigma > 0.0) || !std::isfinite(prior.log_sigma) ||
-        !std::isfinite(prior.log_aspect) || !(prior.log_horizontal_aspect >= 0.0) ||
-        !std::isfinite(prior.log_horizontal_aspect)) {
+        !(prior.log_sigma > 0.0) || !std::isfinite(prior.log_sigma)) {
       ThrowInputError("size_priors." + label, "size and spread must be finite and > 0");
+    }
+    if (!std::isfinite(prior.log_aspect) || !(prior.log_horizontal_aspect >= 0.0) ||
+        !std::isfinite(prior.log_horizontal_aspect)) {
+      ThrowInputError("size_priors." + label,
+                      "aspects must be finite, the horizontal one >= 0 (longer over shorter)");
     }
   }
   observation.Check();
