@@ -404,12 +404,19 @@ const Rigid3d* ObjectMapper::NearestKeyframe(const ObjectLandmark& object) const
   return nearest;
 }
 
+double ObjectMapper::BodyHeight() const {
+  return options_.body_height_m > 0.0 ? options_.body_height_m : body_height_m_;
+}
+
 std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object) const {
-  const double height = options_.body_height_m > 0.0 ? options_.body_height_m : body_height_m_;
-  if (!options_.ground_support || !(height > 0.0) || keyframe_poses_.empty()) return std::nullopt;
+  return GroundFor(object, NearestKeyframe(object));
+}
+
+std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object,
+                                                   const Rigid3d* nearest) const {
+  const double height = BodyHeight();
+  if (!options_.ground_support || !(height > 0.0) || nearest == nullptr) return std::nullopt;
   if (options_.ground_labels.count(object.label) == 0) return std::nullopt;
-  const Rigid3d* nearest = NearestKeyframe(object);
-  if (nearest == nullptr) return std::nullopt;
   if (object.initialized && options_.ground_max_distance_m > 0.0) {
     double closest = std::numeric_limits<double>::infinity();
     for (const ObjectObservation& o : object.observations) {
@@ -470,19 +477,17 @@ std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object)
 
 EllipsoidRefineOptions ObjectMapper::RefineOptionsFor(const ObjectLandmark& object) const {
   EllipsoidRefineOptions refine = options_.refine;
-  if (!refine.ground) refine.ground = GroundFor(object);
+  const Rigid3d* nearest = NearestKeyframe(object);
+  if (!refine.ground) refine.ground = GroundFor(object, nearest);
   const auto prior = options_.size_priors.find(object.label);
   // The up of a body frame is trusted once the ground was found beneath it
   // (a body height given or estimated along body_up): a rig whose body
   // frame is not z-up (KITTI's cam0, z forward) gets no aspect prior.
-  const bool up_trusted = options_.body_height_m > 0.0 || body_height_m_ > 0.0;
-  if (options_.use_aspect_priors && up_trusted && prior != options_.size_priors.end() &&
-      !refine.up) {
-    if (const Rigid3d* nearest = NearestKeyframe(object)) {
-      refine.up = (nearest->rotation * options_.body_up).normalized();
-      refine.shape_prior_log_aspect = prior->second.log_aspect;
-      refine.shape_prior_log_horizontal_aspect = prior->second.log_horizontal_aspect;
-    }
+  if (options_.use_aspect_priors && BodyHeight() > 0.0 && nearest != nullptr &&
+      prior != options_.size_priors.end() && !refine.up) {
+    refine.up = (nearest->rotation * options_.body_up).normalized();
+    refine.shape_prior_log_aspect = prior->second.log_aspect;
+    refine.shape_prior_log_horizontal_aspect = prior->second.log_horizontal_aspect;
   }
   if (!options_.use_size_priors) return refine;
   if (prior != options_.size_priors.end() && refine.size_prior_m == 0.0) {

@@ -328,6 +328,9 @@ class ObjectMapper {
   // The keyframe pose nearest the object's centre (uninitialized: its first
   // observation's keyframe); nullptr when there is none.
   const Rigid3d* NearestKeyframe(const ObjectLandmark& object) const;
+  // The body's height above the ground: options.body_height_m when > 0,
+  // else SetBodyHeight's value; 0 while unknown.
+  double BodyHeight() const;
 
   // New map point positions (ids unknown to an object are ignored).
   void UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>& positions);
@@ -379,6 +382,8 @@ class ObjectMapper {
   // `widen_cut_sides`: the box-silhouette passes also widen occluded
   // outlines (Optimize's last refinement).
   void Estimate(ObjectLandmark* object, bool force, bool widen_cut_sides = false);
+  // GroundFor with the object's nearest keyframe already found.
+  std::optional<GroundPlane> GroundFor(const ObjectLandmark& object, const Rigid3d* nearest) const;
   // Estimate() for each of `objects` (distinct), on `threads` threads.
   void EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force, bool widen_cut_sides);
   bool IsDegenerate(const ObjectLandmark& object) const;

@@ -858,7 +858,9 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
       spdlog::info("objects: body {:.2f} m above the ground (from {} map points)", *height,
                    points.size());
       mapper.SetBodyHeight(*height);
-      mapper.SetGroundPoints(std::move(points));
+      // (The aspect priors need the height alone: the local ground grid
+      // only for ground support.)
+      if (options.ground_support) mapper.SetGroundPoints(std::move(points));
     } else {
       spdlog::info(
           "objects: ground not found under the keyframes along the body's up; no ground support "
