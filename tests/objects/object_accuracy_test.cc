@@ -250,17 +250,32 @@ TEST(ObjectAccuracyTest, TheClassAspectGivesACarSeenFromBehindItsLength) {
   car.center = 16.0 * forward + Eigen::Vector3d(0.0, 3.0, 0.0);
   car.semi_axes = Eigen::Vector3d(2.25, 0.9, 0.75);
   car.rotation = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitX(), forward);
+  // The same drive with the camera frame as the body frame (x right, y
+  // down, z forward, as KITTI's cam0): up is the body's -y.
+  Drive camera_body;
+  {
+    RigCamera camera = drive.rig.camera(0);
+    camera.body_from_cam = Rigid3d::Identity();
+    camera_body.rig = Rig();
+    camera_body.rig.AddCamera(camera);
+    for (const Rigid3d& pose : drive.world_from_body) {
+      camera_body.world_from_body.push_back(pose * drive.rig.camera(0).body_from_cam);
+    }
+  }
   double round_length = 0.0;
   double round_iou = 0.0;
+  double camera_body_length = 0.0;
   // (Without a known body height, body_up is not trusted: no aspect prior.)
-  for (const int run : {0, 1, 2}) {
+  // Runs 3 and 4: the camera-frame body with body_up -y, and left at z.
+  for (const int run : {0, 1, 2, 3, 4}) {
     ObjectMapperOptions options = SplitOptions(0.0);
     options.use_aspect_priors = run != 0;
     options.box_passes = 0;  // exact ellipsoid outlines
     options.ground_support = false;
+    if (run == 3) options.body_up = -Eigen::Vector3d::UnitY();
     ObjectMapper mapper(options);
     if (run != 1) mapper.SetBodyHeight(1.5);
-    Feed(drive, {{car, 1, 0, 11}}, &mapper);
+    Feed(run >= 3 ? camera_body : drive, {{car, 1, 0, 11}}, &mapper);
     mapper.Optimize();
     mapper.Prune(true);
     ASSERT_EQ(mapper.objects().size(), 1u);
@@ -282,6 +297,14 @@ TEST(ObjectAccuracyTest, TheClassAspectGivesACarSeenFromBehindItsLength) {
     }
     if (run == 1) {
       EXPECT_NEAR(length, round_length, 1e-6) << "an untrusted up gave an aspect prior";
+      continue;
+    }
+    if (run == 3) camera_body_length = length;
+    if (run == 4) {
+      // The prior's vertical along the driving direction: a car shorter
+      // than the round prior's, and far from the -y body up's.
+      EXPECT_LT(length, camera_body_length - 0.5);
+      EXPECT_LT(iou, 0.6);
       continue;
     }
     // (This car has the prior's proportions exactly: 1.22 m, IoU 0.41 and

@@ -46,8 +46,10 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_EQ(options.objects.association.score, objects::AssociationScore::kWasserstein);
   ParseSlamConfig(
       "objects: {ground_labels: [car, street lamp], body_height_m: 1.2,"
-      " observation: {min_box_coverage: 0.5}, merge_ray_max_observations: 6, threads: 1}\n",
+      " observation: {min_box_coverage: 0.5}, merge_ray_max_observations: 6, threads: 1,"
+      " body_up: [0, -1, 0]}\n",
       "ground.yaml", &options);
+  EXPECT_EQ(options.objects.body_up, Eigen::Vector3d(0.0, -1.0, 0.0));
   EXPECT_DOUBLE_EQ(options.objects.observation.min_box_coverage, 0.5);
   EXPECT_EQ(options.objects.merge_ray_max_observations, 6);
   EXPECT_EQ(options.objects.threads, 1);
@@ -67,6 +69,7 @@ TEST(SlamOptions, EffectiveConfigRoundTrips) {
   options.mapping.async = false;
   options.objects.ground_labels = {"tree", "say \"cheese\"", "back\\slash"};
   options.objects.refine.ground_sigma_m = 0.25;
+  options.objects.body_up = Eigen::Vector3d(0.1, -0.3, 1.0 / 3.0);
   const std::string yaml = SlamConfigToYaml(options);
   SlamOptions read;
   ParseSlamConfig(yaml, "effective.yaml", &read);
@@ -77,6 +80,7 @@ TEST(SlamOptions, EffectiveConfigRoundTrips) {
   EXPECT_EQ(read.objects.ground_labels, options.objects.ground_labels);
   EXPECT_EQ(read.objects.box_labels, options.objects.box_labels);
   EXPECT_DOUBLE_EQ(read.objects.refine.ground_sigma_m, 0.25);
+  EXPECT_EQ(read.objects.body_up, options.objects.body_up);  // bit-exact
   EXPECT_EQ(SlamConfigToYaml(read), yaml);
 }
 
@@ -111,6 +115,11 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {ground_labels: [tree, [car]]}", "a list of labels");
   ExpectConfigError("objects: {refine: {ground_sigma_m: 0}}", "ground_sigma_m");
   ExpectConfigError("objects: {body_height_m: -1}", "body_height_m");
+  ExpectConfigError("objects: {body_up: [0, 0]}", "objects.body_up: expected a list of three");
+  ExpectConfigError("objects: {body_up: up}", "objects.body_up: expected a list of three");
+  ExpectConfigError("objects: {body_up: [0, x, 1]}", "a list of three finite numbers");
+  ExpectConfigError("objects: {body_up: [0, .nan, 1]}", "a list of three finite numbers");
+  ExpectConfigError("objects: {body_up: [0, 0, 0]}", "objects.body_up: must be a finite non-zero");
   ExpectConfigError("objects: {ground_max_distance_m: -5}", "ground_max_distance_m");
   ExpectConfigError("objects: {observation: {min_box_coverage: 2}}", "min_box_coverage");
   ExpectConfigError("objects: {threads: -2}", "threads");

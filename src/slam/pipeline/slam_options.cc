@@ -25,8 +25,8 @@ void RequireRange(double value, double low, double high, const char* field) {
 
 // One configurable field: its dotted key and where it lives.
 using LabelSet = std::set<std::string>;
-using FieldPointer =
-    std::variant<int*, double*, bool*, RobustLoss*, objects::AssociationScore*, LabelSet*>;
+using FieldPointer = std::variant<int*, double*, bool*, RobustLoss*, objects::AssociationScore*,
+                                  LabelSet*, Eigen::Vector3d*>;
 struct Field {
   std::string key;
   FieldPointer pointer;
@@ -99,6 +99,7 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.merge_ray_max_observations", &ob.merge_ray_max_observations},
       {"objects.merge_ray_max_size_ratio", &ob.merge_ray_max_size_ratio},
       {"objects.box_silhouette_weight", &ob.box_silhouette_weight},
+      {"objects.body_up", &ob.body_up},
       {"objects.use_size_priors", &ob.use_size_priors},
       {"objects.use_aspect_priors", &ob.use_aspect_priors},
       {"objects.refine.shape_prior_weight", &ob.refine.shape_prior_weight},
@@ -164,11 +165,28 @@ void SetField(const Field& field, const YAML::Node& value, const std::string& so
     **labels = std::move(parsed);
     return;
   }
+  if (auto* vector = std::get_if<Eigen::Vector3d*>(&field.pointer)) {
+    const auto fail_vector = [&] {
+      ThrowInputError(source + ": " + field.key, "expected a list of three finite numbers");
+    };
+    if (!value.IsSequence() || value.size() != 3) fail_vector();
+    Eigen::Vector3d parsed;
+    for (size_t k = 0; k < 3; ++k) {
+      try {
+        parsed[static_cast<Eigen::Index>(k)] = value[k].as<double>();
+      } catch (const YAML::Exception&) {
+        fail_vector();
+      }
+    }
+    if (!parsed.allFinite()) fail_vector();
+    **vector = parsed;
+    return;
+  }
   if (!value.IsScalar()) fail("a value");
   std::visit(
       [&](auto* pointer) {
         using T = std::remove_pointer_t<decltype(pointer)>;
-        if constexpr (std::is_same_v<T, LabelSet>) {
+        if constexpr (std::is_same_v<T, LabelSet> || std::is_same_v<T, Eigen::Vector3d>) {
           // (read above: a list, not a scalar)
         } else if constexpr (std::is_same_v<T, RobustLoss>) {
           const auto loss = ParseRobustLoss(value.Scalar());
@@ -192,6 +210,16 @@ void SetField(const Field& field, const YAML::Node& value, const std::string& so
         }
       },
       field.pointer);
+}
+
+// The shortest text that reads back to the same double.
+std::string ShortestDouble(double value) {
+  for (int precision = 6;; ++precision) {
+    std::ostringstream number;
+    number.precision(precision);
+    number << value;
+    if (precision == 17 || std::stod(number.str()) == value) return number.str();
+  }
 }
 
 void Walk(const YAML::Node& node, const std::string& prefix, const std::vector<Field>& fields,
@@ -373,16 +401,10 @@ std::string SlamConfigToYaml(const SlamOptions& options) {
           } else if constexpr (std::is_same_v<T, bool>) {
             out << (*pointer ? "true" : "false");
           } else if constexpr (std::is_same_v<T, double>) {
-            // The shortest text that reads back to the same double.
-            for (int precision = 6; precision <= 17; ++precision) {
-              std::ostringstream number;
-              number.precision(precision);
-              number << *pointer;
-              if (precision == 17 || std::stod(number.str()) == *pointer) {
-                out << number.str();
-                break;
-              }
-            }
+            out << ShortestDouble(*pointer);
+          } else if constexpr (std::is_same_v<T, Eigen::Vector3d>) {
+            out << "[" << ShortestDouble(pointer->x()) << ", " << ShortestDouble(pointer->y())
+                << ", " << ShortestDouble(pointer->z()) << "]";
           } else {
             out << *pointer;
           }
