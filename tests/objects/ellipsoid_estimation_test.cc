@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -13,6 +14,36 @@
 
 namespace mcoo::objects {
 namespace {
+
+// Checks a residual's analytic Jacobian (row-major: residual r, parameter p
+// at r * params.size() + p) against central differences at `params`, to
+// within tolerance * (1 + |numeric|). `evaluate(params, residuals,
+// jacobian or nullptr)` returns whether the residual is defined there.
+template <typename Evaluate>
+void ExpectJacobianMatchesNumeric(const Evaluate& evaluate, const std::vector<double>& params,
+                                  int residuals, double tolerance, const std::string& context) {
+  const size_t n = params.size();
+  const size_t m = static_cast<size_t>(residuals);
+  std::vector<double> residual(m);
+  std::vector<double> jacobian(m * n);
+  ASSERT_TRUE(evaluate(params.data(), residual.data(), jacobian.data())) << context;
+  const double h = 1e-6;
+  for (size_t p = 0; p < n; ++p) {
+    std::vector<double> plus = params;
+    std::vector<double> minus = params;
+    plus[p] += h;
+    minus[p] -= h;
+    std::vector<double> r_plus(m);
+    std::vector<double> r_minus(m);
+    ASSERT_TRUE(evaluate(plus.data(), r_plus.data(), nullptr)) << context;
+    ASSERT_TRUE(evaluate(minus.data(), r_minus.data(), nullptr)) << context;
+    for (size_t r = 0; r < m; ++r) {
+      const double numeric = (r_plus[r] - r_minus[r]) / (2.0 * h);
+      EXPECT_NEAR(jacobian[r * n + p], numeric, tolerance * (1.0 + std::abs(numeric)))
+          << context << ": residual " << r << ", parameter " << p;
+    }
+  }
+}
 
 constexpr double kPi = 3.14159265358979323846;
 
@@ -114,31 +145,15 @@ TEST(WassersteinResidualTest, JacobianMatchesNumericDifferentiation) {
   for (int trial = 0; trial < 10; ++trial) {
     const ObjectObservation o =
         Observe(truth, Eigen::Vector3d(-5.0 + trial, -2.0 - 0.3 * trial, 1.6), 0.02, rng);
-    double params[9];
+    std::vector<double> params(9);
     for (int k = 0; k < 3; ++k) params[k] = truth.center[k] + 0.3 * n(rng);
     for (int k = 3; k < 6; ++k) params[k] = 0.5 * n(rng);
     for (int k = 6; k < 9; ++k) params[k] = std::log(truth.semi_axes[k - 6]) + 0.2 * n(rng);
-    double residual[5];
-    double jacobian[45];
-    ASSERT_TRUE(
-        EvaluateWassersteinResidual(o, 0.01, params, params + 3, params + 6, residual, jacobian));
-    for (int c = 0; c < 9; ++c) {
-      const double h = 1e-6;
-      double plus[9], minus[9];
-      std::copy(params, params + 9, plus);
-      std::copy(params, params + 9, minus);
-      plus[c] += h;
-      minus[c] -= h;
-      double r_plus[5], r_minus[5];
-      ASSERT_TRUE(EvaluateWassersteinResidual(o, 0.01, plus, plus + 3, plus + 6, r_plus, nullptr));
-      ASSERT_TRUE(
-          EvaluateWassersteinResidual(o, 0.01, minus, minus + 3, minus + 6, r_minus, nullptr));
-      for (int r = 0; r < 5; ++r) {
-        const double numeric = (r_plus[r] - r_minus[r]) / (2.0 * h);
-        EXPECT_NEAR(jacobian[r * 9 + c], numeric, 1e-4 * (1.0 + std::abs(numeric)))
-            << "trial " << trial << " residual " << r << " parameter " << c;
-      }
-    }
+    ExpectJacobianMatchesNumeric(
+        [&](const double* x, double* residual, double* jacobian) {
+          return EvaluateWassersteinResidual(o, 0.01, x, x + 3, x + 6, residual, jacobian);
+        },
+        params, 5, 1e-4, "trial " + std::to_string(trial));
   }
 }
 
@@ -335,27 +350,15 @@ TEST(AspectPriorTest, ZeroAtTheClassAspectInAnyYawAndJacobianMatchesNumeric) {
   std::normal_distribution<double> n(0.0, 1.0);
   for (int trial = 0; trial < 10; ++trial) {
     const Eigen::Vector3d tilted_up = Eigen::Vector3d(0.1 * n(rng), 0.1 * n(rng), 1.0).normalized();
-    double params[6] = {0.2 * n(rng),        0.2 * n(rng),        3.0 * n(rng),
-                        -1.0 + 0.1 * n(rng), -2.0 + 0.1 * n(rng), 0.5 + 0.1 * n(rng)};
-    double jacobian[18];
-    EvaluateAspectPriorResidual(tilted_up, t_v, t_h, 1.7, params, params + 3, residual, jacobian);
-    for (int p = 0; p < 6; ++p) {
-      double plus[6];
-      double minus[6];
-      std::copy(params, params + 6, plus);
-      std::copy(params, params + 6, minus);
-      const double h = 1e-6;
-      plus[p] += h;
-      minus[p] -= h;
-      double rp[3];
-      double rm[3];
-      EvaluateAspectPriorResidual(tilted_up, t_v, t_h, 1.7, plus, plus + 3, rp, nullptr);
-      EvaluateAspectPriorResidual(tilted_up, t_v, t_h, 1.7, minus, minus + 3, rm, nullptr);
-      for (int r = 0; r < 3; ++r) {
-        EXPECT_NEAR(jacobian[6 * r + p], (rp[r] - rm[r]) / (2.0 * h), 1e-6)
-            << "residual " << r << " parameter " << p;
-      }
-    }
+    const std::vector<double> params = {0.2 * n(rng),        0.2 * n(rng),
+                                        3.0 * n(rng),        -1.0 + 0.1 * n(rng),
+                                        -2.0 + 0.1 * n(rng), 0.5 + 0.1 * n(rng)};
+    ExpectJacobianMatchesNumeric(
+        [&](const double* x, double* r, double* jacobian) {
+          EvaluateAspectPriorResidual(tilted_up, t_v, t_h, 1.7, x, x + 3, r, jacobian);
+          return true;
+        },
+        params, 3, 1e-6, "trial " + std::to_string(trial));
   }
 }
 
@@ -506,14 +509,14 @@ TEST(GroundSupportTest, GroundResidualAndJacobian) {
   for (int trial = 0; trial < 10; ++trial) {
     const Eigen::Vector3d up = Eigen::Vector3d(0.2 * n(rng), 0.2 * n(rng), 1.0).normalized();
     const GroundPlane ground = GroundPlane::Through(Eigen::Vector3d(n(rng), n(rng), n(rng)), up);
-    double params[9];
+    std::vector<double> params(9);
     for (int k = 0; k < 3; ++k) params[k] = 2.0 * n(rng);
     for (int k = 3; k < 6; ++k) params[k] = 0.7 * n(rng);
     for (int k = 6; k < 9; ++k) params[k] = 0.5 * n(rng);
     const double scale = 7.0;
     double residual = 0.0;
-    double jacobian[9];
-    EvaluateGroundResidual(ground, scale, params, params + 3, params + 6, &residual, jacobian);
+    EvaluateGroundResidual(ground, scale, params.data(), params.data() + 3, params.data() + 6,
+                           &residual, nullptr);
     // The residual is the scaled height of the lowest point.
     Ellipsoid e;
     e.center = Eigen::Vector3d(params[0], params[1], params[2]);
@@ -521,21 +524,12 @@ TEST(GroundSupportTest, GroundResidualAndJacobian) {
     e.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(aa.norm(), aa.normalized()));
     e.semi_axes = Eigen::Vector3d(std::exp(params[6]), std::exp(params[7]), std::exp(params[8]));
     EXPECT_NEAR(residual, scale * LowestPointHeight(e, ground), 1e-9);
-    for (int p = 0; p < 9; ++p) {
-      double plus[9];
-      double minus[9];
-      std::copy(params, params + 9, plus);
-      std::copy(params, params + 9, minus);
-      const double h = 1e-6;
-      plus[p] += h;
-      minus[p] -= h;
-      double rp = 0.0;
-      double rm = 0.0;
-      EvaluateGroundResidual(ground, scale, plus, plus + 3, plus + 6, &rp, nullptr);
-      EvaluateGroundResidual(ground, scale, minus, minus + 3, minus + 6, &rm, nullptr);
-      EXPECT_NEAR(jacobian[p], (rp - rm) / (2.0 * h), 1e-5 * std::max(1.0, std::abs(jacobian[p])))
-          << "parameter " << p;
-    }
+    ExpectJacobianMatchesNumeric(
+        [&](const double* x, double* r, double* jacobian) {
+          EvaluateGroundResidual(ground, scale, x, x + 3, x + 6, r, jacobian);
+          return true;
+        },
+        params, 1, 1e-5, "trial " + std::to_string(trial));
   }
 }
 
