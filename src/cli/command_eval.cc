@@ -3,6 +3,7 @@
 // below; a new one (e.g. `eval objects`) adds a RegisterEvalXCommand function
 // and one call in RegisterEvalCommand.
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -296,6 +297,30 @@ void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
       << result.false_estimates.size() << ", missed " << result.missed_gt.size() << " (gate "
       << result.options.max_centre_distance_m << " m"
       << (result.options.match_classes ? ", same class" : ", any class") << ")\n";
+  if (result.recall_visible) {
+    size_t unmapped = 0, few = 0, merged = 0;
+    std::vector<double> off;
+    for (const MissedObject& m : result.missed_visible) {
+      if (m.cause == MissCause::kUnmapped) {
+        ++unmapped;
+        if (m.frames < 3) ++few;
+      } else if (m.cause == MissCause::kMerged) {
+        ++merged;
+      } else {
+        off.push_back(m.distance_m);
+      }
+    }
+    out << "              missed visible " << result.missed_visible.size() << ": " << unmapped
+        << " unmapped (" << few << " seen in fewer than 3 frames), " << merged
+        << " merged into a neighbour's object, " << off.size() << " misplaced";
+    if (!off.empty()) {
+      std::sort(off.begin(), off.end());
+      const size_t n = off.size();
+      const double median = n % 2 == 1 ? off[n / 2] : 0.5 * (off[n / 2 - 1] + off[n / 2]);
+      out << " (median " << Fixed(median, 1) << " m off)";
+    }
+    out << "\n";
+  }
   out << "centre error  median " << Fixed(result.centre_error_m.median, 3) << " m, rmse "
       << Fixed(result.centre_error_m.rmse, 3) << " m, max " << Fixed(result.centre_error_m.max, 3)
       << " m over " << result.centre_error_m.count << " matches\n";

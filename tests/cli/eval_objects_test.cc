@@ -326,6 +326,12 @@ TEST_F(EvalObjectsTest, OptionsChangeTheResult) {
   const json tight = EvalJson({"--session", "drive", "--max-distance", "0.25"});
   EXPECT_EQ(tight["matched"], 2);
   EXPECT_EQ(tight["options"]["max_distance_m"], 0.25);
+  // ... and it is missed as misplaced: the estimate holding its detections
+  // is 0.3 m off.
+  EXPECT_EQ(tight["visible"]["missed_causes"],
+            json({{"unmapped", 0}, {"merged", 0}, {"misplaced", 1}}));
+  ASSERT_EQ(tight["visible"]["missed"].size(), 1u);
+  EXPECT_NEAR(tight["visible"]["missed"][0]["distance_m"].get<double>(), 0.3, 1e-6);
 
   // Visible in at least 4 frames: car 1 (5 frames) only.
   const json seen = EvalJson({"--session", "drive", "--min-visible-frames", "4"});
@@ -352,6 +358,14 @@ TEST_F(EvalObjectsTest, PrintsAReadableTable) {
   EXPECT_TRUE(Contains(result.out, "precision 0.750 (3/4)")) << result.out;
   EXPECT_TRUE(Contains(result.out, "recall 0.750 (3/4)")) << result.out;
   EXPECT_TRUE(Contains(result.out, "visible recall 1.000 (3/3)")) << result.out;
+  EXPECT_TRUE(Contains(result.out, "missed visible 0: 0 unmapped")) << result.out;
+  const CliResult tight = Eval({"--session", "drive", "--max-distance", "0.25"});
+  ASSERT_EQ(tight.code, 0) << tight.err;
+  EXPECT_TRUE(Contains(tight.out,
+                       "missed visible 1: 0 unmapped (0 seen in fewer than 3 frames), "
+                       "0 merged into a neighbour's object, 1 misplaced (median 0.3 m "
+                       "off)"))
+      << tight.out;
   EXPECT_TRUE(Contains(result.out, "duplicates 1")) << result.out;
   EXPECT_TRUE(Contains(result.out, "alignment     se3")) << result.out;
   EXPECT_TRUE(Contains(result.out, "F1 0.9333")) << result.out;

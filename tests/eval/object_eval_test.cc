@@ -405,6 +405,66 @@ TEST(ObjectEvalTest, PairwiseAssociationOnAHandCountedCase) {
   EXPECT_EQ(json["visible"]["gt_objects"], 3);
 }
 
+// Why each visible object was missed: unmapped (no estimate holds its
+// detections), merged (the estimate holding them holds more of another
+// object's) or misplaced (mostly its own, outside the gate).
+TEST(ObjectEvalTest, SaysWhyEachVisibleObjectWasMissed) {
+  const std::vector<DetectionTruth> detections = {
+      Det(1, 0, 0, 1),           Det(2, 0, 0, 1),
+      Det(3, 0, 0, 1),                             // instance 1, three frames
+      Det(1, 0, 1, 2),           Det(2, 0, 1, 2),  // instance 2
+      Det(3, 0, 1, 3),                             // instance 3
+      Det(1, 1, 0, 4),           Det(2, 1, 0, 4),
+      Det(2, 1, 1, 4),  // instance 4: 3 detections, 2 frames
+      Det(3, 1, 0, std::nullopt)};
+  const std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {10, 0, 0}),
+                                             Gt(3, "car", {20, 0, 0}), Gt(4, "car", {30, 0, 0}),
+                                             Gt(5, "car", {40, 0, 0})};  // 5: never detected
+  std::vector<EstimatedObject> est = {Est(100, "car", {0.2, 0, 0}), Est(101, "car", {15, 0, 0})};
+  est[0].observations = {{1, 0, 0}, {2, 0, 0}, {3, 0, 0}, {3, 0, 1}};  // 1, 1, 1 and 3
+  est[1].observations = {{1, 0, 1}, {2, 0, 1}, {3, 1, 0}};             // 2, 2, a false one
+  const ObjectEvaluation result = EvaluateObjects(gt, est, {}, &detections);
+  ASSERT_EQ(*result.visible_gt, 4u);
+  ASSERT_EQ(result.missed_visible.size(), 3u);  // 2, 3, 4 (5 is not visible)
+  const MissedObject& misplaced = result.missed_visible[0];
+  EXPECT_EQ(gt[misplaced.gt_index].instance_id, 2);
+  EXPECT_EQ(misplaced.cause, MissCause::kMisplaced);
+  ASSERT_TRUE(misplaced.est_index);
+  EXPECT_EQ(*misplaced.est_index, 1u);
+  EXPECT_EQ(misplaced.held, 2u);
+  EXPECT_NEAR(misplaced.distance_m, 5.0, 1e-12);
+  const MissedObject& merged = result.missed_visible[1];
+  EXPECT_EQ(gt[merged.gt_index].instance_id, 3);
+  EXPECT_EQ(merged.cause, MissCause::kMerged);
+  EXPECT_EQ(*merged.est_index, 0u);
+  EXPECT_EQ(merged.held, 1u);
+  EXPECT_NEAR(merged.distance_m, 19.8, 1e-12);
+  const MissedObject& unmapped = result.missed_visible[2];
+  EXPECT_EQ(gt[unmapped.gt_index].instance_id, 4);
+  EXPECT_EQ(unmapped.cause, MissCause::kUnmapped);
+  EXPECT_FALSE(unmapped.est_index);
+  EXPECT_EQ(unmapped.frames, 2u);
+  EXPECT_EQ(unmapped.detections, 3u);
+
+  const nlohmann::json json = result.ToJson(gt, est);
+  const nlohmann::json& visible = json["visible"];
+  EXPECT_EQ(visible["missed_causes"],
+            nlohmann::json({{"unmapped", 1}, {"merged", 1}, {"misplaced", 1}}));
+  ASSERT_EQ(visible["missed"].size(), 3u);
+  EXPECT_EQ(visible["missed"][0]["gt_id"], 2);
+  EXPECT_EQ(visible["missed"][0]["cause"], "misplaced");
+  EXPECT_EQ(visible["missed"][0]["object_id"], 101);
+  EXPECT_EQ(visible["missed"][1]["cause"], "merged");
+  EXPECT_EQ(visible["missed"][1]["object_id"], 100);
+  EXPECT_EQ(visible["missed"][2]["cause"], "unmapped");
+  EXPECT_TRUE(visible["missed"][2]["object_id"].is_null());
+  EXPECT_TRUE(visible["missed"][2]["distance_m"].is_null());
+  EXPECT_EQ(visible["missed"][2]["frames"], 2);
+  // Without detections there is no visibility, so no list.
+  EXPECT_TRUE(EvaluateObjects(gt, est).missed_visible.empty());
+  EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["visible"].is_null());
+}
+
 TEST(ObjectEvalTest, PerfectAssociationScoresOne) {
   const std::vector<DetectionTruth> detections = {Det(1, 0, 0, 1), Det(2, 0, 0, 1), Det(2, 1, 0, 2),
                                                   Det(3, 1, 0, 2)};

@@ -96,6 +96,18 @@ void ObjectEvalOptions::Check() const {
   }
 }
 
+const char* MissCauseName(MissCause cause) {
+  switch (cause) {
+    case MissCause::kUnmapped:
+      return "unmapped";
+    case MissCause::kMerged:
+      return "merged";
+    case MissCause::kMisplaced:
+      return "misplaced";
+  }
+  return "unmapped";
+}
+
 Json RatioStats::ToJson() const {
   return {{"median", median}, {"mean", mean}, {"min", min}, {"max", max}, {"count", count}};
 }
@@ -298,6 +310,43 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     }
     result.visible_gt = visible_count;
     result.matched_visible_gt = matched_visible;
+    // The missed ones: who holds their detections.
+    std::vector<std::map<size_t, size_t>> holders(gt.size());  // estimate -> detections held
+    std::vector<size_t> detections_of_gt(gt.size(), 0);
+    for (const auto& [key, detection] : by_key) {
+      if (!detection->instance_id) continue;
+      const auto found = gt_index_of_instance.find(*detection->instance_id);
+      if (found == gt_index_of_instance.end()) continue;
+      ++detections_of_gt[found->second];
+      const auto held = owner.find(key);
+      if (held != owner.end()) ++holders[found->second][held->second];
+    }
+    for (size_t i = 0; i < gt.size(); ++i) {
+      if (!visible[i] || match_of_gt[i] >= 0) continue;
+      MissedObject missed;
+      missed.gt_index = i;
+      missed.frames = frames_of_gt[i].size();
+      missed.detections = detections_of_gt[i];
+      for (const auto& [j, count] : holders[i]) {
+        if (count > missed.held) {  // the lowest index on ties (the map is ordered)
+          missed.held = count;
+          missed.est_index = j;
+        }
+      }
+      if (missed.est_index) {
+        const size_t j = *missed.est_index;
+        missed.distance_m = distance(i, j);
+        // Merged when that estimate holds more detections of another object.
+        missed.cause = MissCause::kMisplaced;
+        for (size_t k = 0; k < gt.size(); ++k) {
+          const auto other = holders[k].find(j);
+          if (k != i && other != holders[k].end() && other->second > missed.held) {
+            missed.cause = MissCause::kMerged;
+          }
+        }
+      }
+      result.missed_visible.push_back(missed);
+    }
     result.recall_visible = visible_count > 0 ? static_cast<double>(matched_visible) /
                                                     static_cast<double>(visible_count)
                                               : 0.0;
@@ -410,6 +459,30 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
   Json missed = Json::array();
   for (const size_t i : missed_gt) missed.push_back(gt[i].instance_id);
   json["missed_gt_ids"] = std::move(missed);
+  if (visible_gt) {
+    Json causes = {{"unmapped", 0}, {"merged", 0}, {"misplaced", 0}};
+    Json list = Json::array();
+    for (const MissedObject& m : missed_visible) {
+      causes[MissCauseName(m.cause)] = causes[MissCauseName(m.cause)].get<int>() + 1;
+      Json entry = {{"gt_id", gt[m.gt_index].instance_id},
+                    {"class", gt[m.gt_index].class_name},
+                    {"frames", m.frames},
+                    {"detections", m.detections},
+                    {"cause", MissCauseName(m.cause)}};
+      if (m.est_index) {
+        entry["object_id"] = estimates[*m.est_index].id;
+        entry["held_detections"] = m.held;
+        entry["distance_m"] = m.distance_m;
+      } else {
+        entry["object_id"] = nullptr;
+        entry["held_detections"] = 0;
+        entry["distance_m"] = nullptr;
+      }
+      list.push_back(std::move(entry));
+    }
+    json["visible"]["missed_causes"] = std::move(causes);
+    json["visible"]["missed"] = std::move(list);
+  }
   return json;
 }
 

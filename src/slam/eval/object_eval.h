@@ -146,6 +146,26 @@ struct AssociationEvaluation {
   nlohmann::json ToJson() const;
 };
 
+// Why a visible ground-truth object has no match, judged by which estimate
+// holds its detections (the one holding most of them):
+enum class MissCause {
+  kUnmapped,   // none does: it never became an object, or that was pruned
+  kMerged,     // one holding more of another object's detections: joined to a neighbour
+  kMisplaced,  // one that is mostly its own: mapped, but outside the gate
+};
+const char* MissCauseName(MissCause cause);  // "unmapped", "merged", "misplaced"
+
+// A visible ground-truth object without a match, and why.
+struct MissedObject {
+  size_t gt_index = 0;
+  size_t frames = 0;      // observed frames that detect it
+  size_t detections = 0;  // its true detections in those frames
+  MissCause cause = MissCause::kUnmapped;
+  std::optional<size_t> est_index;  // the estimate holding most of its detections
+  size_t held = 0;                  // ... how many of them
+  double distance_m = 0.0;          // ... its centre's distance from the object's
+};
+
 // Everything EvaluateObjects computes.
 struct ObjectEvaluation {
   ObjectEvalOptions options;
@@ -165,6 +185,9 @@ struct ObjectEvaluation {
   std::optional<size_t> visible_gt;
   std::optional<size_t> matched_visible_gt;
   std::optional<double> recall_visible;
+  // With detections: the visible ground-truth objects without a match, by
+  // ground-truth index.
+  std::vector<MissedObject> missed_visible;
   std::vector<ClassEvaluation> classes;  // by name
   std::optional<AssociationEvaluation> association;
 
