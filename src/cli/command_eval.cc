@@ -298,28 +298,40 @@ void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
       << result.options.max_centre_distance_m << " m"
       << (result.options.match_classes ? ", same class" : ", any class") << ")\n";
   if (result.recall_visible) {
-    size_t unmapped = 0, few = 0, merged = 0;
+    // Objects detected in fewer than this many observed frames are counted
+    // apart among the unmapped: too few views for an ellipsoid.
+    constexpr size_t kFewFrames = 3;
+    size_t unmapped = 0;
+    size_t few = 0;
+    size_t merged = 0;
+    size_t mislabelled = 0;
     std::vector<double> off;
     for (const MissedObject& m : result.missed_visible) {
-      if (m.cause == MissCause::kUnmapped) {
-        ++unmapped;
-        if (m.frames < 3) ++few;
-      } else if (m.cause == MissCause::kMerged) {
-        ++merged;
-      } else {
-        off.push_back(m.distance_m);
+      switch (m.cause) {
+        case MissCause::kUnmapped:
+          ++unmapped;
+          if (m.frames < kFewFrames) ++few;
+          break;
+        case MissCause::kMerged:
+          ++merged;
+          break;
+        case MissCause::kMisplaced:
+          off.push_back(m.distance_m);
+          break;
+        case MissCause::kMislabelled:
+          ++mislabelled;
+          break;
       }
     }
     out << "              missed visible " << result.missed_visible.size() << ": " << unmapped
-        << " unmapped (" << few << " seen in fewer than 3 frames), " << merged
-        << " merged into a neighbour's object, " << off.size() << " misplaced";
-    if (!off.empty()) {
-      std::sort(off.begin(), off.end());
-      const size_t n = off.size();
-      const double median = n % 2 == 1 ? off[n / 2] : 0.5 * (off[n / 2 - 1] + off[n / 2]);
-      out << " (median " << Fixed(median, 1) << " m off)";
+        << " unmapped";
+    if (static_cast<size_t>(result.options.min_visible_frames) < kFewFrames) {
+      out << " (" << few << " seen in fewer than " << kFewFrames << " observed frames)";
     }
-    out << "\n";
+    out << ", " << merged << " merged into another object's estimate, " << off.size()
+        << " misplaced";
+    if (!off.empty()) out << " (median " << Fixed(ComputeErrorStats(off).median, 1) << " m off)";
+    out << ", " << mislabelled << " mislabelled\n";
   }
   out << "centre error  median " << Fixed(result.centre_error_m.median, 3) << " m, rmse "
       << Fixed(result.centre_error_m.rmse, 3) << " m, max " << Fixed(result.centre_error_m.max, 3)

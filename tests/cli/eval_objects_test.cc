@@ -329,7 +329,7 @@ TEST_F(EvalObjectsTest, OptionsChangeTheResult) {
   // ... and it is missed as misplaced: the estimate holding its detections
   // is 0.3 m off.
   EXPECT_EQ(tight["visible"]["missed_causes"],
-            json({{"unmapped", 0}, {"merged", 0}, {"misplaced", 1}}));
+            json({{"unmapped", 0}, {"merged", 0}, {"misplaced", 1}, {"mislabelled", 0}}));
   ASSERT_EQ(tight["visible"]["missed"].size(), 1u);
   EXPECT_NEAR(tight["visible"]["missed"][0]["distance_m"].get<double>(), 0.3, 1e-6);
 
@@ -362,9 +362,9 @@ TEST_F(EvalObjectsTest, PrintsAReadableTable) {
   const CliResult tight = Eval({"--session", "drive", "--max-distance", "0.25"});
   ASSERT_EQ(tight.code, 0) << tight.err;
   EXPECT_TRUE(Contains(tight.out,
-                       "missed visible 1: 0 unmapped (0 seen in fewer than 3 frames), "
-                       "0 merged into a neighbour's object, 1 misplaced (median 0.3 m "
-                       "off)"))
+                       "missed visible 1: 0 unmapped (0 seen in fewer than 3 observed frames), 0 "
+                       "merged into another object's estimate, 1 misplaced (median 0.3 m off), 0 "
+                       "mislabelled"))
       << tight.out;
   EXPECT_TRUE(Contains(result.out, "duplicates 1")) << result.out;
   EXPECT_TRUE(Contains(result.out, "alignment     se3")) << result.out;

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <map>
 #include <optional>
 #include <random>
 #include <string>
@@ -405,61 +406,93 @@ TEST(ObjectEvalTest, PairwiseAssociationOnAHandCountedCase) {
   EXPECT_EQ(json["visible"]["gt_objects"], 3);
 }
 
-// Why each visible object was missed: unmapped (no estimate holds its
-// detections), merged (the estimate holding them holds more of another
-// object's) or misplaced (mostly its own, outside the gate).
+// Why each visible object was missed, from the estimate holding most of its
+// detections: none (unmapped); another object's, matched to it or holding
+// as many of its detections (merged); its own outside the gate (misplaced)
+// or inside it under another label (mislabelled).
 TEST(ObjectEvalTest, SaysWhyEachVisibleObjectWasMissed) {
   const std::vector<DetectionTruth> detections = {
-      Det(1, 0, 0, 1),           Det(2, 0, 0, 1),
-      Det(3, 0, 0, 1),                             // instance 1, three frames
-      Det(1, 0, 1, 2),           Det(2, 0, 1, 2),  // instance 2
-      Det(3, 0, 1, 3),                             // instance 3
-      Det(1, 1, 0, 4),           Det(2, 1, 0, 4),
-      Det(2, 1, 1, 4),  // instance 4: 3 detections, 2 frames
-      Det(3, 1, 0, std::nullopt)};
-  const std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {10, 0, 0}),
-                                             Gt(3, "car", {20, 0, 0}), Gt(4, "car", {30, 0, 0}),
-                                             Gt(5, "car", {40, 0, 0})};  // 5: never detected
-  std::vector<EstimatedObject> est = {Est(100, "car", {0.2, 0, 0}), Est(101, "car", {15, 0, 0})};
+      Det(1, 0, 0, 1),
+      Det(2, 0, 0, 1),
+      Det(3, 0, 0, 1),  // instance 1, three frames
+      Det(1, 0, 1, 2),
+      Det(2, 0, 1, 2),  // instance 2
+      Det(3, 0, 1, 3),  // instance 3
+      Det(1, 1, 0, 4),
+      Det(2, 1, 0, 4),
+      Det(2, 1, 1, 4),             // instance 4: 3 detections, 2 frames
+      Det(3, 1, 0, std::nullopt),  // a false detection
+      Det(1, 2, 0, 6),
+      Det(2, 2, 0, 6),  // instance 6
+      Det(1, 3, 0, 7),
+      Det(2, 3, 0, 7),
+      Det(3, 3, 0, 8),  // instances 7 and 8
+      Det(1, 4, 0, 9),
+      Det(1, 4, 1, 10)};  // instances 9 and 10
+  const std::vector<GroundTruthObject> gt = {
+      Gt(1, "car", {0, 0, 0}),  Gt(2, "car", {10, 0, 0}), Gt(3, "car", {20, 0, 0}),
+      Gt(4, "car", {30, 0, 0}), Gt(5, "car", {40, 0, 0}),  // 5: never detected
+      Gt(6, "car", {50, 0, 0}), Gt(7, "car", {60, 0, 0}), Gt(8, "car", {62, 0, 0}),
+      Gt(9, "car", {70, 0, 0}), Gt(10, "car", {80, 0, 0})};
+  std::vector<EstimatedObject> est = {Est(100, "car", {0.2, 0, 0}), Est(101, "car", {15, 0, 0}),
+                                      Est(102, "truck", {50.1, 0, 0}),
+                                      Est(103, "car", {62.5, 0, 0}), Est(104, "car", {75, 0, 0})};
   est[0].observations = {{1, 0, 0}, {2, 0, 0}, {3, 0, 0}, {3, 0, 1}};  // 1, 1, 1 and 3
   est[1].observations = {{1, 0, 1}, {2, 0, 1}, {3, 1, 0}};             // 2, 2, a false one
+  est[2].observations = {{1, 2, 0}, {2, 2, 0}};                        // 6, 6
+  est[3].observations = {{1, 3, 0}, {2, 3, 0}, {3, 3, 0}};             // 7, 7 and 8
+  est[4].observations = {{1, 4, 0}, {1, 4, 1}};                        // 9 and 10: a tie
   const ObjectEvaluation result = EvaluateObjects(gt, est, {}, &detections);
-  ASSERT_EQ(*result.visible_gt, 4u);
-  ASSERT_EQ(result.missed_visible.size(), 3u);  // 2, 3, 4 (5 is not visible)
-  const MissedObject& misplaced = result.missed_visible[0];
-  EXPECT_EQ(gt[misplaced.gt_index].instance_id, 2);
+  ASSERT_EQ(*result.visible_gt, 9u);
+  EXPECT_EQ(result.matches.size(), 2u);  // 1 (est 100) and 8 (est 103)
+  std::map<int64_t, const MissedObject*> missed;
+  for (const MissedObject& m : result.missed_visible) missed[gt[m.gt_index].instance_id] = &m;
+  ASSERT_EQ(missed.size(), 7u);  // 2, 3, 4, 6, 7, 9, 10 (5 is not visible)
+  ASSERT_EQ(missed.count(5), 0u);
+  const MissedObject& misplaced = *missed.at(2);
   EXPECT_EQ(misplaced.cause, MissCause::kMisplaced);
   ASSERT_TRUE(misplaced.est_index);
   EXPECT_EQ(*misplaced.est_index, 1u);
   EXPECT_EQ(misplaced.held, 2u);
   EXPECT_NEAR(misplaced.distance_m, 5.0, 1e-12);
-  const MissedObject& merged = result.missed_visible[1];
-  EXPECT_EQ(gt[merged.gt_index].instance_id, 3);
-  EXPECT_EQ(merged.cause, MissCause::kMerged);
-  EXPECT_EQ(*merged.est_index, 0u);
-  EXPECT_EQ(merged.held, 1u);
-  EXPECT_NEAR(merged.distance_m, 19.8, 1e-12);
-  const MissedObject& unmapped = result.missed_visible[2];
-  EXPECT_EQ(gt[unmapped.gt_index].instance_id, 4);
+  // One of its detections in an estimate holding three of another's.
+  EXPECT_EQ(missed.at(3)->cause, MissCause::kMerged);
+  EXPECT_EQ(*missed.at(3)->est_index, 0u);
+  EXPECT_EQ(missed.at(3)->held, 1u);
+  EXPECT_NEAR(missed.at(3)->distance_m, 19.8, 1e-12);
+  const MissedObject& unmapped = *missed.at(4);
   EXPECT_EQ(unmapped.cause, MissCause::kUnmapped);
   EXPECT_FALSE(unmapped.est_index);
   EXPECT_EQ(unmapped.frames, 2u);
   EXPECT_EQ(unmapped.detections, 3u);
+  // Its own detections, 0.1 m off, but a truck.
+  EXPECT_EQ(missed.at(6)->cause, MissCause::kMislabelled);
+  // Most of its detections in the estimate matched to its neighbour 8.
+  EXPECT_EQ(missed.at(7)->cause, MissCause::kMerged);
+  EXPECT_EQ(*missed.at(7)->est_index, 3u);
+  EXPECT_EQ(missed.at(7)->held, 2u);
+  // One detection each in one unmatched estimate: both merged.
+  EXPECT_EQ(missed.at(9)->cause, MissCause::kMerged);
+  EXPECT_EQ(missed.at(10)->cause, MissCause::kMerged);
 
   const nlohmann::json json = result.ToJson(gt, est);
   const nlohmann::json& visible = json["visible"];
   EXPECT_EQ(visible["missed_causes"],
-            nlohmann::json({{"unmapped", 1}, {"merged", 1}, {"misplaced", 1}}));
-  ASSERT_EQ(visible["missed"].size(), 3u);
+            nlohmann::json({{"unmapped", 1}, {"merged", 4}, {"misplaced", 1}, {"mislabelled", 1}}));
+  ASSERT_EQ(visible["missed"].size(), 7u);
   EXPECT_EQ(visible["missed"][0]["gt_id"], 2);
   EXPECT_EQ(visible["missed"][0]["cause"], "misplaced");
   EXPECT_EQ(visible["missed"][0]["object_id"], 101);
+  EXPECT_EQ(visible["missed"][0]["label"], "car");
   EXPECT_EQ(visible["missed"][1]["cause"], "merged");
   EXPECT_EQ(visible["missed"][1]["object_id"], 100);
   EXPECT_EQ(visible["missed"][2]["cause"], "unmapped");
   EXPECT_TRUE(visible["missed"][2]["object_id"].is_null());
+  EXPECT_TRUE(visible["missed"][2]["label"].is_null());
   EXPECT_TRUE(visible["missed"][2]["distance_m"].is_null());
   EXPECT_EQ(visible["missed"][2]["frames"], 2);
+  EXPECT_EQ(visible["missed"][3]["cause"], "mislabelled");
+  EXPECT_EQ(visible["missed"][3]["label"], "truck");
   // Without detections there is no visibility, so no list.
   EXPECT_TRUE(EvaluateObjects(gt, est).missed_visible.empty());
   EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["visible"].is_null());

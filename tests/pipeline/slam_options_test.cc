@@ -70,6 +70,7 @@ TEST(SlamOptions, EffectiveConfigRoundTrips) {
   options.objects.ground_labels = {"tree", "say \"cheese\"", "back\\slash"};
   options.objects.refine.ground_sigma_m = 0.25;
   options.objects.body_up = Eigen::Vector3d(0.1, -0.3, 1.0 / 3.0);
+  options.threshold_pixel_deg = 5e-324;  // a subnormal writes and reads back too
   const std::string yaml = SlamConfigToYaml(options);
   SlamOptions read;
   ParseSlamConfig(yaml, "effective.yaml", &read);
@@ -81,6 +82,7 @@ TEST(SlamOptions, EffectiveConfigRoundTrips) {
   EXPECT_EQ(read.objects.box_labels, options.objects.box_labels);
   EXPECT_DOUBLE_EQ(read.objects.refine.ground_sigma_m, 0.25);
   EXPECT_EQ(read.objects.body_up, options.objects.body_up);  // bit-exact
+  EXPECT_EQ(read.threshold_pixel_deg, 5e-324);
   EXPECT_EQ(SlamConfigToYaml(read), yaml);
 }
 
@@ -120,6 +122,13 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {body_up: [0, x, 1]}", "a list of three finite numbers");
   ExpectConfigError("objects: {body_up: [0, .nan, 1]}", "a list of three finite numbers");
   ExpectConfigError("objects: {body_up: [0, 0, 0]}", "objects.body_up: must be a finite non-zero");
+  ExpectConfigError("objects: {body_up: [0, 0, 1e200]}", "objects.body_up: must be a finite");
+  ExpectConfigError("objects: {body_up: [0, 0, 1e-200]}", "objects.body_up: must be a finite");
+  // A map under an option's key is a wrong value, not a section to ignore.
+  ExpectConfigError("objects: {body_up: {}}", "objects.body_up: expected a list of three");
+  ExpectConfigError("objects: {body_up: {x: 1}}", "objects.body_up: expected a list of three");
+  ExpectConfigError("objects: {body_height_m: {}}", "objects.body_height_m: expected a value");
+  ExpectConfigError("objects: {ground_labels: {}}", "objects.ground_labels: expected a list");
   ExpectConfigError("objects: {ground_max_distance_m: -5}", "ground_max_distance_m");
   ExpectConfigError("objects: {observation: {min_box_coverage: 2}}", "min_box_coverage");
   ExpectConfigError("objects: {threads: -2}", "threads");

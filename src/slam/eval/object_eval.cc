@@ -104,6 +104,8 @@ const char* MissCauseName(MissCause cause) {
       return "merged";
     case MissCause::kMisplaced:
       return "misplaced";
+    case MissCause::kMislabelled:
+      return "mislabelled";
   }
   return "unmapped";
 }
@@ -328,7 +330,9 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       missed.frames = frames_of_gt[i].size();
       missed.detections = detections_of_gt[i];
       for (const auto& [j, count] : holders[i]) {
-        if (count > missed.held) {  // the lowest index on ties (the map is ordered)
+        // The most detections; the nearest estimate on ties.
+        if (count > missed.held ||
+            (count == missed.held && distance(i, j) < distance(i, *missed.est_index))) {
           missed.held = count;
           missed.est_index = j;
         }
@@ -336,14 +340,16 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       if (missed.est_index) {
         const size_t j = *missed.est_index;
         missed.distance_m = distance(i, j);
-        // Merged when that estimate holds more detections of another object.
-        missed.cause = MissCause::kMisplaced;
-        for (size_t k = 0; k < gt.size(); ++k) {
+        // Another object's: matched to one, or holding at least as many of
+        // one's detections.
+        bool others = match_of_est[j] >= 0;
+        for (size_t k = 0; k < gt.size() && !others; ++k) {
           const auto other = holders[k].find(j);
-          if (k != i && other != holders[k].end() && other->second > missed.held) {
-            missed.cause = MissCause::kMerged;
-          }
+          others = k != i && other != holders[k].end() && other->second >= missed.held;
         }
+        missed.cause = others                                           ? MissCause::kMerged
+                       : !compatible(i, j) && missed.distance_m <= gate ? MissCause::kMislabelled
+                                                                        : MissCause::kMisplaced;
       }
       result.missed_visible.push_back(missed);
     }
@@ -460,7 +466,7 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
   for (const size_t i : missed_gt) missed.push_back(gt[i].instance_id);
   json["missed_gt_ids"] = std::move(missed);
   if (visible_gt) {
-    Json causes = {{"unmapped", 0}, {"merged", 0}, {"misplaced", 0}};
+    Json causes = {{"unmapped", 0}, {"merged", 0}, {"misplaced", 0}, {"mislabelled", 0}};
     Json list = Json::array();
     for (const MissedObject& m : missed_visible) {
       causes[MissCauseName(m.cause)] = causes[MissCauseName(m.cause)].get<int>() + 1;
@@ -471,10 +477,12 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
                     {"cause", MissCauseName(m.cause)}};
       if (m.est_index) {
         entry["object_id"] = estimates[*m.est_index].id;
+        entry["label"] = estimates[*m.est_index].label;
         entry["held_detections"] = m.held;
         entry["distance_m"] = m.distance_m;
       } else {
         entry["object_id"] = nullptr;
+        entry["label"] = nullptr;
         entry["held_detections"] = 0;
         entry["distance_m"] = nullptr;
       }

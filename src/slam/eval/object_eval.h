@@ -146,14 +146,16 @@ struct AssociationEvaluation {
   nlohmann::json ToJson() const;
 };
 
-// Why a visible ground-truth object has no match, judged by which estimate
-// holds its detections (the one holding most of them):
+// Why a visible ground-truth object has no match, judged by the estimate
+// holding most of its detections (the nearest of those on ties):
 enum class MissCause {
-  kUnmapped,   // none does: it never became an object, or that was pruned
-  kMerged,     // one holding more of another object's detections: joined to a neighbour
-  kMisplaced,  // one that is mostly its own: mapped, but outside the gate
+  kUnmapped,     // none holds any: it never became an object, or that was pruned
+  kMerged,       // another object's: matched to one, or holding as many of one's detections
+  kMisplaced,    // its own, but outside the gate
+  kMislabelled,  // its own and inside the gate, but under another label
 };
-const char* MissCauseName(MissCause cause);  // "unmapped", "merged", "misplaced"
+// "unmapped", "merged", "misplaced", "mislabelled".
+const char* MissCauseName(MissCause cause);
 
 // A visible ground-truth object without a match, and why.
 struct MissedObject {

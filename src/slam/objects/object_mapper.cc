@@ -112,8 +112,10 @@ void ObjectMapperOptions::Check() const {
   if (!(body_height_m >= 0.0) || !std::isfinite(body_height_m)) {
     ThrowInputError("body_height_m", "must be finite and >= 0 (0: estimated)");
   }
-  if (!body_up.allFinite() || !(body_up.norm() > 0.0)) {
-    ThrowInputError("body_up", "must be a finite non-zero vector");
+  // (Its normalization squares the entries: keep them far from under- and overflow.)
+  const double up_length = body_up.allFinite() ? body_up.stableNorm() : 0.0;
+  if (!(up_length >= 1e-100 && up_length <= 1e100)) {
+    ThrowInputError("body_up", "must be a finite non-zero vector (length in [1e-100, 1e100])");
   }
   if (!(ground_max_distance_m >= 0.0) || !std::isfinite(ground_max_distance_m)) {
     ThrowInputError("ground_max_distance_m", "must be finite and >= 0 (0: no limit)");

@@ -1,5 +1,7 @@
 #include "slam/pipeline/slam_options.h"
 
+#include <array>
+#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <functional>
@@ -214,25 +216,23 @@ void SetField(const Field& field, const YAML::Node& value, const std::string& so
 
 // The shortest text that reads back to the same double.
 std::string ShortestDouble(double value) {
-  for (int precision = 6;; ++precision) {
-    std::ostringstream number;
-    number.precision(precision);
-    number << value;
-    if (precision == 17 || std::stod(number.str()) == value) return number.str();
-  }
+  std::array<char, 32> text{};
+  const std::to_chars_result end = std::to_chars(text.data(), text.data() + text.size(), value);
+  return std::string(text.data(), end.ptr);
 }
 
 void Walk(const YAML::Node& node, const std::string& prefix, const std::vector<Field>& fields,
           const std::string& source) {
   for (const auto& entry : node) {
     const std::string key = prefix + entry.first.as<std::string>();
-    if (entry.second.IsMap()) {
-      Walk(entry.second, key + ".", fields, source);
-      continue;
-    }
     const Field* match = nullptr;
     for (const Field& field : fields) {
       if (field.key == key) match = &field;
+    }
+    // A map under an option's own key is a wrong value, not a section.
+    if (match == nullptr && entry.second.IsMap()) {
+      Walk(entry.second, key + ".", fields, source);
+      continue;
     }
     if (match == nullptr) ThrowInputError(source + ": " + key, "unknown option");
     SetField(*match, entry.second, source);
