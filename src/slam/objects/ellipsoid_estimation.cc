@@ -522,7 +522,7 @@ void EvaluateAspectPriorResidual(const Eigen::Vector3d& up, double log_aspect,
     cost.Evaluate(parameters, residual, nullptr);
     return;
   }
-  double blocks[2][9];
+  double blocks[2][9] = {};  // (filled by Evaluate; zeroed for the compiler)
   double* jacobians[2] = {blocks[0], blocks[1]};
   cost.Evaluate(parameters, residual, jacobians);
   for (int r = 0; r < 3; ++r) {
