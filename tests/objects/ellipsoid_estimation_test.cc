@@ -586,6 +586,10 @@ TEST(GroundSupportTest, BodyHeightFromRoadPoints) {
   bad.bin_m = 0.0;
   EXPECT_THROW(EstimateBodyHeight(poses, points, Eigen::Vector3d::UnitZ(), bad), InputError);
   EXPECT_THROW(EstimateBodyHeight(poses, points, Eigen::Vector3d::Zero()), InputError);
+  // Lengths whose normalization would underflow or overflow.
+  EXPECT_THROW(EstimateBodyHeight(poses, points, Eigen::Vector3d(0, 0, 1e-200)), InputError);
+  EXPECT_THROW(EstimateBodyHeight(poses, points, Eigen::Vector3d(0, 0, 1e200)), InputError);
+  EXPECT_TRUE(EstimateBodyHeight(poses, points, Eigen::Vector3d(0, 0, 1e-50)));
 }
 
 TEST(EllipsoidRefineTest, OptionsAreChecked) {
@@ -612,6 +616,8 @@ TEST(EllipsoidRefineTest, OptionsAreChecked) {
   EXPECT_THROW(options.Check(), InputError);
   options = EllipsoidRefineOptions();
   options.up = Eigen::Vector3d::Zero();
+  EXPECT_THROW(options.Check(), InputError);
+  options.up = Eigen::Vector3d(0, 0, 1e200);
   EXPECT_THROW(options.Check(), InputError);
   EllipsoidInitOptions init;
   init.min_semi_axis_m = 5.0;

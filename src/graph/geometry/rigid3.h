@@ -35,6 +35,15 @@ struct Rigid3d {
   }
 };
 
+// A vector that can stand for a direction: finite, with a length in
+// [1e-100, 1e100], so that normalizing it (which squares the entries)
+// neither underflows to zero nor overflows.
+inline bool IsUsableDirection(const Eigen::Vector3d& v) {
+  if (!v.allFinite()) return false;
+  const double length = v.stableNorm();
+  return length >= 1e-100 && length <= 1e100;
+}
+
 // Builds a transform from a 3x4 or 4x4 matrix. Returns an explanation in
 // `error` and nullopt when the rotation block is not orthonormal with
 // determinant +1 (within `tolerance`), the last row of a 4x4 is not [0 0 0 1],

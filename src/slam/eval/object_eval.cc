@@ -255,6 +255,9 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     for (size_t i = 0; i < gt.size(); ++i) gt_index_of_instance[gt[i].instance_id] = i;
 
     std::vector<std::set<int64_t>> frames_of_gt(gt.size());
+    // Per ground-truth object: its true detections, and which estimates hold them.
+    std::vector<size_t> detections_of_gt(gt.size(), 0);
+    std::vector<std::map<size_t, size_t>> holders(gt.size());  // estimate -> detections held
     AssociationEvaluation association;
     association.frames = observed.size();
     association.detections = by_key.size();
@@ -280,9 +283,14 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       ++association.true_detections;
       ++per_instance[instance];
       const auto found = gt_index_of_instance.find(instance);
-      if (found != gt_index_of_instance.end()) frames_of_gt[found->second].insert(key.timestamp_ns);
+      const bool known = found != gt_index_of_instance.end();
+      if (known) {
+        frames_of_gt[found->second].insert(key.timestamp_ns);
+        ++detections_of_gt[found->second];
+      }
       const auto held = owner.find(key);
       if (held == owner.end()) continue;  // a singleton: no pairs
+      if (known) ++holders[found->second][held->second];
       ++association.assigned_detections;
       ++per_object[held->second];
       ++per_both[{held->second, instance}];
@@ -312,17 +320,7 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     }
     result.visible_gt = visible_count;
     result.matched_visible_gt = matched_visible;
-    // The missed ones: who holds their detections.
-    std::vector<std::map<size_t, size_t>> holders(gt.size());  // estimate -> detections held
-    std::vector<size_t> detections_of_gt(gt.size(), 0);
-    for (const auto& [key, detection] : by_key) {
-      if (!detection->instance_id) continue;
-      const auto found = gt_index_of_instance.find(*detection->instance_id);
-      if (found == gt_index_of_instance.end()) continue;
-      ++detections_of_gt[found->second];
-      const auto held = owner.find(key);
-      if (held != owner.end()) ++holders[found->second][held->second];
-    }
+    // The missed ones, by who holds their detections.
     for (size_t i = 0; i < gt.size(); ++i) {
       if (!visible[i] || match_of_gt[i] >= 0) continue;
       MissedObject missed;

@@ -231,8 +231,8 @@ void EllipsoidRefineOptions::Check() const {
       !std::isfinite(shape_prior_log_horizontal_aspect)) {
     ThrowInputError("refine.shape_prior_log_horizontal_aspect", "must be finite and >= 0");
   }
-  if (up && !(up->allFinite() && up->norm() > 0.0)) {
-    ThrowInputError("refine.up", "must be a finite non-zero vector");
+  if (up && !IsUsableDirection(*up)) {
+    ThrowInputError("refine.up", "must be a finite non-zero vector (length in [1e-100, 1e100])");
   }
   if (!(sigma > 0.0)) ThrowInputError("refine.sigma", "must be > 0");
   if (!(relative_sigma >= 0.0)) ThrowInputError("refine.relative_sigma", "must be >= 0");

@@ -23,8 +23,8 @@ std::optional<double> EstimateBodyHeight(const std::vector<Rigid3d>& world_from_
                                          const Eigen::Vector3d& body_up,
                                          const BodyHeightOptions& options) {
   options.Check();
-  if (!body_up.allFinite() || !(body_up.norm() > 0.0)) {
-    ThrowInputError("body_up", "must be a finite non-zero vector");
+  if (!IsUsableDirection(body_up)) {
+    ThrowInputError("body_up", "must be a finite non-zero vector (length in [1e-100, 1e100])");
   }
   const Eigen::Vector3d up = body_up.normalized();
   std::vector<double> heights;

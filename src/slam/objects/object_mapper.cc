@@ -112,9 +112,7 @@ void ObjectMapperOptions::Check() const {
   if (!(body_height_m >= 0.0) || !std::isfinite(body_height_m)) {
     ThrowInputError("body_height_m", "must be finite and >= 0 (0: estimated)");
   }
-  // (Its normalization squares the entries: keep them far from under- and overflow.)
-  const double up_length = body_up.allFinite() ? body_up.stableNorm() : 0.0;
-  if (!(up_length >= 1e-100 && up_length <= 1e100)) {
+  if (!IsUsableDirection(body_up)) {
     ThrowInputError("body_up", "must be a finite non-zero vector (length in [1e-100, 1e100])");
   }
   if (!(ground_max_distance_m >= 0.0) || !std::isfinite(ground_max_distance_m)) {
@@ -479,7 +477,9 @@ std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object,
 
 EllipsoidRefineOptions ObjectMapper::RefineOptionsFor(const ObjectLandmark& object) const {
   EllipsoidRefineOptions refine = options_.refine;
-  const Rigid3d* nearest = NearestKeyframe(object);
+  // (An O(keyframes) scan, on every estimation: only when something uses it.)
+  const Rigid3d* nearest =
+      options_.ground_support || options_.use_aspect_priors ? NearestKeyframe(object) : nullptr;
   if (!refine.ground) refine.ground = GroundFor(object, nearest);
   const auto prior = options_.size_priors.find(object.label);
   // The up of a body frame is trusted once the ground was found beneath it
