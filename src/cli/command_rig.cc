@@ -105,6 +105,7 @@ void PrintCheck(const CommandContext& context, const std::string& source, const 
            {"overlapping", p.overlapping},
            {"metric_triangulation", p.metric_triangulation}});
     }
+    document["body_up"] = rig.body_up() ? Vector(*rig.body_up()) : json(nullptr);
     document["sphere_coverage"] = report.sphere_coverage;
     document["has_metric_pair"] = report.has_metric_pair;
     document["warnings"] = report.warnings;
@@ -113,6 +114,10 @@ void PrintCheck(const CommandContext& context, const std::string& source, const 
   }
   std::ostream& out = context.Out();
   out << "Rig " << source << ": " << rig.size() << (rig.size() == 1 ? " camera" : " cameras")
+      << "\n";
+  out << "Body up: "
+      << (rig.body_up() ? FormatVector(*rig.body_up(), 3)
+                        : std::string("not given (the object layer takes +z)"))
       << "\n\n";
   char line[512];
   std::snprintf(line, sizeof(line), "  %-3s %-12s %-20s %-10s %7s %7s %7s  %-22s %-10s %s\n", "#",

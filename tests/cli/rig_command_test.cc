@@ -59,10 +59,12 @@ TEST_F(RigCommandTest, CheckReportsCamerasAndPairs) {
   ASSERT_EQ(report["pairs"].size(), 1u);
   EXPECT_NEAR(report["pairs"][0]["baseline_m"].get<double>(), 1.0, 1e-12);
   EXPECT_TRUE(report["pairs"][0]["overlapping"].get<bool>());
+  EXPECT_TRUE(report["body_up"].is_null());  // this rig does not say
 
   const CliResult human = RunCli({"rig", "check", "--rig", rig()});
   ASSERT_EQ(human.code, 0) << human.err;
   EXPECT_NE(human.out.find("front - back"), std::string::npos) << human.out;
+  EXPECT_NE(human.out.find("Body up: not given"), std::string::npos) << human.out;
   EXPECT_NE(human.out.find("Sphere coverage"), std::string::npos);
 }
 
@@ -129,6 +131,13 @@ TEST_F(RigCommandTest, ConvertWritesAReadableRig) {
   result = RunCli({"rig", "check", "--rig", out, "--json"});
   ASSERT_EQ(result.code, 0) << result.err;
   EXPECT_EQ(json::parse(result.out)["cameras"][1]["name"], "back");
+
+  // A preset says which way is up, and the written rig keeps it.
+  result = RunCli({"rig", "preset", "surround4", "--out", out});
+  ASSERT_EQ(result.code, 0) << result.err;
+  result = RunCli({"rig", "check", "--rig", out, "--json"});
+  ASSERT_EQ(result.code, 0) << result.err;
+  EXPECT_EQ(json::parse(result.out)["body_up"], json::array({0.0, 0.0, 1.0}));
 }
 
 TEST(RigCommandRealData, ChecksTheKittiSequenceRig) {
@@ -139,6 +148,7 @@ TEST(RigCommandRealData, ChecksTheKittiSequenceRig) {
   const json report = json::parse(result.out);
   ASSERT_EQ(report["cameras"].size(), 1u);
   EXPECT_EQ(report["cameras"][0]["resolution"], json::array({1226, 370}));
+  EXPECT_EQ(report["body_up"], json::array({0.0, -1.0, 0.0}));  // cam0's frame: y down
   // Pinhole, fx = 707.0912, cx = 601.8873: hfov = atan(cx'/fx) + atan((w - cx')/fx).
   const double fx = 707.0912;
   const double cx = 601.8873;

@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include "graph/util/error.h"
+#include "slam/pipeline/slam_system.h"
+#include "slam/rig/rig_presets.h"
 #include "test_util.h"
 
 namespace mcoo {
@@ -84,6 +86,29 @@ TEST(SlamOptions, EffectiveConfigRoundTrips) {
   EXPECT_EQ(read.objects.body_up, options.objects.body_up);  // bit-exact
   EXPECT_EQ(read.threshold_pixel_deg, 5e-324);
   EXPECT_EQ(SlamConfigToYaml(read), yaml);
+
+  // Unset, the body's up is the rig's: the effective config leaves it out.
+  options.objects.body_up.reset();
+  const std::string unset = SlamConfigToYaml(options);
+  EXPECT_EQ(unset.find("body_up"), std::string::npos) << unset;
+  SlamOptions read_unset;
+  read_unset.objects.body_up = Eigen::Vector3d::UnitX();
+  ParseSlamConfig(unset, "effective.yaml", &read_unset);
+  EXPECT_EQ(read_unset.objects.body_up, Eigen::Vector3d::UnitX());  // untouched
+}
+
+TEST(SlamOptions, ObjectsTakeTheRigsUpUnlessTheConfigSetsIt) {
+  SlamOptions options;
+  EXPECT_FALSE(options.objects.body_up.has_value());
+  EXPECT_EQ(options.objects.BodyUp(), Eigen::Vector3d::UnitZ());
+  Rig rig = MakeRigPreset({});
+  rig.set_body_up(Eigen::Vector3d(0.0, -2.0, 0.0));
+  EXPECT_EQ(ObjectOptionsForRig(options.objects, rig).BodyUp(), Eigen::Vector3d(0.0, -1.0, 0.0));
+  rig.set_body_up(std::nullopt);  // neither says: z
+  EXPECT_EQ(ObjectOptionsForRig(options.objects, rig).BodyUp(), Eigen::Vector3d::UnitZ());
+  rig.set_body_up(Eigen::Vector3d::UnitY());
+  ParseSlamConfig("objects: {body_up: [1, 0, 0]}\n", "config.yaml", &options);
+  EXPECT_EQ(ObjectOptionsForRig(options.objects, rig).BodyUp(), Eigen::Vector3d::UnitX());
 }
 
 void ExpectConfigError(const std::string& yaml, const std::string& expected) {

@@ -6,6 +6,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include "graph/util/error.h"
+#include "slam/rig/rig_presets.h"
 #include "test_util.h"
 
 namespace mcoo {
@@ -155,6 +156,47 @@ TEST(RigIo, WriteThenReadIsLossless) {
   // The written T_cn_cnm1 chain alone reproduces the extrinsics (Kalibr readers).
   std::string text = testing::ReadFile(dir / "rig.yaml");
   EXPECT_NE(text.find("T_cn_cnm1"), std::string::npos);
+}
+
+TEST(RigIo, BodyUpIsReadNormalizedAndWrittenBack) {
+  // Absent: the rig does not say (the object layer then takes z).
+  EXPECT_FALSE(ParseRigYaml(kCamchain, "camchain.yaml").body_up().has_value());
+
+  const Rig rig = ParseRigYaml(std::string(kCamchain) + "body_up: [0, -2, 0]\n", "rig.yaml");
+  ASSERT_TRUE(rig.body_up().has_value());
+  EXPECT_EQ(*rig.body_up(), Eigen::Vector3d(0.0, -1.0, 0.0));
+
+  // An oblique up survives the round trip through the writer bit-exactly.
+  Rig oblique = rig;
+  oblique.set_body_up(Eigen::Vector3d(0.1, -0.3, 1.0 / 3.0));
+  TempDir dir;
+  WriteRigYaml(oblique, dir / "rig.yaml");
+  const Rig again = ReadRigYaml(dir / "rig.yaml");
+  ASSERT_TRUE(again.body_up().has_value());
+  EXPECT_EQ(*again.body_up(), *oblique.body_up());
+  EXPECT_NEAR(again.body_up()->norm(), 1.0, 1e-15);
+
+  // Cleared, it is not written.
+  oblique.set_body_up(std::nullopt);
+  EXPECT_EQ(RigToYaml(oblique).find("body_up"), std::string::npos);
+
+  // The presets' body frame is x forward, y left, z up.
+  EXPECT_EQ(MakeRigPreset({}).body_up(), Eigen::Vector3d::UnitZ());
+}
+
+TEST(RigIo, BodyUpErrorsNameTheField) {
+  for (const char* bad :
+       {"body_up: [0, 1]", "body_up: [0, 0, 1, 0]", "body_up: up", "body_up: {x: 1}",
+        "body_up: [0, x, 1]", "body_up: [0, .nan, 1]", "body_up: [0, 0, 0]",
+        "body_up: [0, 0, 1e200]", "body_up: [0, 0, 1e-200]"}) {
+    const std::string error = ErrorOf(std::string(kCamchain) + bad + "\n");
+    EXPECT_NE(error.find("rig.yaml"), std::string::npos) << bad << ": " << error;
+    EXPECT_NE(error.find("body_up"), std::string::npos) << bad << ": " << error;
+  }
+  Rig rig = ParseRigYaml(kCamchain, "camchain.yaml");
+  EXPECT_THROW(rig.set_body_up(Eigen::Vector3d::Zero()), InputError);
+  EXPECT_THROW(rig.set_body_up(Eigen::Vector3d(0.0, std::nan(""), 1.0)), InputError);
+  EXPECT_FALSE(rig.body_up().has_value());  // a refused up leaves the rig as it was
 }
 
 TEST(RigIo, ErrorsNameFileCameraAndField) {

@@ -649,6 +649,8 @@ TEST(KittiSequence, StereoRigFromCalibAndImages) {
   EXPECT_NEAR(right.body_from_cam.translation.x(), 379.8145 / 707.0912, 1e-9);
   EXPECT_NEAR(right.body_from_cam.translation.norm(), 379.8145 / 707.0912, 1e-9);
   EXPECT_TRUE(reader->rig().camera(0).body_from_cam.translation.isZero());
+  // The body frame is cam0's (x right, y down, z forward): up is -y.
+  EXPECT_EQ(reader->rig().body_up(), Eigen::Vector3d(0.0, -1.0, 0.0));
   ASSERT_TRUE(reader->ground_truth().has_value());
   EXPECT_EQ(reader->ground_truth()->format, GroundTruthFormat::kKittiPoses);
 

@@ -112,7 +112,7 @@ void ObjectMapperOptions::Check() const {
   if (!(body_height_m >= 0.0) || !std::isfinite(body_height_m)) {
     ThrowInputError("body_height_m", "must be finite and >= 0 (0: estimated)");
   }
-  if (!IsUsableDirection(body_up)) {
+  if (body_up && !IsUsableDirection(*body_up)) {
     ThrowInputError("body_up", "must be a finite non-zero vector (length in [1e-100, 1e100])");
   }
   if (!(ground_max_distance_m >= 0.0) || !std::isfinite(ground_max_distance_m)) {
@@ -425,7 +425,7 @@ std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object,
     }
     if (closest > options_.ground_max_distance_m) return std::nullopt;
   }
-  const Eigen::Vector3d up = (nearest->rotation * options_.body_up).normalized();
+  const Eigen::Vector3d up = (nearest->rotation * options_.BodyUp()).normalized();
   GroundPlane ground = GroundPlane::Through(nearest->translation - height * up, up);
   if (!object.initialized || ground_points_.empty()) return ground;
   // The local ground around the footprint.
@@ -487,7 +487,7 @@ EllipsoidRefineOptions ObjectMapper::RefineOptionsFor(const ObjectLandmark& obje
   // frame is not z-up (KITTI's cam0, z forward) gets no aspect prior.
   if (options_.use_aspect_priors && BodyHeight() > 0.0 && nearest != nullptr &&
       prior != options_.size_priors.end() && !refine.up) {
-    refine.up = (nearest->rotation * options_.body_up).normalized();
+    refine.up = (nearest->rotation * options_.BodyUp()).normalized();
     refine.shape_prior_log_aspect = prior->second.log_aspect;
     refine.shape_prior_log_horizontal_aspect = prior->second.log_horizontal_aspect;
   }
@@ -655,7 +655,7 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
     // Occlusion is judged on image rows and columns when the camera is
     // upright (its y axis within 30 degrees of the body's down).
     const Eigen::Vector3d up_in_camera =
-        rig_camera.body_from_cam.rotation.conjugate() * options_.body_up.normalized();
+        rig_camera.body_from_cam.rotation.conjugate() * options_.BodyUp();
     const bool upright = -up_in_camera.y() > std::cos(30.0 * 3.14159265358979323846 / 180.0);
     for (size_t k = 0; k < perception.detections.size(); ++k) {
       const Detection& detection = perception.detections[k];

@@ -181,7 +181,13 @@ struct ObjectMapperOptions {
   // or the light head alone, metres above the ground.
   bool ground_support = true;
   double body_height_m = 0.0;
-  Eigen::Vector3d body_up = Eigen::Vector3d::UnitZ();
+  // Up in the body frame; unset: z. The pipeline fills it from the rig
+  // (Rig::body_up, rig.yaml's `body_up`) when the run config does not set it.
+  std::optional<Eigen::Vector3d> body_up;
+  // body_up normalized, z when unset.
+  Eigen::Vector3d BodyUp() const {
+    return body_up ? Eigen::Vector3d(body_up->normalized()) : Eigen::Vector3d::UnitZ();
+  }
   std::set<std::string> ground_labels = {"car",          "truck",   "bus",         "van",
                                          "motorcycle",   "bicycle", "person",      "tree",
                                          "fire hydrant", "bench",   "trash bin",   "mailbox",

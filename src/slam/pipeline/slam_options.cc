@@ -5,6 +5,7 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <variant>
@@ -28,7 +29,7 @@ void RequireRange(double value, double low, double high, const char* field) {
 // One configurable field: its dotted key and where it lives.
 using LabelSet = std::set<std::string>;
 using FieldPointer = std::variant<int*, double*, bool*, RobustLoss*, objects::AssociationScore*,
-                                  LabelSet*, Eigen::Vector3d*>;
+                                  LabelSet*, std::optional<Eigen::Vector3d>*>;
 struct Field {
   std::string key;
   FieldPointer pointer;
@@ -167,7 +168,7 @@ void SetField(const Field& field, const YAML::Node& value, const std::string& so
     **labels = std::move(parsed);
     return;
   }
-  if (auto* vector = std::get_if<Eigen::Vector3d*>(&field.pointer)) {
+  if (auto* vector = std::get_if<std::optional<Eigen::Vector3d>*>(&field.pointer)) {
     const auto fail_vector = [&] {
       ThrowInputError(source + ": " + field.key, "expected a list of three finite numbers");
     };
@@ -188,7 +189,8 @@ void SetField(const Field& field, const YAML::Node& value, const std::string& so
   std::visit(
       [&](auto* pointer) {
         using T = std::remove_pointer_t<decltype(pointer)>;
-        if constexpr (std::is_same_v<T, LabelSet> || std::is_same_v<T, Eigen::Vector3d>) {
+        if constexpr (std::is_same_v<T, LabelSet> ||
+                      std::is_same_v<T, std::optional<Eigen::Vector3d>>) {
           // (read above: a list, not a scalar)
         } else if constexpr (std::is_same_v<T, RobustLoss>) {
           const auto loss = ParseRobustLoss(value.Scalar());
@@ -370,6 +372,10 @@ std::string SlamConfigToYaml(const SlamOptions& options) {
   // written as it goes: open the maps a key needs beyond the common prefix.
   std::vector<std::string> open;
   for (const Field& field : Fields(&copy)) {
+    // An unset optional (objects.body_up: the rig's) is left out.
+    if (const auto* vector = std::get_if<std::optional<Eigen::Vector3d>*>(&field.pointer)) {
+      if (!**vector) continue;
+    }
     std::vector<std::string> parts;
     std::stringstream split(field.key);
     for (std::string part; std::getline(split, part, '.');) parts.push_back(part);
@@ -402,9 +408,10 @@ std::string SlamConfigToYaml(const SlamOptions& options) {
             out << (*pointer ? "true" : "false");
           } else if constexpr (std::is_same_v<T, double>) {
             out << ShortestDouble(*pointer);
-          } else if constexpr (std::is_same_v<T, Eigen::Vector3d>) {
-            out << "[" << ShortestDouble(pointer->x()) << ", " << ShortestDouble(pointer->y())
-                << ", " << ShortestDouble(pointer->z()) << "]";
+          } else if constexpr (std::is_same_v<T, std::optional<Eigen::Vector3d>>) {
+            const Eigen::Vector3d& v = **pointer;  // (unset ones are skipped above)
+            out << "[" << ShortestDouble(v.x()) << ", " << ShortestDouble(v.y()) << ", "
+                << ShortestDouble(v.z()) << "]";
           } else {
             out << *pointer;
           }

@@ -840,13 +840,21 @@ void SlamSystem::TagKeyframeObjects(KeyframeId id) {
   ++object_tagged_keyframes_;
 }
 
+objects::ObjectMapperOptions ObjectOptionsForRig(const objects::ObjectMapperOptions& options,
+                                                 const Rig& rig) {
+  objects::ObjectMapperOptions resolved = options;
+  if (!resolved.body_up) resolved.body_up = rig.body_up();
+  return resolved;
+}
+
 objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions& options) const {
   using Clock = std::chrono::steady_clock;
   const auto seconds_since = [](Clock::time_point start) {
     return std::chrono::duration<double>(Clock::now() - start).count();
   };
   const Clock::time_point start = Clock::now();
-  objects::ObjectMapper mapper(options);
+  const objects::ObjectMapperOptions resolved = ObjectOptionsForRig(options, rig_);
+  objects::ObjectMapper mapper(resolved);
   std::lock_guard<std::mutex> lock(map_mutex_);
   if ((options.ground_support || options.use_aspect_priors) && options.body_height_m <= 0.0) {
     std::vector<Rigid3d> poses;
@@ -854,7 +862,7 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
     std::vector<Eigen::Vector3d> points;
     for (const auto& [id, point] : map_.points()) points.push_back(point.position_world);
     if (const std::optional<double> height =
-            objects::EstimateBodyHeight(poses, points, options.body_up)) {
+            objects::EstimateBodyHeight(poses, points, resolved.BodyUp())) {
       spdlog::info("objects: body {:.2f} m above the ground (from {} map points)", *height,
                    points.size());
       mapper.SetBodyHeight(*height);

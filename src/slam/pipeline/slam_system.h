@@ -82,6 +82,11 @@ struct LostInterval {
   bool recovered = false;  // tracking resumed (relocalization) afterwards
 };
 
+// `options` with what the rig says filled in where they leave it open: the
+// body's up (ObjectMapperOptions::body_up) from Rig::body_up.
+objects::ObjectMapperOptions ObjectOptionsForRig(const objects::ObjectMapperOptions& options,
+                                                 const Rig& rig);
+
 class SlamSystem {
  public:
   // Throws InputError for invalid options or an empty rig.
@@ -136,7 +141,8 @@ class SlamSystem {
   // perception, in time order, at its final (optimized) pose, with the map
   // points whose keypoints fall inside each detection's outline (else box), through the
   // three-stage association of ObjectMapper; then a final optimization and
-  // pruning. Call after Finish().
+  // pruning. Call after Finish(). The objects' body up is the options', else
+  // the rig's (ObjectOptionsForRig).
   objects::ObjectMapper MapObjects(const objects::ObjectMapperOptions& options = {}) const;
 
  private:

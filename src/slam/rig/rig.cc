@@ -1,5 +1,6 @@
 #include "slam/rig/rig.h"
 
+#include <cmath>
 #include <set>
 
 #include "graph/util/error.h"
@@ -19,6 +20,20 @@ std::optional<size_t> Rig::FindCamera(const std::string& name_or_index) const {
   return std::nullopt;
 }
 
+void Rig::set_body_up(const std::optional<Eigen::Vector3d>& up) {
+  if (up && !IsUsableDirection(*up)) {
+    ThrowInputError("body_up", "must be a finite non-zero vector (length in [1e-100, 1e100])");
+  }
+  if (!up) {
+    body_up_.reset();
+    return;
+  }
+  // Normalized unless it already is (to rounding): a written rig reads back
+  // bit-exactly.
+  const double length = up->norm();
+  body_up_ = std::abs(length - 1.0) <= 1e-12 ? *up : Eigen::Vector3d(*up / length);
+}
+
 void Rig::Check(const std::string& source) const {
   if (cameras_.empty()) ThrowInputError(source, "the rig has no cameras");
   std::set<std::string> names;
@@ -35,6 +50,9 @@ void Rig::Check(const std::string& source) const {
     if (!Rigid3dFromMatrix(camera.body_from_cam.ToMatrix(), &error)) {
       ThrowInputError(source, where + ": body_from_cam: " + error);
     }
+  }
+  if (body_up_ && !IsUsableDirection(*body_up_)) {
+    ThrowInputError(source, "body_up: must be a finite non-zero vector");
   }
 }
 

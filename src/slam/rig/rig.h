@@ -35,6 +35,15 @@ class Rig {
   std::vector<RigCamera>& mutable_cameras() { return cameras_; }
   void AddCamera(RigCamera camera) { cameras_.push_back(std::move(camera)); }
 
+  // Which way is up in the body frame, when the rig says (rig.yaml's
+  // `body_up`; the presets' z, a camera-frame body's -y as KITTI's cam0): the
+  // object layer's default for its class shape priors and ground search
+  // (ObjectMapperOptions::body_up). Unit length when set.
+  const std::optional<Eigen::Vector3d>& body_up() const { return body_up_; }
+  // Stores `up` normalized (to within 1e-12); throws InputError unless it is a usable
+  // direction (IsUsableDirection). nullopt clears it.
+  void set_body_up(const std::optional<Eigen::Vector3d>& up);
+
   // Index of the camera with this name, or a numeric index ("2"); nullopt if none.
   std::optional<size_t> FindCamera(const std::string& name_or_index) const;
 
@@ -45,6 +54,7 @@ class Rig {
 
  private:
   std::vector<RigCamera> cameras_;
+  std::optional<Eigen::Vector3d> body_up_;
 };
 
 }  // namespace mcoo

@@ -310,6 +310,17 @@ Rig ParseRigYaml(const std::string& yaml_text, const std::string& source,
     }
   }
   Rig rig(std::move(cameras));
+  if (root["body_up"]) {
+    const std::vector<double> up = ReadNumberList(root["body_up"], context, "body_up");
+    if (up.size() != 3) {
+      context.Fail("body_up", "expected 3 numbers [x, y, z], got " + std::to_string(up.size()));
+    }
+    const Eigen::Vector3d vector(up[0], up[1], up[2]);
+    if (!IsUsableDirection(vector)) {
+      context.Fail("body_up", "must be a non-zero vector (length in [1e-100, 1e100])");
+    }
+    rig.set_body_up(vector);
+  }
   rig.Check(source);
   return rig;
 }
@@ -352,6 +363,10 @@ std::string RigToYaml(const Rig& rig, const std::filesystem::path& base_dir) {
       text += "  mask: " + QuoteIfNeeded(mask.string()) + "\n";
     }
     if (!camera.rostopic.empty()) text += "  rostopic: " + QuoteIfNeeded(camera.rostopic) + "\n";
+  }
+  if (rig.body_up()) {
+    const Eigen::Vector3d& up = *rig.body_up();
+    text += "# mcoo: the body frame's up\nbody_up: " + FormatList({up.x(), up.y(), up.z()}) + "\n";
   }
   return text;
 }

@@ -142,7 +142,9 @@ Rig MakeRigPreset(const RigPresetOptions& options) {
   } else {
     add("front", 0, 0, {0.0, 0.0, 0.0});
   }
-  return Rig(std::move(cameras));
+  Rig rig(std::move(cameras));
+  rig.set_body_up(Eigen::Vector3d::UnitZ());  // x forward, y left, z up
+  return rig;
 }
 
 }  // namespace mcoo

@@ -169,6 +169,8 @@ KittiSequenceReader::KittiSequenceReader(const std::filesystem::path& root,
     rig_.AddCamera(KittiCamera(projections.at(kitti_indices[c]), kitti_indices[c], image.cols,
                                image.rows, calib_path.string()));
   }
+  // The body frame is cam0's: x right, y down, z forward.
+  rig_.set_body_up(-Eigen::Vector3d::UnitY());
   rig_.Check(calib_path.string());
   SetListing(std::move(entries), times);
 
