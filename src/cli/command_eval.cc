@@ -208,6 +208,7 @@ struct EvalObjectsFlags {
   std::string max_distance = "2.0";
   std::string iou_samples = "4096";
   std::string min_visible_frames = "1";
+  std::string range_bins = "10,20,30,50";
   std::string align = "auto";
   std::string gt_trajectory;
   bool any_class = false;
@@ -333,6 +334,18 @@ void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
     if (!off.empty()) out << " (median " << Fixed(ComputeErrorStats(off).median, 1) << " m off)";
     out << ", " << mislabelled << " mislabelled\n";
   }
+  if (!result.by_range.empty()) {
+    // matched / visible (or / all, without perception) per bin.
+    out << "by range      ";
+    for (size_t k = 0; k < result.by_range.size(); ++k) {
+      const RangeBin& bin = result.by_range[k];
+      out << (k > 0 ? ", " : "") << Fixed(bin.from_m, 0)
+          << (bin.to_m ? "-" + Fixed(*bin.to_m, 0) : std::string("+")) << " m "
+          << (bin.visible_gt ? *bin.matched_visible_gt : bin.matched) << "/"
+          << (bin.visible_gt ? *bin.visible_gt : bin.gt_objects);
+    }
+    out << (result.visible_gt ? " visible" : "") << " objects matched, by closest approach\n";
+  }
   out << "centre error  median " << Fixed(result.centre_error_m.median, 3) << " m, rmse "
       << Fixed(result.centre_error_m.rmse, 3) << " m, max " << Fixed(result.centre_error_m.max, 3)
       << " m over " << result.centre_error_m.count << " matches\n";
@@ -393,6 +406,11 @@ void RegisterEvalObjectsCommand(CLI::App* eval, CommandContext& context) {
                    "A ground-truth object is visible when detected in this many observed frames")
       ->capture_default_str();
   command
+      ->add_option("--range-bins", flags->range_bins,
+                   "Upper edges (m) of the recall-by-range bins over the objects' closest "
+                   "approach to the keyframes, comma-separated, increasing ('' = one bin)")
+      ->capture_default_str();
+  command
       ->add_option("--align", flags->align,
                    "Map to ground-truth frame: auto (se3 when a ground-truth trajectory is "
                    "found), none, se3 or sim3")
@@ -410,7 +428,19 @@ void RegisterEvalObjectsCommand(CLI::App* eval, CommandContext& context) {
     options.match_classes = !flags->any_class;
     options.min_visible_frames =
         ParseCount(flags->min_visible_frames, "--min-visible-frames", 1, "an integer >= 1");
-    options.Check();
+    options.range_bins_m.clear();
+    if (!Trim(flags->range_bins).empty()) {
+      for (const std::string& edge : Split(flags->range_bins, ',')) {
+        options.range_bins_m.push_back(
+            ParsePositiveDouble(Trim(edge), "--range-bins", false, "metres"));
+      }
+    }
+    try {
+      options.Check();
+    } catch (const InputError& error) {
+      if (std::string(error.what()).find("range_bins_m") == std::string::npos) throw;
+      ThrowInputError("--range-bins", "edges must increase, got '" + flags->range_bins + "'");
+    }
     const std::string align = ToLower(flags->align);
     const bool auto_align = align == "auto";
     const AlignmentMode mode =
@@ -475,8 +505,15 @@ void RegisterEvalObjectsCommand(CLI::App* eval, CommandContext& context) {
       run.perception = summary;
       run.detections = detections.size();
     }
+    // The drive, for the recall by range: the keyframes in the ground-truth frame.
+    std::vector<Eigen::Vector3d> drive;
+    drive.reserve(keyframes.size());
+    for (const StampedPose& pose : keyframes.poses) {
+      drive.push_back(run.alignment.gt_from_map * pose.world_from_body.translation);
+    }
     const ObjectEvaluation result =
-        EvaluateObjects(run.gt, run.estimates, options, run.perception ? &detections : nullptr);
+        EvaluateObjects(run.gt, run.estimates, options, run.perception ? &detections : nullptr,
+                        drive.empty() ? nullptr : &drive);
 
     if (context.json) {
       nlohmann::json json = result.ToJson(run.gt, run.estimates);

@@ -312,6 +312,20 @@ TEST_F(EvalObjectsTest, MeasuresTheMapInTheGroundTruthFrame) {
   EXPECT_EQ(j["classes"][1]["visible_gt"], 2);
   EXPECT_EQ(j["classes"][2]["class"], "tree");
   EXPECT_EQ(j["classes"][2]["visible_gt"], 0);
+
+  // By the closest approach to the keyframes (2.0 m apart from (0, 0) to
+  // (8, 2)): car 1 2.9 m, the bench 5.2 m, car 2 12.4 m, the tree 32.1 m.
+  ASSERT_EQ(j["by_range"].size(), 5u);
+  const std::vector<int> gt_per_bin = {2, 1, 0, 1, 0};
+  const std::vector<int> visible_per_bin = {2, 1, 0, 0, 0};
+  for (size_t k = 0; k < 5; ++k) {
+    EXPECT_EQ(j["by_range"][k]["gt_objects"], gt_per_bin[k]) << k;
+    EXPECT_EQ(j["by_range"][k]["visible_gt"], visible_per_bin[k]) << k;
+    EXPECT_EQ(j["by_range"][k]["matched_visible_gt"], visible_per_bin[k]) << k;
+  }
+  EXPECT_EQ(j["by_range"][3]["from_m"], 30.0);
+  EXPECT_EQ(j["by_range"][3]["to_m"], 50.0);
+  EXPECT_EQ(j["options"]["range_bins_m"], json::array({10.0, 20.0, 30.0, 50.0}));
 }
 
 TEST_F(EvalObjectsTest, OptionsChangeTheResult) {
@@ -332,6 +346,14 @@ TEST_F(EvalObjectsTest, OptionsChangeTheResult) {
             json({{"unmapped", 0}, {"merged", 0}, {"misplaced", 1}, {"mislabelled", 0}}));
   ASSERT_EQ(tight["visible"]["missed"].size(), 1u);
   EXPECT_NEAR(tight["visible"]["missed"][0]["distance_m"].get<double>(), 0.3, 1e-6);
+
+  // Other range bins: edges at 3 and 30 m.
+  const json bins = EvalJson({"--session", "drive", "--range-bins", "3, 30"});
+  ASSERT_EQ(bins["by_range"].size(), 3u);
+  EXPECT_EQ(bins["by_range"][0]["gt_objects"], 1);  // car 1
+  EXPECT_EQ(bins["by_range"][1]["gt_objects"], 2);  // the bench and car 2
+  EXPECT_EQ(bins["by_range"][2]["gt_objects"], 1);  // the tree
+  EXPECT_TRUE(bins["by_range"][2]["to_m"].is_null());
 
   // Visible in at least 4 frames: car 1 (5 frames) only.
   const json seen = EvalJson({"--session", "drive", "--min-visible-frames", "4"});
@@ -366,6 +388,10 @@ TEST_F(EvalObjectsTest, PrintsAReadableTable) {
                        "merged into another object's estimate, 1 misplaced (median 0.3 m off), 0 "
                        "mislabelled"))
       << tight.out;
+  EXPECT_TRUE(Contains(result.out,
+                       "by range      0-10 m 2/2, 10-20 m 1/1, 20-30 m 0/0, 30-50 m "
+                       "0/0, 50+ m 0/0 visible objects matched"))
+      << result.out;
   EXPECT_TRUE(Contains(result.out, "duplicates 1")) << result.out;
   EXPECT_TRUE(Contains(result.out, "alignment     se3")) << result.out;
   EXPECT_TRUE(Contains(result.out, "F1 0.9333")) << result.out;
@@ -396,6 +422,10 @@ TEST_F(EvalObjectsTest, BadInputGetsAClearError) {
              (dir_ / "nowhere").string());
   fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--align", "sideways"},
              "--align");
+  fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--range-bins", "20,10"},
+             "--range-bins: edges must increase");
+  fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--range-bins", "10,-5"},
+             "--range-bins: must be a finite number of metres > 0, got '-5'");
   // An explicit alignment needs a trajectory.
   WriteFile(dir_ / "alone" / "objects_gt.json", testing::ReadFile(gt));
   fails_with({"eval", "objects", "--map", map_.string(), "--gt",

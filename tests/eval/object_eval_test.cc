@@ -331,6 +331,15 @@ TEST(ObjectEvalTest, OptionsAreChecked) {
   options = {};
   options.min_visible_frames = 0;
   EXPECT_THROW(options.Check(), InputError);
+  for (const std::vector<double>& bins :
+       {std::vector<double>{10, 10}, {20, 10}, {0, 10}, {-5}, {10, std::nan("")}}) {
+    options = {};
+    options.range_bins_m = bins;
+    EXPECT_THROW(options.Check(), InputError) << ::testing::PrintToString(bins);
+  }
+  options = {};
+  options.range_bins_m.clear();  // one bin
+  EXPECT_NO_THROW(options.Check());
   options = {};
   options.iou_samples = 0;
   try {
@@ -496,6 +505,61 @@ TEST(ObjectEvalTest, SaysWhyEachVisibleObjectWasMissed) {
   // Without detections there is no visibility, so no list.
   EXPECT_TRUE(EvaluateObjects(gt, est).missed_visible.empty());
   EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["visible"].is_null());
+}
+
+TEST(ObjectEvalTest, RecallByRangeUsesTheClosestApproach) {
+  // The drive passes the origin and (100, 0, 0); the objects' closest
+  // approaches are 5, 15, 15 (to the second position), 25 and 67 m.
+  const std::vector<Eigen::Vector3d> drive = {{0, 0, 0}, {100, 0, 0}};
+  const std::vector<GroundTruthObject> gt = {Gt(1, "car", {5, 0, 0}), Gt(2, "car", {0, 15, 0}),
+                                             Gt(3, "car", {100, -15, 0}), Gt(4, "car", {0, 25, 0}),
+                                             Gt(5, "car", {50, 45, 0})};
+  const std::vector<EstimatedObject> est = {
+      Est(100, "car", {5.2, 0, 0}), Est(101, "car", {100, -15.5, 0}), Est(102, "car", {50, 44, 0})};
+  // Instances 1, 3, 4 and 5 are detected; 2 is not.
+  const std::vector<DetectionTruth> detections = {Det(1, 0, 0, 1), Det(1, 0, 1, 3), Det(1, 0, 2, 4),
+                                                  Det(1, 0, 3, 5)};
+  std::vector<EstimatedObject> observed = est;
+  observed[0].observations = {{1, 0, 0}};
+  const ObjectEvaluation result = EvaluateObjects(gt, observed, {}, &detections, &drive);
+  ASSERT_EQ(result.by_range.size(), 5u);  // 0-10, 10-20, 20-30, 30-50, 50+
+  const auto expect_bin = [&](size_t k, double from, std::optional<double> to, size_t n,
+                              size_t matched, size_t visible, size_t matched_visible) {
+    const RangeBin& bin = result.by_range[k];
+    EXPECT_EQ(bin.from_m, from) << k;
+    EXPECT_EQ(bin.to_m, to) << k;
+    EXPECT_EQ(bin.gt_objects, n) << k;
+    EXPECT_EQ(bin.matched, matched) << k;
+    EXPECT_EQ(bin.visible_gt, visible) << k;
+    EXPECT_EQ(bin.matched_visible_gt, matched_visible) << k;
+  };
+  expect_bin(0, 0.0, 10.0, 1, 1, 1, 1);
+  expect_bin(1, 10.0, 20.0, 2, 1, 1, 1);  // object 2 is neither matched nor visible
+  expect_bin(2, 20.0, 30.0, 1, 0, 1, 0);
+  expect_bin(3, 30.0, 50.0, 0, 0, 0, 0);
+  expect_bin(4, 50.0, std::nullopt, 1, 1, 1, 1);
+
+  const nlohmann::json json = result.ToJson(gt, observed);
+  ASSERT_EQ(json["by_range"].size(), 5u);
+  EXPECT_TRUE(json["by_range"][4]["to_m"].is_null());
+  EXPECT_DOUBLE_EQ(json["by_range"][1]["recall"].get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(json["by_range"][1]["recall_visible"].get<double>(), 1.0);
+  EXPECT_TRUE(json["by_range"][3]["recall"].is_null());  // an empty bin has none
+
+  // Without perception the bins count every object; one edge makes two bins;
+  // without a drive there are none.
+  ObjectEvalOptions one_edge;
+  one_edge.range_bins_m = {20.0};
+  const ObjectEvaluation coarse = EvaluateObjects(gt, est, one_edge, nullptr, &drive);
+  ASSERT_EQ(coarse.by_range.size(), 2u);
+  EXPECT_EQ(coarse.by_range[0].gt_objects, 3u);
+  EXPECT_EQ(coarse.by_range[0].matched, 2u);
+  EXPECT_FALSE(coarse.by_range[0].visible_gt);
+  EXPECT_EQ(coarse.by_range[1].gt_objects, 2u);
+  EXPECT_TRUE(EvaluateObjects(gt, est).by_range.empty());
+  EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["by_range"].is_null());
+  const std::vector<Eigen::Vector3d> nowhere;
+  EXPECT_TRUE(EvaluateObjects(gt, est, {}, nullptr, &nowhere).by_range.empty());
 }
 
 TEST(ObjectEvalTest, PerfectAssociationScoresOne) {

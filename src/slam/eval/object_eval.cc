@@ -94,6 +94,15 @@ void ObjectEvalOptions::Check() const {
     ThrowInputError("min_visible_frames",
                     "must be at least 1, got " + std::to_string(min_visible_frames));
   }
+  if (range_bins_m.size() > 1000) ThrowInputError("range_bins_m", "at most 1000 bins");
+  for (size_t k = 0; k < range_bins_m.size(); ++k) {
+    const double edge = range_bins_m[k];
+    if (!(std::isfinite(edge) && edge > 0.0) || (k > 0 && !(edge > range_bins_m[k - 1]))) {
+      ThrowInputError("range_bins_m", "must be finite, > 0 and increasing, got " +
+                                          FormatNumber(edge) + " at position " +
+                                          std::to_string(k + 1));
+    }
+  }
 }
 
 const char* MissCauseName(MissCause cause) {
@@ -147,7 +156,8 @@ Json AssociationEvaluation::ToJson() const {
 ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
                                  const std::vector<EstimatedObject>& estimates,
                                  const ObjectEvalOptions& options,
-                                 const std::vector<DetectionTruth>* detections) {
+                                 const std::vector<DetectionTruth>* detections,
+                                 const std::vector<Eigen::Vector3d>* drive_positions) {
   options.Check();
   ObjectEvaluation result;
   result.options = options;
@@ -397,6 +407,35 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     c.iou = ComputeRatioStats(class_ious[name]);
     result.classes.push_back(c);
   }
+
+  // By range: each object's closest approach to the drive, O(objects x
+  // positions).
+  if (drive_positions != nullptr && !drive_positions->empty()) {
+    const std::vector<double>& edges = options.range_bins_m;
+    result.by_range.resize(edges.size() + 1);
+    for (size_t k = 0; k < result.by_range.size(); ++k) {
+      RangeBin& bin = result.by_range[k];
+      bin.from_m = k == 0 ? 0.0 : edges[k - 1];
+      if (k < edges.size()) bin.to_m = edges[k];
+      if (detections != nullptr) bin.visible_gt = bin.matched_visible_gt = 0;
+    }
+    for (size_t i = 0; i < gt.size(); ++i) {
+      double closest = std::numeric_limits<double>::infinity();
+      for (const Eigen::Vector3d& p : *drive_positions) {
+        closest = std::min(closest, (gt[i].ellipsoid.center - p).norm());
+      }
+      const size_t k = static_cast<size_t>(std::upper_bound(edges.begin(), edges.end(), closest) -
+                                           edges.begin());
+      RangeBin& bin = result.by_range[k];
+      const bool matched = match_of_gt[i] >= 0;
+      ++bin.gt_objects;
+      if (matched) ++bin.matched;
+      if (detections != nullptr && visible[i]) {
+        ++*bin.visible_gt;
+        if (matched) ++*bin.matched_visible_gt;
+      }
+    }
+  }
   return result;
 }
 
@@ -489,6 +528,29 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
     json["visible"]["missed_causes"] = std::move(causes);
     json["visible"]["missed"] = std::move(list);
   }
+  if (by_range.empty()) {
+    json["by_range"] = nullptr;
+  } else {
+    Json bins = Json::array();
+    for (const RangeBin& bin : by_range) {
+      const auto ratio = [](size_t a, size_t b) {
+        return b > 0 ? Json(static_cast<double>(a) / static_cast<double>(b)) : Json(nullptr);
+      };
+      Json entry = {{"from_m", bin.from_m},
+                    {"to_m", bin.to_m ? Json(*bin.to_m) : Json(nullptr)},
+                    {"gt_objects", bin.gt_objects},
+                    {"matched", bin.matched},
+                    {"recall", ratio(bin.matched, bin.gt_objects)}};
+      if (bin.visible_gt) {
+        entry["visible_gt"] = *bin.visible_gt;
+        entry["matched_visible_gt"] = *bin.matched_visible_gt;
+        entry["recall_visible"] = ratio(*bin.matched_visible_gt, *bin.visible_gt);
+      }
+      bins.push_back(std::move(entry));
+    }
+    json["by_range"] = std::move(bins);
+  }
+  json["options"]["range_bins_m"] = options.range_bins_m;
   return json;
 }
 

@@ -83,6 +83,11 @@ struct ObjectEvalOptions {
   // A ground-truth object counts as visible when detections show it in at
   // least this many observed frames; >= 1.
   int min_visible_frames = 1;
+  // Upper edges (metres, increasing, > 0) of the distance bins of the recall
+  // by range: an object's distance is its centre's closest approach to the
+  // drive (the keyframe positions). The default makes 0-10, 10-20, 20-30,
+  // 30-50 and 50+ m. Empty: one bin.
+  std::vector<double> range_bins_m = {10.0, 20.0, 30.0, 50.0};
 
   // Throws InputError naming the violated field.
   void Check() const;
@@ -168,6 +173,16 @@ struct MissedObject {
   double distance_m = 0.0;          // ... its centre's distance from the object's
 };
 
+// The recall of one distance bin (ObjectEvalOptions::range_bins_m).
+struct RangeBin {
+  double from_m = 0.0;
+  std::optional<double> to_m;  // none for the last, open bin
+  size_t gt_objects = 0;
+  size_t matched = 0;
+  std::optional<size_t> visible_gt;  // with detections
+  std::optional<size_t> matched_visible_gt;
+};
+
 // Everything EvaluateObjects computes.
 struct ObjectEvaluation {
   ObjectEvalOptions options;
@@ -192,6 +207,8 @@ struct ObjectEvaluation {
   std::vector<MissedObject> missed_visible;
   std::vector<ClassEvaluation> classes;  // by name
   std::optional<AssociationEvaluation> association;
+  // With drive positions: the recall by the objects' closest approach.
+  std::vector<RangeBin> by_range;
 
   // The JSON documented in docs/objects.md (without the input names, which
   // the caller adds). Ids come from the two lists.
@@ -201,12 +218,15 @@ struct ObjectEvaluation {
 
 // Matches and measures `estimates` against `gt`. `detections` (optional)
 // is the perception of the frames the estimates observed (extra frames are
-// ignored): it enables the visibility and association figures. Throws
+// ignored): it enables the visibility and association figures.
+// `drive_positions` (optional, non-empty, in the ground-truth frame: the
+// keyframes' body positions) enables the recall by range. Throws
 // InputError on bad options.
 ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
                                  const std::vector<EstimatedObject>& estimates,
                                  const ObjectEvalOptions& options = {},
-                                 const std::vector<DetectionTruth>* detections = nullptr);
+                                 const std::vector<DetectionTruth>* detections = nullptr,
+                                 const std::vector<Eigen::Vector3d>* drive_positions = nullptr);
 
 // --- Inputs ----------------------------------------------------------------
 
