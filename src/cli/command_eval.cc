@@ -337,10 +337,15 @@ void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
   if (!result.by_range.empty()) {
     // matched / visible (or / all, without perception) per bin.
     out << "by range      ";
+    const auto edge = [](double metres) {
+      std::ostringstream text;
+      text << metres;  // 10, 2.5, 0.25
+      return text.str();
+    };
     for (size_t k = 0; k < result.by_range.size(); ++k) {
       const RangeBin& bin = result.by_range[k];
-      out << (k > 0 ? ", " : "") << Fixed(bin.from_m, 0)
-          << (bin.to_m ? "-" + Fixed(*bin.to_m, 0) : std::string("+")) << " m "
+      out << (k > 0 ? ", " : "") << edge(bin.from_m)
+          << (bin.to_m ? "-" + edge(*bin.to_m) : std::string("+")) << " m "
           << (bin.visible_gt ? *bin.matched_visible_gt : bin.matched) << "/"
           << (bin.visible_gt ? *bin.visible_gt : bin.gt_objects);
     }
@@ -430,17 +435,19 @@ void RegisterEvalObjectsCommand(CLI::App* eval, CommandContext& context) {
         ParseCount(flags->min_visible_frames, "--min-visible-frames", 1, "an integer >= 1");
     options.range_bins_m.clear();
     if (!Trim(flags->range_bins).empty()) {
-      for (const std::string& edge : Split(flags->range_bins, ',')) {
-        options.range_bins_m.push_back(
-            ParsePositiveDouble(Trim(edge), "--range-bins", false, "metres"));
+      std::string previous;
+      for (const std::string& field : Split(flags->range_bins, ',')) {
+        const std::string text = Trim(field);
+        const double edge = ParsePositiveDouble(text, "--range-bins", false, "metres");
+        if (!options.range_bins_m.empty() && !(edge > options.range_bins_m.back())) {
+          ThrowInputError("--range-bins",
+                          "edges must increase, got '" + text + "' after '" + previous + "'");
+        }
+        options.range_bins_m.push_back(edge);
+        previous = text;
       }
     }
-    try {
-      options.Check();
-    } catch (const InputError& error) {
-      if (std::string(error.what()).find("range_bins_m") == std::string::npos) throw;
-      ThrowInputError("--range-bins", "edges must increase, got '" + flags->range_bins + "'");
-    }
+    options.Check();
     const std::string align = ToLower(flags->align);
     const bool auto_align = align == "auto";
     const AlignmentMode mode =

@@ -347,7 +347,11 @@ TEST_F(EvalObjectsTest, OptionsChangeTheResult) {
   ASSERT_EQ(tight["visible"]["missed"].size(), 1u);
   EXPECT_NEAR(tight["visible"]["missed"][0]["distance_m"].get<double>(), 0.3, 1e-6);
 
-  // Other range bins: edges at 3 and 30 m.
+  // Other range bins: edges at 3 and 30 m, and fractional ones in the text.
+  const CliResult fractional = Eval({"--session", "drive", "--range-bins", "2.5,12.25"});
+  ASSERT_EQ(fractional.code, 0) << fractional.err;
+  EXPECT_TRUE(Contains(fractional.out, "by range      0-2.5 m 0/0, 2.5-12.25 m 2/2, 12.25+ m 1/1"))
+      << fractional.out;
   const json bins = EvalJson({"--session", "drive", "--range-bins", "3, 30"});
   ASSERT_EQ(bins["by_range"].size(), 3u);
   EXPECT_EQ(bins["by_range"][0]["gt_objects"], 1);  // car 1
@@ -423,7 +427,7 @@ TEST_F(EvalObjectsTest, BadInputGetsAClearError) {
   fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--align", "sideways"},
              "--align");
   fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--range-bins", "20,10"},
-             "--range-bins: edges must increase");
+             "--range-bins: edges must increase, got '10' after '20'");
   fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--range-bins", "10,-5"},
              "--range-bins: must be a finite number of metres > 0, got '-5'");
   // An explicit alignment needs a trajectory.

@@ -556,6 +556,16 @@ TEST(ObjectEvalTest, RecallByRangeUsesTheClosestApproach) {
   EXPECT_EQ(coarse.by_range[0].matched, 2u);
   EXPECT_FALSE(coarse.by_range[0].visible_gt);
   EXPECT_EQ(coarse.by_range[1].gt_objects, 2u);
+  // An object exactly on an edge falls in the bin above it; non-finite
+  // drive positions are skipped, and none finite means no bins.
+  const std::vector<Eigen::Vector3d> with_nan = {
+      {std::nan(""), 0, 0}, {0, 0, 0}, {100, 0, 0}, Eigen::Vector3d::Constant(INFINITY)};
+  const std::vector<GroundTruthObject> on_edge = {Gt(1, "car", {0, 20, 0})};
+  const ObjectEvaluation edge = EvaluateObjects(on_edge, {}, {}, nullptr, &with_nan);
+  ASSERT_EQ(edge.by_range.size(), 5u);
+  EXPECT_EQ(edge.by_range[2].gt_objects, 1u);  // 20-30 m
+  const std::vector<Eigen::Vector3d> all_nan = {{std::nan(""), 0, 0}};
+  EXPECT_TRUE(EvaluateObjects(on_edge, {}, {}, nullptr, &all_nan).by_range.empty());
   EXPECT_TRUE(EvaluateObjects(gt, est).by_range.empty());
   EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["by_range"].is_null());
   const std::vector<Eigen::Vector3d> nowhere;

@@ -16,6 +16,10 @@
 
 namespace mcoo::testing {
 
+// Bump when what the generator writes changes, so build trees re-render
+// (2: rig.yaml says body_up).
+constexpr const char* kSyntheticCacheVersion = "ok 2";
+
 inline std::filesystem::path CachedSyntheticSequence(const std::string& name,
                                                      synthetic::SynthOptions options) {
   const std::filesystem::path root = std::filesystem::absolute("synthetic_cache");
@@ -24,12 +28,14 @@ inline std::filesystem::path CachedSyntheticSequence(const std::string& name,
   const std::filesystem::path done = root / (name + ".done");
   const int lock = ::open((root / (name + ".lock")).c_str(), O_CREAT | O_RDWR, 0644);
   if (lock >= 0) ::flock(lock, LOCK_EX);
-  if (!std::filesystem::exists(done)) {
+  std::string stamp;
+  if (std::ifstream in(done); in) std::getline(in, stamp);
+  if (stamp != kSyntheticCacheVersion) {
     std::error_code ignored;
     std::filesystem::remove_all(dir, ignored);
     options.out_dir = dir;
     synthetic::WriteSyntheticSequence(options);
-    std::ofstream(done) << "ok\n";
+    std::ofstream(done) << kSyntheticCacheVersion << "\n";
   }
   if (lock >= 0) {
     ::flock(lock, LOCK_UN);

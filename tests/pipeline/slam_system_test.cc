@@ -170,6 +170,9 @@ TEST(SlamSystem, MapsObjectsFromDetections) {
   EXPECT_GE(slam.keyframes_with_perception(), slam.map().keyframes().size() - 1);
   const objects::ObjectMapper mapper = slam.MapObjects();
   ASSERT_GE(mapper.objects().size(), 10u);
+  // The synthetic rig.yaml says which way is up, and the objects take it.
+  ASSERT_TRUE(reader->rig().body_up().has_value());
+  EXPECT_EQ(mapper.options().body_up, reader->rig().body_up());
 
   std::ifstream in(sequence / "objects_gt.json");
   const nlohmann::json gt = nlohmann::json::parse(in)["objects"];

@@ -70,6 +70,7 @@ TEST(RigPresets, RoundTripThroughRigYaml) {
     WriteRigYaml(rig, dir / (name + ".yaml"));
     const Rig again = ReadRigYaml(dir / (name + ".yaml"));
     ASSERT_EQ(again.size(), rig.size()) << name;
+    EXPECT_EQ(again.body_up(), Eigen::Vector3d::UnitZ()) << name;  // x forward, y left, z up
     for (size_t i = 0; i < rig.size(); ++i) {
       EXPECT_EQ(again.camera(i).name, rig.camera(i).name);
       EXPECT_EQ(again.camera(i).model->intrinsics(), rig.camera(i).model->intrinsics());

@@ -97,10 +97,15 @@ void ObjectEvalOptions::Check() const {
   if (range_bins_m.size() > 1000) ThrowInputError("range_bins_m", "at most 1000 bins");
   for (size_t k = 0; k < range_bins_m.size(); ++k) {
     const double edge = range_bins_m[k];
-    if (!(std::isfinite(edge) && edge > 0.0) || (k > 0 && !(edge > range_bins_m[k - 1]))) {
-      ThrowInputError("range_bins_m", "must be finite, > 0 and increasing, got " +
-                                          FormatNumber(edge) + " at position " +
-                                          std::to_string(k + 1));
+    if (!(std::isfinite(edge) && edge > 0.0)) {
+      ThrowInputError("range_bins_m", "edge " + std::to_string(k + 1) +
+                                          " must be a finite number > 0, got " +
+                                          FormatNumber(edge));
+    }
+    if (k > 0 && !(edge > range_bins_m[k - 1])) {
+      ThrowInputError("range_bins_m", "edges must increase: edge " + std::to_string(k + 1) + " (" +
+                                          FormatNumber(edge) + ") after " +
+                                          FormatNumber(range_bins_m[k - 1]));
     }
   }
 }
@@ -408,9 +413,16 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     result.classes.push_back(c);
   }
 
-  // By range: each object's closest approach to the drive, O(objects x
-  // positions).
-  if (drive_positions != nullptr && !drive_positions->empty()) {
+  // By range: each object's closest approach to the drive (its finite
+  // positions), O(objects x positions); a distance on an edge falls in the
+  // bin above it.
+  std::vector<Eigen::Vector3d> drive;
+  if (drive_positions != nullptr) {
+    for (const Eigen::Vector3d& p : *drive_positions) {
+      if (p.allFinite()) drive.push_back(p);
+    }
+  }
+  if (!drive.empty()) {
     const std::vector<double>& edges = options.range_bins_m;
     result.by_range.resize(edges.size() + 1);
     for (size_t k = 0; k < result.by_range.size(); ++k) {
@@ -421,7 +433,7 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     }
     for (size_t i = 0; i < gt.size(); ++i) {
       double closest = std::numeric_limits<double>::infinity();
-      for (const Eigen::Vector3d& p : *drive_positions) {
+      for (const Eigen::Vector3d& p : drive) {
         closest = std::min(closest, (gt[i].ellipsoid.center - p).norm());
       }
       const size_t k = static_cast<size_t>(std::upper_bound(edges.begin(), edges.end(), closest) -

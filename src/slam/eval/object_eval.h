@@ -85,8 +85,9 @@ struct ObjectEvalOptions {
   int min_visible_frames = 1;
   // Upper edges (metres, increasing, > 0) of the distance bins of the recall
   // by range: an object's distance is its centre's closest approach to the
-  // drive (the keyframe positions). The default makes 0-10, 10-20, 20-30,
-  // 30-50 and 50+ m. Empty: one bin.
+  // drive (the keyframe positions). Bins are [from, to): the default makes
+  // 0-10, 10-20, 20-30, 30-50 and 50+ m, an object at exactly 10 m in 10-20.
+  // Empty: one bin.
   std::vector<double> range_bins_m = {10.0, 20.0, 30.0, 50.0};
 
   // Throws InputError naming the violated field.
@@ -219,8 +220,9 @@ struct ObjectEvaluation {
 // Matches and measures `estimates` against `gt`. `detections` (optional)
 // is the perception of the frames the estimates observed (extra frames are
 // ignored): it enables the visibility and association figures.
-// `drive_positions` (optional, non-empty, in the ground-truth frame: the
-// keyframes' body positions) enables the recall by range. Throws
+// `drive_positions` (optional, in the ground-truth frame: the keyframes'
+// body positions; non-finite ones are skipped) enables the recall by range
+// when one of them is finite. Throws
 // InputError on bad options.
 ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
                                  const std::vector<EstimatedObject>& estimates,

@@ -854,6 +854,11 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
   };
   const Clock::time_point start = Clock::now();
   const objects::ObjectMapperOptions resolved = ObjectOptionsForRig(options, rig_);
+  const Eigen::Vector3d up = resolved.BodyUp();
+  spdlog::info("objects: body up [{:.3g}, {:.3g}, {:.3g}] ({})", up.x(), up.y(), up.z(),
+               options.body_up  ? "run config"
+               : rig_.body_up() ? "rig"
+                                : "default");
   objects::ObjectMapper mapper(resolved);
   std::lock_guard<std::mutex> lock(map_mutex_);
   if ((options.ground_support || options.use_aspect_priors) && options.body_height_m <= 0.0) {

@@ -51,9 +51,6 @@ void Rig::Check(const std::string& source) const {
       ThrowInputError(source, where + ": body_from_cam: " + error);
     }
   }
-  if (body_up_ && !IsUsableDirection(*body_up_)) {
-    ThrowInputError(source, "body_up: must be a finite non-zero vector");
-  }
 }
 
 }  // namespace mcoo
