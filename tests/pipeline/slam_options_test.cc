@@ -109,6 +109,10 @@ TEST(SlamOptions, ObjectsTakeTheRigsUpUnlessTheConfigSetsIt) {
   rig.set_body_up(Eigen::Vector3d::UnitY());
   ParseSlamConfig("objects: {body_up: [1, 0, 0]}\n", "config.yaml", &options);
   EXPECT_EQ(ObjectOptionsForRig(options.objects, rig).BodyUp(), Eigen::Vector3d::UnitX());
+  // A later file's null unsets it again: the rig's.
+  ParseSlamConfig("objects: {body_up: ~}\n", "later.yaml", &options);
+  EXPECT_FALSE(options.objects.body_up.has_value());
+  EXPECT_EQ(ObjectOptionsForRig(options.objects, rig).BodyUp(), Eigen::Vector3d::UnitY());
 }
 
 void ExpectConfigError(const std::string& yaml, const std::string& expected) {

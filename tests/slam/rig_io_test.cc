@@ -159,8 +159,10 @@ TEST(RigIo, WriteThenReadIsLossless) {
 }
 
 TEST(RigIo, BodyUpIsReadNormalizedAndWrittenBack) {
-  // Absent: the rig does not say (the object layer then takes z).
+  // Absent or null: the rig does not say (the object layer then takes z).
   EXPECT_FALSE(ParseRigYaml(kCamchain, "camchain.yaml").body_up().has_value());
+  EXPECT_FALSE(ParseRigYaml(std::string(kCamchain) + "body_up: ~\n", "rig.yaml").body_up());
+  EXPECT_FALSE(ParseRigYaml(std::string(kCamchain) + "body_up: null\n", "rig.yaml").body_up());
 
   const Rig rig = ParseRigYaml(std::string(kCamchain) + "body_up: [0, -2, 0]\n", "rig.yaml");
   ASSERT_TRUE(rig.body_up().has_value());

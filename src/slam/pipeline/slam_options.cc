@@ -172,6 +172,10 @@ void SetField(const Field& field, const YAML::Node& value, const std::string& so
     const auto fail_vector = [&] {
       ThrowInputError(source + ": " + field.key, "expected a list of three finite numbers");
     };
+    if (value.IsNull()) {  // `body_up: null` / `~`: unset (the rig's)
+      (*vector)->reset();
+      return;
+    }
     if (!value.IsSequence() || value.size() != 3) fail_vector();
     Eigen::Vector3d parsed;
     for (size_t k = 0; k < 3; ++k) {

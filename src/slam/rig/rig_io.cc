@@ -310,7 +310,9 @@ Rig ParseRigYaml(const std::string& yaml_text, const std::string& source,
     }
   }
   Rig rig(std::move(cameras));
-  if (root["body_up"]) {
+  // `body_up: null` (or `~`, as `mcoo rig check --json` writes "not given"):
+  // the rig does not say.
+  if (root["body_up"] && !root["body_up"].IsNull()) {
     const std::vector<double> up = ReadNumberList(root["body_up"], context, "body_up");
     if (up.size() != 3) {
       context.Fail("body_up", "expected 3 numbers [x, y, z], got " + std::to_string(up.size()));
