@@ -25,9 +25,12 @@ constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 json Vector(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 
 std::string FormatVector(const Eigen::Vector3d& v, int precision) {
+  // Components that round to zero print as +0 (not -0.000 for -1e-17 or -0).
+  const double zero = 0.5 * std::pow(10.0, -precision);
+  const auto clean = [zero](double x) { return std::abs(x) < zero ? 0.0 : x; };
   std::ostringstream text;
-  text << std::showpos << std::fixed << std::setprecision(precision) << "[" << v.x() << " " << v.y()
-       << " " << v.z() << "]";
+  text << std::showpos << std::fixed << std::setprecision(precision) << "[" << clean(v.x()) << " "
+       << clean(v.y()) << " " << clean(v.z()) << "]";
   return text.str();
 }
 

@@ -149,6 +149,11 @@ TEST(RigCommandRealData, ChecksTheKittiSequenceRig) {
   ASSERT_EQ(report["cameras"].size(), 1u);
   EXPECT_EQ(report["cameras"][0]["resolution"], json::array({1226, 370}));
   EXPECT_EQ(report["body_up"], json::array({0.0, -1.0, 0.0}));  // cam0's frame: y down
+  const CliResult human =
+      RunCli({"rig", "check", "--rig", (testing::SharedDataDir() / "kitti07_mono").string()});
+  ASSERT_EQ(human.code, 0) << human.err;
+  EXPECT_NE(human.out.find("Body up: [+0.000 -1.000 +0.000]"), std::string::npos) << human.out;
+  EXPECT_NE(human.out.find("[+0.000 +0.000 +0.000]"), std::string::npos) << human.out;  // cam0
   // Pinhole, fx = 707.0912, cx = 601.8873: hfov = atan(cx'/fx) + atan((w - cx')/fx).
   const double fx = 707.0912;
   const double cx = 601.8873;

@@ -170,7 +170,7 @@ KittiSequenceReader::KittiSequenceReader(const std::filesystem::path& root,
                                image.rows, calib_path.string()));
   }
   // The body frame is cam0's: x right, y down, z forward.
-  rig_.set_body_up(-Eigen::Vector3d::UnitY());
+  rig_.set_body_up(Eigen::Vector3d(0.0, -1.0, 0.0));
   rig_.Check(calib_path.string());
   SetListing(std::move(entries), times);
 
