@@ -64,6 +64,11 @@ TEST(RunCommand, WritesTrajectoriesConfigAndOneMapVersion) {
   EXPECT_EQ(store->Log().front().session, "drive-a");
   const SceneGraph graph = store->LoadLatest();
   EXPECT_EQ(graph.CountOfType(NodeType::kSession), 1u);
+  // The session records the body up that the objects used (the synthetic
+  // rig.yaml's +z).
+  const nlohmann::json& metadata =
+      graph.GetNode(graph.NodesOfType(NodeType::kSession).front()).metadata;
+  EXPECT_EQ(metadata["body_up"], nlohmann::json::array({0.0, 0.0, 1.0}));
   EXPECT_EQ(graph.CountOfType(NodeType::kKeyframe), keys.size());
   EXPECT_GE(graph.CountOfType(NodeType::kPointChunk), 1u);
   EXPECT_EQ(graph.CountOfEdgeType(EdgeType::kOdometry), keys.size() - 1);
