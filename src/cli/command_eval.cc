@@ -445,6 +445,9 @@ void RegisterEvalObjectsCommand(CLI::App* eval, CommandContext& context) {
         }
         options.range_bins_m.push_back(edge);
         previous = text;
+        if (options.range_bins_m.size() > 1000) {
+          ThrowInputError("--range-bins", "at most 1000 edges");
+        }
       }
     }
     options.Check();
