@@ -435,21 +435,13 @@ void RegisterEvalObjectsCommand(CLI::App* eval, CommandContext& context) {
         ParseCount(flags->min_visible_frames, "--min-visible-frames", 1, "an integer >= 1");
     options.range_bins_m.clear();
     if (!Trim(flags->range_bins).empty()) {
-      std::string previous;
       for (const std::string& field : Split(flags->range_bins, ',')) {
-        const std::string text = Trim(field);
-        const double edge = ParsePositiveDouble(text, "--range-bins", false, "metres");
-        if (!options.range_bins_m.empty() && !(edge > options.range_bins_m.back())) {
-          ThrowInputError("--range-bins",
-                          "edges must increase, got '" + text + "' after '" + previous + "'");
-        }
-        options.range_bins_m.push_back(edge);
-        previous = text;
-        if (options.range_bins_m.size() > 1000) {
-          ThrowInputError("--range-bins", "at most 1000 edges");
-        }
+        options.range_bins_m.push_back(
+            ParsePositiveDouble(Trim(field), "--range-bins", false, "metres"));
       }
     }
+    const std::string bins = RangeBinsProblem(options.range_bins_m);
+    if (!bins.empty()) ThrowInputError("--range-bins", bins);
     options.Check();
     const std::string align = ToLower(flags->align);
     const bool auto_align = align == "auto";

@@ -259,15 +259,17 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
     write.session_name = flags.session;
     write.sequence = std::filesystem::absolute(flags.sequence).lexically_normal().string();
     write.rig = std::to_string(reader->rig().size()) + " cameras";
-    // The body's up the objects used (the config's, else the rig's, else
-    // +z): the effective config leaves an unset one out.
-    const Eigen::Vector3d up = ObjectOptionsForRig(options.objects, reader->rig()).BodyUp();
     write.metadata = {{"config_yaml", config_yaml},
-                      {"body_up", {up.x(), up.y(), up.z()}},
                       {"frames", processed},
                       {"tracked_frames", tracked},
                       {"lost_intervals", lost_json}};
     if (accuracy) write.metadata["accuracy"] = accuracy->ToJson();
+    if (object_map) {
+      // The body's up the objects used (the config's, else the rig's, else
+      // +z): the effective config leaves an unset one out.
+      const Eigen::Vector3d up = object_map->options().BodyUp();
+      write.metadata["body_up"] = {up.x(), up.y(), up.z()};
+    }
     const SessionWriteResult written =
         WriteSlamSession(flags.map, slam.map(), slam.keyframe_frames(), write,
                          object_map ? &*object_map : nullptr);

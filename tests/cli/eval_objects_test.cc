@@ -427,13 +427,13 @@ TEST_F(EvalObjectsTest, BadInputGetsAClearError) {
   fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--align", "sideways"},
              "--align");
   fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--range-bins", "20,10"},
-             "--range-bins: edges must increase, got '10' after '20'");
+             "--range-bins: edges must increase: edge 2 (10) after 20");
   fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--range-bins", "10,-5"},
              "--range-bins: must be a finite number of metres > 0, got '-5'");
   std::string many;
   for (int k = 1; k <= 1001; ++k) many += (k > 1 ? "," : "") + std::to_string(k);
   fails_with({"eval", "objects", "--map", map_.string(), "--gt", gt, "--range-bins", many},
-             "--range-bins: at most 1000 edges");
+             "--range-bins: at most 1000 edges, got 1001");
   // An explicit alignment needs a trajectory.
   WriteFile(dir_ / "alone" / "objects_gt.json", testing::ReadFile(gt));
   fails_with({"eval", "objects", "--map", map_.string(), "--gt",

@@ -64,11 +64,9 @@ TEST(RunCommand, WritesTrajectoriesConfigAndOneMapVersion) {
   EXPECT_EQ(store->Log().front().session, "drive-a");
   const SceneGraph graph = store->LoadLatest();
   EXPECT_EQ(graph.CountOfType(NodeType::kSession), 1u);
-  // The session records the body up that the objects used (the synthetic
-  // rig.yaml's +z).
-  const nlohmann::json& metadata =
-      graph.GetNode(graph.NodesOfType(NodeType::kSession).front()).metadata;
-  EXPECT_EQ(metadata["body_up"], nlohmann::json::array({0.0, 0.0, 1.0}));
+  // No perception, no objects: no body up recorded for them.
+  EXPECT_FALSE(
+      graph.GetNode(graph.NodesOfType(NodeType::kSession).front()).metadata.contains("body_up"));
   EXPECT_EQ(graph.CountOfType(NodeType::kKeyframe), keys.size());
   EXPECT_GE(graph.CountOfType(NodeType::kPointChunk), 1u);
   EXPECT_EQ(graph.CountOfEdgeType(EdgeType::kOdometry), keys.size() - 1);
@@ -115,6 +113,10 @@ TEST(RunCommand, MapsObjectsFromTheKeyframesDetections) {
   const SceneGraph graph = MapStore::Open(map, options)->LoadLatest();
   EXPECT_GE(graph.NodesOfType(NodeType::kObject).size(), 5u);
   EXPECT_LE(graph.NodesOfType(NodeType::kObject).size(), landmarks);
+  // The session records the body up the objects used (the synthetic
+  // rig.yaml's +z).
+  EXPECT_EQ(graph.GetNode(graph.NodesOfType(NodeType::kSession).front()).metadata["body_up"],
+            nlohmann::json::array({0.0, 0.0, 1.0}));
 
   const CliResult none = RunCli({"run", "--sequence", sequence.string(), "--max-frames", "10",
                                  "--sync", "--no-eval", "--no-objects", "--json"});

@@ -337,6 +337,13 @@ TEST(ObjectEvalTest, OptionsAreChecked) {
     options.range_bins_m = bins;
     EXPECT_THROW(options.Check(), InputError) << ::testing::PrintToString(bins);
   }
+  std::vector<double> many(1001);
+  for (size_t k = 0; k < many.size(); ++k) many[k] = static_cast<double>(k + 1);
+  EXPECT_EQ(RangeBinsProblem(many), "at most 1000 edges, got 1001");
+  many.pop_back();
+  EXPECT_EQ(RangeBinsProblem(many), "");
+  EXPECT_EQ(RangeBinsProblem({20, 10}), "edges must increase: edge 2 (10) after 20");
+  EXPECT_EQ(RangeBinsProblem({10, -5}), "edge 2 must be a finite number > 0, got -5");
   options = {};
   options.range_bins_m.clear();  // one bin
   EXPECT_NO_THROW(options.Check());

@@ -19,6 +19,7 @@
 
 #include "graph/geometry/rigid3.h"
 #include "slam/camera/camera_model.h"
+#include "slam/eval/trajectory_eval.h"
 #include "slam/objects/ellipse.h"
 #include "slam/objects/ellipsoid.h"
 #include "slam/objects/object_mapper.h"
@@ -169,11 +170,7 @@ ObjectLandmark Landmark(const Ellipsoid& ellipsoid, const std::string& label) {
   return landmark;
 }
 
-double Median(std::vector<double> values) {
-  std::sort(values.begin(), values.end());
-  const size_t n = values.size();
-  return n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
-}
+double Median(const std::vector<double>& values) { return ComputeErrorStats(values).median; }
 
 double Quantile(std::vector<double> values, double q) {
   std::sort(values.begin(), values.end());

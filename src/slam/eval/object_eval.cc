@@ -94,20 +94,23 @@ void ObjectEvalOptions::Check() const {
     ThrowInputError("min_visible_frames",
                     "must be at least 1, got " + std::to_string(min_visible_frames));
   }
-  if (range_bins_m.size() > 1000) ThrowInputError("range_bins_m", "at most 1000 bins");
-  for (size_t k = 0; k < range_bins_m.size(); ++k) {
-    const double edge = range_bins_m[k];
-    if (!(std::isfinite(edge) && edge > 0.0)) {
-      ThrowInputError("range_bins_m", "edge " + std::to_string(k + 1) +
-                                          " must be a finite number > 0, got " +
-                                          FormatNumber(edge));
+  const std::string bins = RangeBinsProblem(range_bins_m);
+  if (!bins.empty()) ThrowInputError("range_bins_m", bins);
+}
+
+std::string RangeBinsProblem(const std::vector<double>& edges) {
+  if (edges.size() > 1000) return "at most 1000 edges, got " + std::to_string(edges.size());
+  for (size_t k = 0; k < edges.size(); ++k) {
+    if (!(std::isfinite(edges[k]) && edges[k] > 0.0)) {
+      return "edge " + std::to_string(k + 1) + " must be a finite number > 0, got " +
+             FormatNumber(edges[k]);
     }
-    if (k > 0 && !(edge > range_bins_m[k - 1])) {
-      ThrowInputError("range_bins_m", "edges must increase: edge " + std::to_string(k + 1) + " (" +
-                                          FormatNumber(edge) + ") after " +
-                                          FormatNumber(range_bins_m[k - 1]));
+    if (k > 0 && !(edges[k] > edges[k - 1])) {
+      return "edges must increase: edge " + std::to_string(k + 1) + " (" + FormatNumber(edges[k]) +
+             ") after " + FormatNumber(edges[k - 1]);
     }
   }
+  return "";
 }
 
 const char* MissCauseName(MissCause cause) {
@@ -543,11 +546,11 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
   if (by_range.empty()) {
     json["by_range"] = nullptr;
   } else {
+    const auto ratio = [](size_t a, size_t b) {
+      return b > 0 ? Json(static_cast<double>(a) / static_cast<double>(b)) : Json(nullptr);
+    };
     Json bins = Json::array();
     for (const RangeBin& bin : by_range) {
-      const auto ratio = [](size_t a, size_t b) {
-        return b > 0 ? Json(static_cast<double>(a) / static_cast<double>(b)) : Json(nullptr);
-      };
       Json entry = {{"from_m", bin.from_m},
                     {"to_m", bin.to_m ? Json(*bin.to_m) : Json(nullptr)},
                     {"gt_objects", bin.gt_objects},

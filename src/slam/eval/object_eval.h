@@ -94,6 +94,10 @@ struct ObjectEvalOptions {
   void Check() const;
 };
 
+// What is wrong with `edges` as ObjectEvalOptions::range_bins_m (at most
+// 1000, finite, > 0, increasing), or "" when nothing is.
+std::string RangeBinsProblem(const std::vector<double>& edges);
+
 // A matched (ground truth, estimate) pair.
 struct ObjectMatch {
   size_t gt_index = 0;   // into the ground-truth list

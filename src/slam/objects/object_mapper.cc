@@ -425,7 +425,7 @@ std::optional<GroundPlane> ObjectMapper::GroundFor(const ObjectLandmark& object,
     }
     if (closest > options_.ground_max_distance_m) return std::nullopt;
   }
-  const Eigen::Vector3d up = (nearest->rotation * options_.BodyUp()).normalized();
+  const Eigen::Vector3d up = nearest->rotation * options_.BodyUp();
   GroundPlane ground = GroundPlane::Through(nearest->translation - height * up, up);
   if (!object.initialized || ground_points_.empty()) return ground;
   // The local ground around the footprint.
@@ -487,7 +487,7 @@ EllipsoidRefineOptions ObjectMapper::RefineOptionsFor(const ObjectLandmark& obje
   // frame is not z-up (KITTI's cam0, z forward) gets no aspect prior.
   if (options_.use_aspect_priors && BodyHeight() > 0.0 && nearest != nullptr &&
       prior != options_.size_priors.end() && !refine.up) {
-    refine.up = (nearest->rotation * options_.BodyUp()).normalized();
+    refine.up = nearest->rotation * options_.BodyUp();
     refine.shape_prior_log_aspect = prior->second.log_aspect;
     refine.shape_prior_log_horizontal_aspect = prior->second.log_horizontal_aspect;
   }

@@ -861,7 +861,7 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
                                 : "default");
   objects::ObjectMapper mapper(resolved);
   std::lock_guard<std::mutex> lock(map_mutex_);
-  if ((options.ground_support || options.use_aspect_priors) && options.body_height_m <= 0.0) {
+  if ((resolved.ground_support || resolved.use_aspect_priors) && resolved.body_height_m <= 0.0) {
     std::vector<Rigid3d> poses;
     for (const auto& [id, keyframe] : map_.keyframes()) poses.push_back(keyframe.world_from_body);
     std::vector<Eigen::Vector3d> points;
@@ -873,7 +873,7 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
       mapper.SetBodyHeight(*height);
       // (The aspect priors need the height alone: the local ground grid
       // only for ground support.)
-      if (options.ground_support) mapper.SetGroundPoints(std::move(points));
+      if (resolved.ground_support) mapper.SetGroundPoints(std::move(points));
     } else {
       spdlog::info(
           "objects: ground not found under the keyframes along the body's up; no ground support "

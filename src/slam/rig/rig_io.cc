@@ -317,11 +317,11 @@ Rig ParseRigYaml(const std::string& yaml_text, const std::string& source,
     if (up.size() != 3) {
       context.Fail("body_up", "expected 3 numbers [x, y, z], got " + std::to_string(up.size()));
     }
-    const Eigen::Vector3d vector(up[0], up[1], up[2]);
-    if (!IsUsableDirection(vector)) {
-      context.Fail("body_up", "must be a non-zero vector (length in [1e-100, 1e100])");
+    try {
+      rig.set_body_up(Eigen::Vector3d(up[0], up[1], up[2]));
+    } catch (const InputError& error) {
+      ThrowInputError(source, error.what());  // "body_up: must be ..."
     }
-    rig.set_body_up(vector);
   }
   rig.Check(source);
   return rig;
