@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <optional>
 #include <vector>
 
@@ -238,6 +239,47 @@ TEST(ObjectAccuracyTest, MergesAPieceTheWholeExplains) {
   mapper.Optimize();
   mapper.Prune(true);
   EXPECT_EQ(mapper.objects().size(), 2u);
+}
+
+// `association.score` names the association's score; Score() gives any of
+// the three (the weighted one is the product of the other two), and the
+// merging judges by the weighted one whatever the association uses: a piece
+// whose outlines the other object explains by IoU (0.47-0.51) and by
+// Wasserstein (0.39-0.55) but not by the weighted score (0.20-0.26, below
+// merge_score 0.35) stays apart under all three.
+TEST(ObjectAccuracyTest, ScoresByNameAndMergesByTheWeightedScore) {
+  const Drive drive = StraightDrive(12, 0.8);
+  const Eigen::Vector3d forward = Forward(drive.rig);
+  const Eigen::Vector3d centre = 14.0 * forward + Eigen::Vector3d(0.0, 3.0, 0.0);
+  // The piece's box is a little off the whole's: the scores tell apart.
+  Ellipsoid off = Box(centre + Eigen::Vector3d(0.0, 0.25, 0.1));
+  off.semi_axes *= 1.2;
+  const std::vector<Sighting> split = {{Box(centre), 1, 0, 5}, {off, 2, 6, 11}};
+  for (const AssociationScore score :
+       {AssociationScore::kWeighted, AssociationScore::kIoU, AssociationScore::kWasserstein}) {
+    SCOPED_TRACE(AssociationScoreName(score));
+    ObjectMapperOptions options = SplitOptions(0.35);
+    options.association.score = score;
+    ObjectMapper mapper(options);
+    Feed(drive, split, &mapper);
+    ASSERT_EQ(mapper.objects().size(), 2u);
+    const ObjectLandmark& whole = mapper.objects().begin()->second;
+    const ObjectLandmark& piece = std::next(mapper.objects().begin())->second;
+    ASSERT_TRUE(whole.initialized);
+    for (const ObjectObservation& o : piece.observations) {
+      const double iou = mapper.Score(whole, o, AssociationScore::kIoU);
+      const double wasserstein = mapper.Score(whole, o, AssociationScore::kWasserstein);
+      const double weighted = mapper.Score(whole, o, AssociationScore::kWeighted);
+      EXPECT_EQ(mapper.Score(whole, o), mapper.Score(whole, o, score));
+      EXPECT_GT(iou, 0.3);
+      EXPECT_LT(iou, 0.95);
+      EXPECT_LT(wasserstein, 0.95);
+      EXPECT_NEAR(weighted, iou * wasserstein, 1e-12);
+    }
+    mapper.Optimize();
+    mapper.Prune(true);
+    EXPECT_EQ(mapper.objects().size(), 2u);
+  }
 }
 
 // A car ahead, seen from behind along nearly one direction: its length is

@@ -556,6 +556,11 @@ void ObjectMapper::RefineBoxSilhouette(ObjectLandmark* object,
 
 double ObjectMapper::Score(const ObjectLandmark& object,
                            const ObjectObservation& observation) const {
+  return Score(object, observation, options_.association.score);
+}
+
+double ObjectMapper::Score(const ObjectLandmark& object, const ObjectObservation& observation,
+                           AssociationScore score) const {
   const std::optional<Ellipse2d> predicted = PredictEllipse(object, observation);
   if (!predicted) return 0.0;
   // C grows with the observed ellipse for large (near) objects, so that the
@@ -567,7 +572,7 @@ double ObjectMapper::Score(const ObjectLandmark& object,
   // 96-gons: IoU within about 1e-3, plenty for a score, and 7x cheaper to
   // clip than the 256-gons of the accurate EllipseIoU.
   constexpr int kScoreVertices = 96;
-  switch (options_.association.score) {
+  switch (score) {
     case AssociationScore::kWeighted: {
       // The Wasserstein factor bounds the score: skip the clipping when it
       // alone rules the pair out.
@@ -1096,10 +1101,14 @@ double ObjectMapper::ExplainScore(const ObjectLandmark& explainer, const ObjectL
       SpreadSubset(all, options_.merge_score_observations);
   if (subset.empty()) return 0.0;
   // Most pairs are far apart: one observation in the middle tells.
-  const double first = Score(explainer, *subset[subset.size() / 2]);
+  // Merging judges by the weighted score whatever the association's score
+  // (options.association.score): comparing scores varies the association
+  // alone.
+  constexpr AssociationScore kMergeScore = AssociationScore::kWeighted;
+  const double first = Score(explainer, *subset[subset.size() / 2], kMergeScore);
   if (first < 0.25 * threshold) return first;
   double sum = 0.0;
-  for (const ObjectObservation* o : subset) sum += Score(explainer, *o);
+  for (const ObjectObservation* o : subset) sum += Score(explainer, *o, kMergeScore);
   return sum / static_cast<double>(subset.size());
 }
 

@@ -368,6 +368,9 @@ class ObjectMapper {
                                           const ObjectObservation& observation) const;
   // The score of an observation against an object (0 when not predictable).
   double Score(const ObjectLandmark& object, const ObjectObservation& observation) const;
+  // ... with the given score instead of options().association.score.
+  double Score(const ObjectLandmark& object, const ObjectObservation& observation,
+               AssociationScore score) const;
 
  private:
   struct Group {
