@@ -79,6 +79,14 @@ TEST_F(MapCommandsTest, InfoJsonAtAnOlderVersion) {
   EXPECT_EQ(json["sessions"].size(), 2u);
   EXPECT_EQ(json["embedding_model"]["name"], "example-clip");
   EXPECT_EQ(json["bounds"]["min"].size(), 3u);
+  // The core extent lies within the whole one.
+  ASSERT_EQ(json["core_bounds"]["min"].size(), 3u);
+  for (int axis = 0; axis < 3; ++axis) {
+    EXPECT_GE(json["core_bounds"]["min"][axis].get<double>(),
+              json["bounds"]["min"][axis].get<double>());
+    EXPECT_LE(json["core_bounds"]["max"][axis].get<double>(),
+              json["bounds"]["max"][axis].get<double>());
+  }
   EXPECT_GT(json["size_bytes"].get<uint64_t>(), 0u);
   const CliResult latest = RunCli({"info", "--map", map_, "--json"});
   EXPECT_EQ(nlohmann::json::parse(latest.out)["node_types"]["object"],

@@ -244,6 +244,52 @@ TEST(SceneGraphTest, ExampleSceneHasEveryNodeAndEdgeType) {
   EXPECT_EQ(MakeExampleScene(options).nodes().begin()->first, graph.nodes().begin()->first);
 }
 
+// The core bounds leave out the map's few far points (1% on either side of
+// each axis) but never a keyframe or an object.
+TEST(GraphSummaryTest, CoreBoundsLeaveOutFarPointsButNoPlacedNode) {
+  SceneGraph graph;
+  EXPECT_FALSE(SummarizeGraph(graph).core_bounds);
+  EXPECT_TRUE(SummarizeGraph(graph).ToJson()["core_bounds"].is_null());
+  PointChunkAttributes chunk;
+  // 1000 points in [0, 9.99] x [0, 1] x 0, and 5 far ones at +-500 m.
+  for (int i = 0; i < 1000; ++i) {
+    MapPoint point;
+    point.position =
+        Eigen::Vector3f(0.01f * static_cast<float>(i), (i % 2 == 0) ? 0.0f : 1.0f, 0.0f);
+    chunk.points.push_back(point);
+  }
+  for (int i = 0; i < 5; ++i) {
+    MapPoint point;
+    point.position = Eigen::Vector3f(i % 2 == 0 ? 500.0f : -500.0f, 0.0f, 300.0f);
+    chunk.points.push_back(point);
+  }
+  graph.AddNode(Node(1, chunk));
+  GraphSummary summary = SummarizeGraph(graph);
+  ASSERT_TRUE(summary.bounds && summary.core_bounds);
+  EXPECT_EQ(summary.bounds->first.x(), -500.0);
+  EXPECT_EQ(summary.bounds->second.z(), 300.0);
+  // 1005 points: the 11th smallest and largest of each axis (x: two far
+  // points below, three above).
+  EXPECT_NEAR(summary.core_bounds->first.x(), 0.08, 1e-6);
+  EXPECT_NEAR(summary.core_bounds->second.x(), 9.92, 1e-6);
+  EXPECT_EQ(summary.core_bounds->first.y(), 0.0);
+  EXPECT_EQ(summary.core_bounds->second.y(), 1.0);
+  EXPECT_EQ(summary.core_bounds->second.z(), 0.0);
+  // A keyframe and an object outside the points' core stay in.
+  graph.AddNode(MakeKeyframe(2, -40.0));
+  graph.AddNode(MakeObject(3));  // centre (1, 2, 3)
+  summary = SummarizeGraph(graph);
+  ASSERT_TRUE(summary.core_bounds);
+  EXPECT_EQ(summary.core_bounds->first.x(), -40.0);
+  EXPECT_NEAR(summary.core_bounds->second.x(), 9.92, 1e-6);
+  EXPECT_EQ(summary.core_bounds->second.y(), 2.0);
+  EXPECT_EQ(summary.core_bounds->second.z(), 3.0);
+  EXPECT_EQ(summary.bounds->first.x(), -500.0);
+  const nlohmann::json json = summary.ToJson();
+  EXPECT_EQ(json["core_bounds"]["min"][0], -40.0);
+  EXPECT_EQ(json["bounds"]["max"][0], 500.0);
+}
+
 TEST(NodeJsonTest, ObjectsCarryCenterSemiAxesAndRotation) {
   Node object = MakeObject(5);
   object.As<ObjectAttributes>().rotation =

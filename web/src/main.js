@@ -824,8 +824,11 @@ async function load() {
   renderVersions(map);
   classColors = new ClassColors((map.labels || []).filter((l) => l.type === 'object').map((l) => l.label));
   renderLegend(map.labels || []);
-  buildGrid(map.summary?.bounds);
-  frameBounds(map.summary?.bounds);
+  // The core extent (without the few far points a SLAM map triangulates
+  // near the horizon) when the server gives one.
+  const extent = map.summary?.core_bounds ?? map.summary?.bounds;
+  buildGrid(extent);
+  frameBounds(extent);
 
   const pageSize = Math.min(map.limits?.max_page_size || 1000, 1000);
   const progress = {};

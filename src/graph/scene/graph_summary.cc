@@ -1,7 +1,10 @@
 #include "graph/scene/graph_summary.h"
 
 #include <algorithm>
+#include <array>
+#include <cstddef>
 #include <map>
+#include <vector>
 
 #include "graph/scene/node_json.h"
 
@@ -43,9 +46,12 @@ nlohmann::json GraphSummary::ToJson() const {
                                 ? nlohmann::json{{"name", embedding_model->name},
                                                  {"dimension", embedding_model->dimension}}
                                 : nlohmann::json(nullptr);
-  json["bounds"] = bounds ? nlohmann::json{{"min", VectorToJson(bounds->first)},
-                                           {"max", VectorToJson(bounds->second)}}
-                          : nlohmann::json(nullptr);
+  const auto bounds_json = [](const auto& b) {
+    return b ? nlohmann::json{{"min", VectorToJson(b->first)}, {"max", VectorToJson(b->second)}}
+             : nlohmann::json(nullptr);
+  };
+  json["bounds"] = bounds_json(bounds);
+  json["core_bounds"] = bounds_json(core_bounds);
   return json;
 }
 
@@ -60,14 +66,21 @@ GraphSummary SummarizeGraph(const SceneGraph& graph) {
     session.id = id;
     return session;
   };
-  const auto extend = [&](const Eigen::Vector3d& p) {
-    if (!summary.bounds) {
-      summary.bounds = std::make_pair(p, p);
+  using Bounds = std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>>;
+  const auto grow = [](const Eigen::Vector3d& p, Bounds* b) {
+    if (!*b) {
+      *b = std::make_pair(p, p);
     } else {
-      summary.bounds->first = summary.bounds->first.cwiseMin(p);
-      summary.bounds->second = summary.bounds->second.cwiseMax(p);
+      (*b)->first = (*b)->first.cwiseMin(p);
+      (*b)->second = (*b)->second.cwiseMax(p);
     }
   };
+  // Placed nodes (not map points) go into both bounds.
+  const auto extend = [&](const Eigen::Vector3d& p) {
+    grow(p, &summary.bounds);
+    grow(p, &summary.core_bounds);
+  };
+  std::array<std::vector<float>, 3> point_axes;  // map point coordinates, per axis
   for (const auto& [id, node] : graph.nodes()) {
     ++summary.layer_counts[static_cast<int>(node.layer())];
     ++summary.node_type_counts[NodeTypeIndex(node.type())];
@@ -97,7 +110,8 @@ GraphSummary SummarizeGraph(const SceneGraph& graph) {
       }
       case NodeType::kPointChunk:
         for (const MapPoint& point : node.As<PointChunkAttributes>().points) {
-          extend(point.position.cast<double>());
+          grow(point.position.cast<double>(), &summary.bounds);
+          for (int axis = 0; axis < 3; ++axis) point_axes[axis].push_back(point.position[axis]);
         }
         summary.map_points += node.As<PointChunkAttributes>().points.size();
         break;
@@ -108,6 +122,25 @@ GraphSummary SummarizeGraph(const SceneGraph& graph) {
         if (const auto position = node.Position()) extend(*position);
         break;
     }
+  }
+  if (!point_axes[0].empty()) {
+    // The 1st and 99th percentiles (nearest rank) of each axis.
+    const size_t n = point_axes[0].size();
+    const size_t low = n / 100;
+    const size_t high = n - 1 - n / 100;
+    Eigen::Vector3d lo;
+    Eigen::Vector3d hi;
+    for (int axis = 0; axis < 3; ++axis) {
+      std::vector<float>& values = point_axes[axis];
+      std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(low),
+                       values.end());
+      lo[axis] = values[low];
+      std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(high),
+                       values.end());
+      hi[axis] = values[high];
+    }
+    grow(lo, &summary.core_bounds);
+    grow(hi, &summary.core_bounds);
   }
   for (int i = 0; i < kNumEdgeTypes; ++i) {
     summary.edge_type_counts[i] = graph.CountOfEdgeType(EdgeTypeFromIndex(i));

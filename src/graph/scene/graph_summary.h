@@ -37,10 +37,17 @@ struct GraphSummary {
   std::vector<SessionSummary> sessions;
   // Axis-aligned bounds of every position in the map (nullopt when empty).
   std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> bounds;
+  // What a viewer frames: the bounds of every placed node but the map
+  // points (keyframes, objects, roads, ...) joined with those of the
+  // points between the 1st and the 99th percentile along each axis. A SLAM
+  // map's few points triangulated near the horizon, hundreds of metres off,
+  // set `bounds` but not these. Nullopt when the map has no position.
+  std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> core_bounds;
 
   // {"node_count", "edge_count", "layers": {"root": {"count", "types": {...}}},
   //  "node_types", "edge_types", "map_points", "embeddings",
-  //  "embedding_model", "sessions": [...], "bounds": {"min", "max"} | null}.
+  //  "embedding_model", "sessions": [...], "bounds": {"min", "max"} | null,
+  //  "core_bounds": {"min", "max"} | null}.
   nlohmann::json ToJson() const;
 };
 
