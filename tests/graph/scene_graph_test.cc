@@ -290,6 +290,24 @@ TEST(GraphSummaryTest, CoreBoundsLeaveOutFarPointsButNoPlacedNode) {
   EXPECT_EQ(json["bounds"]["max"][0], 500.0);
 }
 
+// Beyond 2^20 points the percentiles come from an even subsample.
+TEST(GraphSummaryTest, CoreBoundsOfALargeMapFromASubsample) {
+  SceneGraph graph;
+  constexpr int kPoints = 1500000;  // stride 2
+  PointChunkAttributes chunk;
+  chunk.points.resize(kPoints);
+  for (int i = 0; i < kPoints; ++i) {
+    chunk.points[static_cast<size_t>(i)].position =
+        Eigen::Vector3f(1000.0f * static_cast<float>(i) / kPoints, 0.0f, 0.0f);
+  }
+  graph.AddNode(Node(1, chunk));
+  const GraphSummary summary = SummarizeGraph(graph);
+  ASSERT_TRUE(summary.core_bounds);
+  EXPECT_NEAR(summary.core_bounds->first.x(), 10.0, 0.01);
+  EXPECT_NEAR(summary.core_bounds->second.x(), 990.0, 0.01);
+  EXPECT_EQ(summary.map_points, static_cast<size_t>(kPoints));
+}
+
 TEST(NodeJsonTest, ObjectsCarryCenterSemiAxesAndRotation) {
   Node object = MakeObject(5);
   object.As<ObjectAttributes>().rotation =

@@ -80,7 +80,19 @@ GraphSummary SummarizeGraph(const SceneGraph& graph) {
     grow(p, &summary.bounds);
     grow(p, &summary.core_bounds);
   };
-  std::array<std::vector<float>, 3> point_axes;  // map point coordinates, per axis
+  // Map point coordinates per axis, for the core bounds' percentiles: every
+  // point up to kMaxSamples, beyond that an even subsample (a large map's
+  // summary stays cheap in memory).
+  constexpr size_t kMaxSamples = size_t{1} << 20;
+  size_t total_points = 0;
+  for (const auto& [id, node] : graph.nodes()) {
+    if (node.type() == NodeType::kPointChunk) {
+      total_points += node.As<PointChunkAttributes>().points.size();
+    }
+  }
+  const size_t stride = std::max<size_t>(1, (total_points + kMaxSamples - 1) / kMaxSamples);
+  size_t point_index = 0;
+  std::array<std::vector<float>, 3> point_axes;
   for (const auto& [id, node] : graph.nodes()) {
     ++summary.layer_counts[static_cast<int>(node.layer())];
     ++summary.node_type_counts[NodeTypeIndex(node.type())];
@@ -111,6 +123,7 @@ GraphSummary SummarizeGraph(const SceneGraph& graph) {
       case NodeType::kPointChunk:
         for (const MapPoint& point : node.As<PointChunkAttributes>().points) {
           grow(point.position.cast<double>(), &summary.bounds);
+          if (point_index++ % stride != 0) continue;  // (the graph holds finite points only)
           for (int axis = 0; axis < 3; ++axis) point_axes[axis].push_back(point.position[axis]);
         }
         summary.map_points += node.As<PointChunkAttributes>().points.size();

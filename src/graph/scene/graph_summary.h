@@ -41,7 +41,8 @@ struct GraphSummary {
   // points (keyframes, objects, roads, ...) joined with those of the
   // points between the 1st and the 99th percentile along each axis. A SLAM
   // map's few points triangulated near the horizon, hundreds of metres off,
-  // set `bounds` but not these. Nullopt when the map has no position.
+  // set `bounds` but not these. Nullopt when the map has no position. (Maps
+  // of over 2^20 points take the percentiles of an even subsample.)
   std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> core_bounds;
 
   // {"node_count", "edge_count", "layers": {"root": {"count", "types": {...}}},
