@@ -290,15 +290,17 @@ TEST(GraphSummaryTest, CoreBoundsLeaveOutFarPointsButNoPlacedNode) {
   EXPECT_EQ(json["bounds"]["max"][0], 500.0);
 }
 
-// Beyond 2^20 points the percentiles come from an even subsample.
+// Beyond 2^20 points the percentiles come from an even subsample: here
+// every 2nd point, so the 2% of far points at odd indices, which all points
+// would put in the core, are not sampled.
 TEST(GraphSummaryTest, CoreBoundsOfALargeMapFromASubsample) {
   SceneGraph graph;
   constexpr int kPoints = 1500000;  // stride 2
   PointChunkAttributes chunk;
   chunk.points.resize(kPoints);
   for (int i = 0; i < kPoints; ++i) {
-    chunk.points[static_cast<size_t>(i)].position =
-        Eigen::Vector3f(1000.0f * static_cast<float>(i) / kPoints, 0.0f, 0.0f);
+    chunk.points[static_cast<size_t>(i)].position = Eigen::Vector3f(
+        i % 50 == 1 ? 5000.0f : 1000.0f * static_cast<float>(i) / kPoints, 0.0f, 0.0f);
   }
   graph.AddNode(Node(1, chunk));
   const GraphSummary summary = SummarizeGraph(graph);
@@ -306,6 +308,7 @@ TEST(GraphSummaryTest, CoreBoundsOfALargeMapFromASubsample) {
   EXPECT_NEAR(summary.core_bounds->first.x(), 10.0, 0.01);
   EXPECT_NEAR(summary.core_bounds->second.x(), 990.0, 0.01);
   EXPECT_EQ(summary.map_points, static_cast<size_t>(kPoints));
+  EXPECT_EQ(summary.bounds->second.x(), 5000.0);
 }
 
 TEST(NodeJsonTest, ObjectsCarryCenterSemiAxesAndRotation) {

@@ -263,20 +263,36 @@ TEST(ObjectAccuracyTest, ScoresByNameAndMergesByTheWeightedScore) {
     ObjectMapper mapper(options);
     Feed(drive, split, &mapper);
     ASSERT_EQ(mapper.objects().size(), 2u);
-    const ObjectLandmark& whole = mapper.objects().begin()->second;
-    const ObjectLandmark& piece = std::next(mapper.objects().begin())->second;
-    ASSERT_TRUE(whole.initialized);
-    for (const ObjectObservation& o : piece.observations) {
-      const double iou = mapper.Score(whole, o, AssociationScore::kIoU);
-      const double wasserstein = mapper.Score(whole, o, AssociationScore::kWasserstein);
-      const double weighted = mapper.Score(whole, o, AssociationScore::kWeighted);
-      EXPECT_EQ(mapper.Score(whole, o), mapper.Score(whole, o, score));
-      EXPECT_GT(iou, 0.3);
-      EXPECT_LT(iou, 0.95);
-      EXPECT_LT(wasserstein, 0.95);
-      EXPECT_NEAR(weighted, iou * wasserstein, 1e-12);
+    {
+      const ObjectLandmark& whole = mapper.objects().begin()->second;
+      const ObjectLandmark& piece = std::next(mapper.objects().begin())->second;
+      ASSERT_TRUE(whole.initialized);
+      for (const ObjectObservation& o : piece.observations) {
+        const double iou = mapper.Score(whole, o, AssociationScore::kIoU);
+        const double wasserstein = mapper.Score(whole, o, AssociationScore::kWasserstein);
+        EXPECT_EQ(mapper.Score(whole, o), mapper.Score(whole, o, score));
+        // (The weighted score is 0 below a Wasserstein factor of 1e-4.)
+        EXPECT_NEAR(mapper.Score(whole, o, AssociationScore::kWeighted), iou * wasserstein, 1e-12);
+      }
     }
     mapper.Optimize();
+    ASSERT_EQ(mapper.objects().size(), 2u);
+    // The premise, at the estimates the final merging judges: the plain
+    // scores would merge the piece, the weighted one does not.
+    const ObjectLandmark& whole = mapper.objects().begin()->second;
+    const ObjectLandmark& piece = std::next(mapper.objects().begin())->second;
+    double iou = 0.0;
+    double wasserstein = 0.0;
+    double weighted = 0.0;
+    for (const ObjectObservation& o : piece.observations) {
+      iou += mapper.Score(whole, o, AssociationScore::kIoU);
+      wasserstein += mapper.Score(whole, o, AssociationScore::kWasserstein);
+      weighted += mapper.Score(whole, o, AssociationScore::kWeighted);
+    }
+    const double n = static_cast<double>(piece.observations.size());
+    EXPECT_GE(iou / n, 0.35);
+    EXPECT_GE(wasserstein / n, 0.35);
+    EXPECT_LT(weighted / n, 0.35);
     mapper.Prune(true);
     EXPECT_EQ(mapper.objects().size(), 2u);
   }

@@ -93,6 +93,7 @@ GraphSummary SummarizeGraph(const SceneGraph& graph) {
   const size_t stride = std::max<size_t>(1, (total_points + kMaxSamples - 1) / kMaxSamples);
   size_t point_index = 0;
   std::array<std::vector<float>, 3> point_axes;
+  for (std::vector<float>& values : point_axes) values.reserve(total_points / stride + 1);
   for (const auto& [id, node] : graph.nodes()) {
     ++summary.layer_counts[static_cast<int>(node.layer())];
     ++summary.node_type_counts[NodeTypeIndex(node.type())];

@@ -220,7 +220,8 @@ struct ObjectMapperOptions {
   // smallest semi-axes (0 = IoU only).
   double merge_centre_factor = 3.0;
   // ... or when one object's ellipsoid explains the other's observations:
-  // their mean association score against it reaches this (0 = off). Far
+  // their mean weighted score against it (whatever association.score
+  // says) reaches this (0 = off). Far
   // objects seen along nearly one direction are placed metres off along the
   // rays; a piece split off such an object (a rejected tracker link, a new
   // track id) then sits far from the whole and overlaps nothing, but the
