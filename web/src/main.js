@@ -380,6 +380,26 @@ function buildGrid(bounds) {
   layers.grid.add(grid);
 }
 
+// Objects stand on the ground: the grid goes to the median height of their
+// lowest points (ellipsoid centre minus its vertical semi-extent) once they
+// are loaded, when there are a few. (A SLAM map's frame is its first
+// keyframe, about a body height above the road, and its lowest points are
+// noise below it.)
+function placeGridOnObjects(nodes) {
+  if (nodes.length < 3 || layers.grid.children.length === 0) return;
+  const bottoms = nodes.map((node) => {
+    const a = node.attributes;
+    const q = new THREE.Quaternion().fromArray(a.rotation).normalize();
+    const r = new THREE.Matrix4().makeRotationFromQuaternion(q).elements; // column-major
+    // Row 2 (z) of the rotation: elements 2, 6, 10.
+    const extent = Math.hypot(r[2] * a.semi_axes[0], r[6] * a.semi_axes[1], r[10] * a.semi_axes[2]);
+    return a.center[2] - extent;
+  }).filter(Number.isFinite).sort((x, y) => x - y);
+  if (bottoms.length < 3) return;
+  layers.grid.children[0].position.z = bottoms[Math.floor(bottoms.length / 2)] - 0.05;
+  requestRender();
+}
+
 // ----------------------------------------------------------- highlights --
 
 // A round marker sprite drawn once on a canvas (no image file to fetch).
@@ -856,6 +876,7 @@ async function load() {
     task('objects', async (onProgress) => {
       const nodes = await api.listAll('object', pageSize, onProgress);
       buildObjects(nodes);
+      placeGridOnObjects(nodes);
       viewer.stats.objects = nodes.length;
       $('count-objects').textContent = String(nodes.length);
     }),
