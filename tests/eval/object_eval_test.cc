@@ -635,7 +635,11 @@ TEST(ObjectGroundTruthTest, BadInputNamesTheFileAndField) {
             std::string::npos);
   EXPECT_NE(error(R"({"objects": [{"id": 1, "class": "car", "center": [0, 0, 0],
                                    "semi_axes": [1, 0, 1]}]})")
-                .find("objects[0].semi_axes"),
+                .find("objects[0].semi_axes: every semi-axis must be > 0 and at most 1e5 m"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"objects": [{"id": 1, "class": "car", "center": [0, 0, 0],
+                                   "semi_axes": [1, 1e308, 1]}]})")
+                .find("objects[0].semi_axes: every semi-axis must be > 0 and at most 1e5 m"),
             std::string::npos);
   EXPECT_NE(error(R"({"objects": [{"id": 1, "class": "car", "center": [0, 0, 0],
                                    "semi_axes": [1, 1, 1]},

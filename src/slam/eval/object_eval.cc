@@ -603,8 +603,12 @@ std::vector<GroundTruthObject> ParseObjectsGroundTruth(const std::string& json_t
         reader.Numbers(reader.Require(entry, "center", path), 3, path + ".center");
     object.ellipsoid.semi_axes =
         reader.Numbers(reader.Require(entry, "semi_axes", path), 3, path + ".semi_axes");
-    if ((object.ellipsoid.semi_axes.array() <= 0.0).any()) {
-      reader.Fail(path + ".semi_axes", "every semi-axis must be > 0");
+    // (No road-side object is 100 km across; larger values would overflow
+    // the volumes of the IoU sampling.)
+    constexpr double kMaxSemiAxisM = 1e5;
+    if ((object.ellipsoid.semi_axes.array() <= 0.0).any() ||
+        (object.ellipsoid.semi_axes.array() > kMaxSemiAxisM).any()) {
+      reader.Fail(path + ".semi_axes", "every semi-axis must be > 0 and at most 1e5 m");
     }
     const auto rotation = entry.find("rotation");
     if (rotation != entry.end() && !rotation->is_null()) {
