@@ -96,13 +96,13 @@ void PrintHuman(std::ostream& out, const MapStore& store, const VersionInfo* ver
   if (summary.bounds) {
     out << "bounds      " << FormatPoint(summary.bounds->first) << " to "
         << FormatPoint(summary.bounds->second) << " m\n";
-  }
-  if (summary.core_bounds && summary.core_bounds != summary.bounds) {
-    out << "  core      " << FormatPoint(summary.core_bounds->first) << " to "
-        << FormatPoint(summary.core_bounds->second)
-        << " m (keyframes, objects, roads; the points' 1st-99th percentiles)\n";
-  }
-  if (!summary.bounds) {
+    // (There are core bounds whenever there are bounds.)
+    if (summary.core_bounds != summary.bounds) {
+      out << "  core      " << FormatPoint(summary.core_bounds->first) << " to "
+          << FormatPoint(summary.core_bounds->second)
+          << " m (keyframes, objects, roads; the points' 1st-99th percentiles)\n";
+    }
+  } else {
     out << "bounds      none\n";
   }
   out << "versions    " << store.latest_version() << " (mcoo log lists them)\n";
