@@ -369,6 +369,13 @@ void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
   } else {
     out << "n/a\n";
   }
+  if (result.uncertainty) {
+    const UncertaintyEvaluation& u = *result.uncertainty;
+    out << "uncertainty   sigma-error rank correlation " << Fixed(u.rank_correlation, 3) << " over "
+        << u.ranked_objects << " objects; normalized error median "
+        << Fixed(u.normalized_error_median, 2) << ", " << Fixed(100.0 * u.within_3_sigma, 1)
+        << "% within 3 sigma (" << u.matched_objects << " matches)\n";
+  }
   out << "\n";
   char line[256];
   std::snprintf(line, sizeof(line), "%-20s %6s %7s %6s %7s %5s %9s %7s %10s %7s\n", "class", "gt",

@@ -14,6 +14,7 @@
 
 #include <gtest/gtest.h>
 
+#include "graph/scene/scene_graph.h"
 #include "graph/util/error.h"
 #include "slam/eval/object_eval.h"
 
@@ -579,6 +580,44 @@ TEST(ObjectEvalTest, RecallByRangeUsesTheClosestApproach) {
   EXPECT_TRUE(EvaluateObjects(gt, est, {}, nullptr, &nowhere).by_range.empty());
 }
 
+TEST(ObjectEvalTest, RelatesCentreCovariancesToTheErrors) {
+  const std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {10, 0, 0}),
+                                             Gt(3, "car", {20, 0, 0}), Gt(4, "car", {30, 0, 0}),
+                                             Gt(5, "car", {40, 0, 0})};
+  std::vector<EstimatedObject> est = {Est(100, "car", {0.1, 0, 0}), Est(101, "car", {10, 0.2, 0}),
+                                      Est(102, "car", {20, 0, 0.5}), Est(103, "car", {31, 0, 0}),
+                                      Est(104, "car", {45, 0, 0})};
+  const Eigen::Matrix3d centimetres = 0.01 * Eigen::Matrix3d::Identity();
+  est[0].centre_covariance = centimetres;  // sigma 0.1, normalized 1
+  est[1].centre_covariance = Eigen::Vector3d(1.0, 0.01, 1.0).asDiagonal();  // sigma 1, 2
+  est[2].centre_covariance = centimetres;  // sigma 0.1, normalized 5
+  // est[3] has none; est[4] is misplaced (5 m from instance 5, whose only
+  // detection it holds) with sigma 5.
+  est[4].centre_covariance = 25.0 * Eigen::Matrix3d::Identity();
+  est[4].observations = {{1, 0, 0}};
+  const std::vector<DetectionTruth> detections = {Det(1, 0, 0, 5)};
+  const ObjectEvaluation result = EvaluateObjects(gt, est, {}, &detections);
+  ASSERT_EQ(result.matches.size(), 4u);
+  ASSERT_TRUE(result.uncertainty);
+  const UncertaintyEvaluation& u = *result.uncertainty;
+  EXPECT_EQ(u.matched_objects, 3u);
+  EXPECT_NEAR(u.normalized_error_median, 2.0, 1e-9);
+  EXPECT_NEAR(u.within_3_sigma, 2.0 / 3.0, 1e-12);
+  // Sigmas 0.1, 1, 0.1, 5 (ranks 0.5, 2, 0.5, 3) against errors 0.1, 0.2,
+  // 0.5, 5 (ranks 0-3): 3 / sqrt(4.5 * 5).
+  EXPECT_EQ(u.ranked_objects, 4u);
+  EXPECT_NEAR(u.rank_correlation, 3.0 / std::sqrt(22.5), 1e-12);
+  const nlohmann::json json = result.ToJson(gt, est);
+  EXPECT_NEAR(json["uncertainty"]["rank_correlation"].get<double>(), 3.0 / std::sqrt(22.5), 1e-12);
+  EXPECT_EQ(json["uncertainty"]["matched_objects"], 3);
+  EXPECT_NEAR(json["matches"][1]["centre_sigma_m"].get<double>(), 1.0, 1e-12);
+  EXPECT_TRUE(json["matches"][3]["centre_sigma_m"].is_null());
+  // Without covariances: no figures.
+  for (EstimatedObject& e : est) e.centre_covariance.reset();
+  EXPECT_FALSE(EvaluateObjects(gt, est, {}, &detections).uncertainty);
+  EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["uncertainty"].is_null());
+}
+
 TEST(ObjectEvalTest, PerfectAssociationScoresOne) {
   const std::vector<DetectionTruth> detections = {Det(1, 0, 0, 1), Det(2, 0, 0, 1), Det(2, 1, 0, 2),
                                                   Det(3, 1, 0, 2)};
@@ -672,6 +711,47 @@ Trajectory Drive(bool straight) {
   return trajectory;
 }
 
+TEST(ObjectEvalTest, ReadsCentreCovariancesFromTheMap) {
+  SceneGraph graph;
+  IdGenerator ids(7);
+  ObjectAttributes attributes;
+  attributes.label = "car";
+  attributes.center = Eigen::Vector3d(1, 2, 3);
+  const NodeId id = graph.NewNodeId(ids);
+  Node node(id, attributes);
+  node.metadata = {{"centre_covariance", {{4.0, 1.0, 0.0}, {1.0, 2.0, 0.0}, {0.0, 0.0, 1.0}}}};
+  graph.AddNode(node);
+  const std::vector<EstimatedObject> objects = EstimatedObjectsFromGraph(graph, std::nullopt, "m");
+  ASSERT_EQ(objects.size(), 1u);
+  ASSERT_TRUE(objects[0].centre_covariance);
+  EXPECT_EQ((*objects[0].centre_covariance)(0, 1), 1.0);
+  EXPECT_EQ((*objects[0].centre_covariance)(0, 0), 4.0);
+  // Malformed ones are refused, naming the map, the node and the field.
+  const auto error_with = [&](const nlohmann::json& covariance) {
+    SceneGraph bad;
+    Node copy = node;
+    copy.metadata = {{"centre_covariance", covariance}};
+    bad.AddNode(copy);
+    return InputErrorOf([&] { EstimatedObjectsFromGraph(bad, std::nullopt, "m"); });
+  };
+  const std::string prefix = "object node " + std::to_string(id) + ": metadata.centre_covariance";
+  for (const nlohmann::json& bad : {nlohmann::json(1.0), nlohmann::json({{1.0, 0.0}, {0.0, 1.0}}),
+                                    nlohmann::json({{1, 0, 0}, {0, 1, 0}, {0, 0}})}) {
+    EXPECT_NE(error_with(bad).find(prefix + ": expected 3 rows of 3 numbers"), std::string::npos)
+        << bad;
+  }
+  EXPECT_NE(
+      error_with({{1, 0, 0}, {0, "x", 0}, {0, 0, 1}}).find("[1][1]: expected a finite number"),
+      std::string::npos);
+  EXPECT_NE(error_with({{1, 0.5, 0}, {0, 1, 0}, {0, 0, 1}}).find("not symmetric"),
+            std::string::npos);
+  EXPECT_NE(error_with({{1, 0, 0}, {0, -1, 0}, {0, 0, 1}}).find("not positive definite"),
+            std::string::npos);
+  EXPECT_NE(error_with({{0, 0, 0}, {0, 0, 0}, {0, 0, 0}}).find("not positive definite"),
+            std::string::npos);
+  EXPECT_EQ(error_with(nullptr), "");
+}
+
 TEST(ObjectMapAlignmentTest, RecoversTheMapFrame) {
   Sim3d gt_from_map;
   gt_from_map.rotation =
@@ -698,6 +778,18 @@ TEST(ObjectMapAlignmentTest, RecoversTheMapFrame) {
     EXPECT_NEAR((objects[0].ellipsoid.center - Eigen::Vector3d(1, 2, 3)).norm(), 0.0, 1e-9);
     EXPECT_NEAR(objects[0].ellipsoid.rotation.angularDistance(Eigen::Quaterniond::Identity()), 0.0,
                 1e-9);
+  }
+  // ... and so do their covariances: R S R^T, times the scale squared.
+  {
+    Sim3d turned = gt_from_map;
+    turned.scale = 2.0;
+    std::vector<EstimatedObject> objects = {Est(1, "car", Eigen::Vector3d::Zero())};
+    const Eigen::Matrix3d s = Eigen::Vector3d(1.0, 4.0, 9.0).asDiagonal();
+    objects[0].centre_covariance = s;
+    TransformEstimates(turned, &objects);
+    const Eigen::Matrix3d r = turned.rotation.toRotationMatrix();
+    ASSERT_TRUE(objects[0].centre_covariance);
+    EXPECT_LT((*objects[0].centre_covariance - 4.0 * r * s * r.transpose()).norm(), 1e-9);
   }
   // Sim3: scale too (a curved drive).
   Sim3d scaled = gt_from_map;

@@ -2,12 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <random>
 #include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <Eigen/Eigenvalues>
 
 #include "graph/util/error.h"
 #include "slam/objects/ground.h"
@@ -590,6 +592,122 @@ TEST(GroundSupportTest, BodyHeightFromRoadPoints) {
   EXPECT_THROW(EstimateBodyHeight(poses, points, Eigen::Vector3d(0, 0, 1e-200)), InputError);
   EXPECT_THROW(EstimateBodyHeight(poses, points, Eigen::Vector3d(0, 0, 1e200)), InputError);
   EXPECT_TRUE(EstimateBodyHeight(poses, points, Eigen::Vector3d(0, 0, 1e-50)));
+}
+
+// `observation` with its Gaussian moved by whitened noise of `sigma`: the
+// mean by sigma per axis, the square root of the covariance by sigma in xx
+// and yy and sigma / sqrt(2) in xy, so each of the Wasserstein residual's 5
+// components (docs: [mean (2), sqrt-covariance xx, yy, sqrt(2) xy] / sigma)
+// gets unit Gaussian noise.
+ObjectObservation WithResidualNoise(const ObjectObservation& observation, double sigma,
+                                    std::mt19937_64& rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  ObjectObservation noisy = observation;
+  noisy.gaussian.mean += sigma * Eigen::Vector2d(n(rng), n(rng));
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eigen(observation.gaussian.covariance);
+  Eigen::Matrix2d root = eigen.eigenvectors() * eigen.eigenvalues().cwiseSqrt().asDiagonal() *
+                         eigen.eigenvectors().transpose();
+  const double xy = sigma * n(rng) / std::sqrt(2.0);
+  root += Eigen::Matrix2d{{sigma * n(rng), xy}, {xy, sigma * n(rng)}};
+  noisy.gaussian.covariance = root * root;
+  return noisy;
+}
+
+// Options whose residual noise is `sigma` for every observation and whose
+// loss stays quadratic, so the Gauss-Newton covariance is the estimator's.
+EllipsoidRefineOptions PlainNoise(double sigma) {
+  EllipsoidRefineOptions options;
+  options.sigma = sigma;
+  options.relative_sigma = 0.0;
+  options.huber_scale = 1e3;
+  options.max_iterations = 50;
+  return options;
+}
+
+TEST(CentreCovarianceTest, MatchesTheSpreadOfRefinementsUnderResidualNoise) {
+  const Ellipsoid truth = Truth();
+  const std::vector<ObjectObservation> views = Drive(truth, 8, 0.0, 3);
+  const EllipsoidRefineOptions options = PlainNoise(0.002);
+  const std::optional<Eigen::Matrix3d> predicted =
+      CentreCovariance(Pointers(views), std::nullopt, options, truth);
+  ASSERT_TRUE(predicted);
+  EXPECT_LT(((*predicted) - predicted->transpose()).cwiseAbs().maxCoeff(), 1e-15);
+
+  // Monte Carlo: refine from the truth on noisy copies of the views.
+  std::mt19937_64 rng(17);
+  const int trials = 300;
+  std::vector<Eigen::Vector3d> centres;
+  for (int t = 0; t < trials; ++t) {
+    std::vector<ObjectObservation> noisy;
+    for (const ObjectObservation& o : views)
+      noisy.push_back(WithResidualNoise(o, options.sigma, rng));
+    Ellipsoid estimate = truth;
+    ASSERT_EQ(RefineEllipsoid(Pointers(noisy), std::nullopt, options, &estimate).residuals, 8);
+    centres.push_back(estimate.center);
+  }
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& c : centres) mean += c / trials;
+  Eigen::Matrix3d spread = Eigen::Matrix3d::Zero();
+  for (const Eigen::Vector3d& c : centres)
+    spread += (c - mean) * (c - mean).transpose() / (trials - 1);
+  // Whitened by the prediction, the spread is the identity up to sampling
+  // (about 8% per eigenvalue for 300 trials).
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> p(*predicted);
+  const Eigen::Matrix3d inverse_root = p.eigenvectors() *
+                                       p.eigenvalues().cwiseSqrt().cwiseInverse().asDiagonal() *
+                                       p.eigenvectors().transpose();
+  const Eigen::Vector3d whitened =
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(inverse_root * spread * inverse_root)
+          .eigenvalues();
+  std::printf(
+      "centre sigma predicted %.4f m, spread %.4f m; whitened eigenvalues %.3f %.3f %.3f\n",
+      std::sqrt(p.eigenvalues().maxCoeff()),
+      std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(spread).eigenvalues().maxCoeff()),
+      whitened[0], whitened[1], whitened[2]);
+  EXPECT_GT(whitened.minCoeff(), 0.7);
+  EXPECT_LT(whitened.maxCoeff(), 1.4);
+  // The noise is small enough for the refinement to be unbiased.
+  EXPECT_LT((mean - truth.center).norm(), 0.3 * std::sqrt(p.eigenvalues().maxCoeff()));
+}
+
+TEST(CentreCovarianceTest, DepthIsTheUncertainDirectionWithoutParallax) {
+  const Ellipsoid truth = Truth();
+  const EllipsoidRefineOptions options = PlainNoise(0.002);
+  const std::optional<Eigen::Matrix3d> drive =
+      CentreCovariance(Pointers(Drive(truth, 8, 0.0, 3)), std::nullopt, options, truth);
+  ASSERT_TRUE(drive);
+  // Five views from within 0.4 m of one place, 12 m away.
+  std::mt19937_64 rng(5);
+  std::vector<ObjectObservation> near;
+  for (int k = 0; k < 5; ++k) {
+    near.push_back(Observe(truth, Eigen::Vector3d(-1.0 + 0.1 * k, -2.0, 1.6), 0.0, rng));
+  }
+  const std::optional<Eigen::Matrix3d> narrow =
+      CentreCovariance(Pointers(near), std::nullopt, options, truth);
+  ASSERT_TRUE(narrow);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> a(*drive), b(*narrow);
+  const Eigen::Vector3d ray = (truth.center - Eigen::Vector3d(-0.8, -2.0, 1.6)).normalized();
+  EXPECT_GT(std::abs(b.eigenvectors().col(2).dot(ray)), 0.95);
+  EXPECT_GT(std::sqrt(b.eigenvalues()[2]), 5.0 * std::sqrt(a.eigenvalues()[2]));
+  // One place exactly: the depth is free (the priors do not fix the scale).
+  std::vector<ObjectObservation> same;
+  for (int k = 0; k < 5; ++k)
+    same.push_back(Observe(truth, Eigen::Vector3d(-1.0, -2.0, 1.6), 0.0, rng));
+  const std::optional<Eigen::Matrix3d> free =
+      CentreCovariance(Pointers(same), std::nullopt, options, truth);
+  if (free) {
+    EXPECT_GT(std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(*free).eigenvalues()[2]),
+              1e3 * std::sqrt(a.eigenvalues()[2]));
+  }
+  // A centre term (map points) fixes it: at most the term's own sigma,
+  // 1 / sqrt(w_c) with w_c = 0.2 per observation (1 m here).
+  const std::optional<Eigen::Matrix3d> pinned =
+      CentreCovariance(Pointers(same), truth.center, options, truth);
+  ASSERT_TRUE(pinned);
+  EXPECT_LE(std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(*pinned).eigenvalues()[2]),
+            1.0 + 1e-9);
+  // Nothing usable: none.
+  EXPECT_FALSE(CentreCovariance({}, std::nullopt, options, truth));
 }
 
 TEST(EllipsoidRefineTest, OptionsAreChecked) {

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <Eigen/Eigenvalues>
 
 #include "graph/scene/scene_graph.h"
 #include "graph/util/error.h"
@@ -170,6 +171,22 @@ TEST_F(ObjectMapperStreamTest, PoseUpdatesMoveObjectsAndGraphExport) {
     EXPECT_EQ(attributes.label, landmark->label);
     EXPECT_EQ(attributes.observation_count, landmark->observation_count());
     EXPECT_EQ(node.metadata["observations"].size(), landmark->observations.size());
+    // Optimize() left every written object its centre covariance, and the
+    // node carries it with its largest sigma.
+    ASSERT_TRUE(landmark->centre_covariance) << object_id;
+    const nlohmann::json& covariance = node.metadata["centre_covariance"];
+    ASSERT_EQ(covariance.size(), 3u);
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) {
+        EXPECT_EQ(covariance[r][c].get<double>(), (*landmark->centre_covariance)(r, c));
+      }
+    }
+    const double largest =
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(*landmark->centre_covariance)
+            .eigenvalues()
+            .maxCoeff();
+    EXPECT_GT(largest, 0.0);
+    EXPECT_NEAR(node.metadata["centre_sigma_m"].get<double>(), std::sqrt(largest), 1e-12);
     int64_t weight = 0;
     for (const Edge* edge : graph.EdgesOf(node_id, EdgeType::kObservation)) {
       EXPECT_EQ(edge->target, node_id);

@@ -567,6 +567,10 @@ function attributeRows(node) {
     case 'segment':
       add('score', formatNumber(a.label_score, 3));
       add('centre', formatVector(a.center));
+      if (typeof node.metadata?.centre_sigma_m === 'number') {
+        // The estimator's uncertainty of the centre (largest standard deviation).
+        add('centre σ', `${formatNumber(node.metadata.centre_sigma_m, 2)} m`);
+      }
       if (a.semi_axes) add('semi axes', `${formatVector(a.semi_axes)} m`);
       if (a.half_extent) add('half extent', `${formatVector(a.half_extent)} m`);
       if (a.rotation) add('rotation', `${formatVector(a.rotation, 3)} (qx qy qz qw)`);

@@ -5,9 +5,13 @@
 #include <fstream>
 #include <iterator>
 #include <limits>
+#include <set>
 #include <sstream>
 #include <tuple>
 #include <utility>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 
 #include "graph/util/error.h"
 #include "graph/util/string_util.h"
@@ -159,6 +163,92 @@ Json AssociationEvaluation::ToJson() const {
           {"precision", precision},
           {"recall", recall},
           {"f1", f1}};
+}
+
+namespace {
+
+// Ranks with ties sharing their mean rank.
+std::vector<double> Ranks(const std::vector<double>& values) {
+  std::vector<size_t> order(values.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return values[a] < values[b]; });
+  std::vector<double> ranks(values.size());
+  for (size_t i = 0; i < order.size();) {
+    size_t j = i;
+    while (j + 1 < order.size() && values[order[j + 1]] == values[order[i]]) ++j;
+    for (size_t k = i; k <= j; ++k) ranks[order[k]] = 0.5 * static_cast<double>(i + j);
+    i = j + 1;
+  }
+  return ranks;
+}
+
+// Pearson correlation of the ranks; 0 when either list is constant.
+double SpearmanCorrelation(const std::vector<double>& a, const std::vector<double>& b) {
+  const std::vector<double> ra = Ranks(a);
+  const std::vector<double> rb = Ranks(b);
+  const double n = static_cast<double>(a.size());
+  double ma = 0.0, mb = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    ma += ra[i] / n;
+    mb += rb[i] / n;
+  }
+  double sab = 0.0, saa = 0.0, sbb = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    sab += (ra[i] - ma) * (rb[i] - mb);
+    saa += (ra[i] - ma) * (ra[i] - ma);
+    sbb += (rb[i] - mb) * (rb[i] - mb);
+  }
+  return saa > 0.0 && sbb > 0.0 ? sab / std::sqrt(saa * sbb) : 0.0;
+}
+
+double CentreSigma(const Eigen::Matrix3d& covariance) {
+  return std::sqrt(std::max(
+      0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(covariance, Eigen::EigenvaluesOnly)
+               .eigenvalues()
+               .maxCoeff()));
+}
+
+std::optional<UncertaintyEvaluation> EvaluateUncertainty(
+    const ObjectEvaluation& result, const std::vector<GroundTruthObject>& gt,
+    const std::vector<EstimatedObject>& estimates) {
+  UncertaintyEvaluation u;
+  std::vector<double> sigmas, errors, normalized;
+  for (const ObjectMatch& m : result.matches) {
+    const std::optional<Eigen::Matrix3d>& s = estimates[m.est_index].centre_covariance;
+    if (!s) continue;
+    const Eigen::Vector3d e =
+        estimates[m.est_index].ellipsoid.center - gt[m.gt_index].ellipsoid.center;
+    sigmas.push_back(CentreSigma(*s));
+    errors.push_back(m.centre_error_m);
+    normalized.push_back(std::sqrt(std::max(0.0, e.dot(s->ldlt().solve(e)))));
+  }
+  if (normalized.empty()) return std::nullopt;
+  u.matched_objects = normalized.size();
+  u.normalized_error_median = ComputeErrorStats(normalized).median;
+  u.within_3_sigma = static_cast<double>(std::count_if(normalized.begin(), normalized.end(),
+                                                       [](double x) { return x <= 3.0; })) /
+                     static_cast<double>(normalized.size());
+  std::set<size_t> misplaced;
+  for (const MissedObject& m : result.missed_visible) {
+    if (m.cause != MissCause::kMisplaced || !m.est_index) continue;
+    const std::optional<Eigen::Matrix3d>& s = estimates[*m.est_index].centre_covariance;
+    if (!s || !misplaced.insert(*m.est_index).second) continue;
+    sigmas.push_back(CentreSigma(*s));
+    errors.push_back(m.distance_m);
+  }
+  u.ranked_objects = sigmas.size();
+  if (sigmas.size() >= 3) u.rank_correlation = SpearmanCorrelation(sigmas, errors);
+  return u;
+}
+
+}  // namespace
+
+Json UncertaintyEvaluation::ToJson() const {
+  return {{"rank_correlation", rank_correlation},
+          {"ranked_objects", ranked_objects},
+          {"matched_objects", matched_objects},
+          {"normalized_error_median", normalized_error_median},
+          {"within_3_sigma", within_3_sigma}};
 }
 
 ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
@@ -451,6 +541,7 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       }
     }
   }
+  result.uncertainty = EvaluateUncertainty(result, gt, estimates);
   return result;
 }
 
@@ -497,6 +588,7 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
   }
   json["classes"] = std::move(per_class);
   json["association"] = association ? association->ToJson() : Json(nullptr);
+  json["uncertainty"] = uncertainty ? uncertainty->ToJson() : Json(nullptr);
   Json match_list = Json::array();
   for (const ObjectMatch& m : matches) {
     match_list.push_back({{"gt_id", gt[m.gt_index].instance_id},
@@ -505,6 +597,9 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
                           {"label", estimates[m.est_index].label},
                           {"centre_error_m", m.centre_error_m},
                           {"iou", m.iou}});
+    const std::optional<Eigen::Matrix3d>& covariance = estimates[m.est_index].centre_covariance;
+    match_list.back()["centre_sigma_m"] =
+        covariance ? Json(CentreSigma(*covariance)) : Json(nullptr);
   }
   json["matches"] = std::move(match_list);
   const auto ids = [&](const std::vector<size_t>& indices) {
@@ -649,6 +744,39 @@ std::optional<NodeId> FindSession(const SceneGraph& graph, const std::string& se
                   "no session '" + session + "' in the map (sessions: " + SessionList(graph) + ")");
 }
 
+namespace {
+
+// metadata.centre_covariance: 3 rows of 3 finite numbers, symmetric (to
+// 1e-9 relative) and positive definite.
+Eigen::Matrix3d ParseCovariance(const Json& value, const std::string& source,
+                                const std::string& where) {
+  const std::string path = where + ": metadata.centre_covariance";
+  const auto fail = [&](const std::string& what) { ThrowInputError(source, path + ": " + what); };
+  if (!value.is_array() || value.size() != 3) fail("expected 3 rows of 3 numbers");
+  Eigen::Matrix3d m;
+  for (int r = 0; r < 3; ++r) {
+    const Json& row = value[static_cast<size_t>(r)];
+    if (!row.is_array() || row.size() != 3) fail("expected 3 rows of 3 numbers");
+    for (int c = 0; c < 3; ++c) {
+      const Json& x = row[static_cast<size_t>(c)];
+      if (!x.is_number() || !std::isfinite(x.get<double>())) {
+        fail("[" + std::to_string(r) + "][" + std::to_string(c) + "]: expected a finite number");
+      }
+      m(r, c) = x.get<double>();
+    }
+  }
+  if (!((m - m.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * m.cwiseAbs().maxCoeff())) {
+    fail("not symmetric");
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(m);
+  if (eigen.info() != Eigen::Success || !(eigen.eigenvalues().minCoeff() > 0.0)) {
+    fail("not positive definite");
+  }
+  return m;
+}
+
+}  // namespace
+
 std::vector<EstimatedObject> EstimatedObjectsFromGraph(const SceneGraph& graph,
                                                        std::optional<NodeId> session,
                                                        const std::string& source) {
@@ -693,6 +821,10 @@ std::vector<EstimatedObject> EstimatedObjectsFromGraph(const SceneGraph& graph,
           key.detection = static_cast<int>(integer("detection"));
           object.observations.push_back(key);
         }
+      }
+      const auto covariance = node.metadata.find("centre_covariance");
+      if (covariance != node.metadata.end() && !covariance->is_null()) {
+        object.centre_covariance = ParseCovariance(*covariance, source, where);
       }
     }
     objects.push_back(std::move(object));
@@ -814,6 +946,11 @@ void TransformEstimates(const Sim3d& gt_from_map, std::vector<EstimatedObject>* 
     object.ellipsoid.center = gt_from_map * object.ellipsoid.center;
     object.ellipsoid.rotation = (gt_from_map.rotation * object.ellipsoid.rotation).normalized();
     object.ellipsoid.semi_axes *= gt_from_map.scale;
+    if (object.centre_covariance) {
+      const Eigen::Matrix3d r = gt_from_map.rotation.toRotationMatrix();
+      object.centre_covariance =
+          gt_from_map.scale * gt_from_map.scale * r * *object.centre_covariance * r.transpose();
+    }
   }
 }
 

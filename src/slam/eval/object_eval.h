@@ -55,6 +55,9 @@ struct EstimatedObject {
   // The detections the object was made from (may be empty, e.g. a
   // ground-truth map); only the association metrics use them.
   std::vector<DetectionKey> observations;
+  // The covariance (m^2, the estimate's frame) of the centre, when the map
+  // has one (metadata.centre_covariance); only the uncertainty figures use it.
+  std::optional<Eigen::Matrix3d> centre_covariance;
 };
 
 // A ground-truth object (objects_gt.json).
@@ -188,6 +191,25 @@ struct RangeBin {
   std::optional<size_t> matched_visible_gt;
 };
 
+// How the estimates' centre covariances relate to their centre errors.
+struct UncertaintyEvaluation {
+  // Spearman rank correlation between the centre sigma (the square root of
+  // the covariance's largest eigenvalue) and the centre error, over the
+  // matched estimates and the misplaced ones (the estimate holding most of
+  // a missed object's detections, outside the gate: its error is its
+  // distance from that object); 0 with fewer than 3.
+  double rank_correlation = 0.0;
+  size_t ranked_objects = 0;
+  // The matched estimates' normalized errors sqrt(e^T S^-1 e): their median
+  // (1.54 for errors drawn from the covariance, a 3-D Gaussian) and the
+  // share at most 3 (0.97 then).
+  size_t matched_objects = 0;
+  double normalized_error_median = 0.0;
+  double within_3_sigma = 0.0;
+
+  nlohmann::json ToJson() const;
+};
+
 // Everything EvaluateObjects computes.
 struct ObjectEvaluation {
   ObjectEvalOptions options;
@@ -214,6 +236,8 @@ struct ObjectEvaluation {
   std::optional<AssociationEvaluation> association;
   // With drive positions: the recall by the objects' closest approach.
   std::vector<RangeBin> by_range;
+  // When some matched estimate has a centre covariance.
+  std::optional<UncertaintyEvaluation> uncertainty;
 
   // The JSON documented in docs/objects.md (without the input names, which
   // the caller adds). Ids come from the two lists.
@@ -249,7 +273,8 @@ std::optional<NodeId> FindSession(const SceneGraph& graph, const std::string& se
                                   const std::string& what);
 
 // The object nodes of `graph` (of `session` when given) as estimates, with
-// their metadata "observations" ({timestamp_ns, camera, detection}) when
+// their metadata "observations" ({timestamp_ns, camera, detection}) and
+// "centre_covariance" (3 rows of 3, symmetric positive definite) when
 // present. Throws InputError naming `source` and the node on malformed
 // attributes or metadata.
 std::vector<EstimatedObject> EstimatedObjectsFromGraph(const SceneGraph& graph,
@@ -296,7 +321,7 @@ struct ObjectMapAlignment {
 ObjectMapAlignment AlignMapToGroundTruth(const Trajectory& map_keyframes, const Trajectory& gt,
                                          AlignmentMode mode, double max_dt_s = 0.02);
 
-// Applies gt_from_map to the estimates' ellipsoids.
+// Applies gt_from_map to the estimates' ellipsoids (and centre covariances).
 void TransformEstimates(const Sim3d& gt_from_map, std::vector<EstimatedObject>* estimates);
 
 }  // namespace mcoo

@@ -6,6 +6,7 @@
 #include <memory>
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/crs_matrix.h>
 #include <ceres/loss_function.h>
 #include <ceres/manifold.h>
 #include <ceres/problem.h>
@@ -583,6 +584,85 @@ Ellipsoid MakeUpright(const Ellipsoid& ellipsoid) {
   return upright;
 }
 
+namespace {
+
+// The refinement's problem at the parameters: one Wasserstein residual per
+// usable observation (those whose prediction fails at the start are left
+// out) and the priors. Returns the observations used.
+std::vector<const ObjectObservation*> BuildRefineProblem(
+    const std::vector<const ObjectObservation*>& observations,
+    const std::optional<Eigen::Vector3d>& point_centroid, const EllipsoidRefineOptions& options,
+    double* center, double* angle_axis, double* log_axes, ceres::Problem* problem) {
+  std::vector<const ObjectObservation*> used;
+  for (const ObjectObservation* o : observations) {
+    if (o->truncated) continue;
+    auto* cost =
+        new WassersteinAutoDiff(new WassersteinCost(MakeCost(*o, ObservationSigma(*o, options))));
+    double residual[5];
+    const double* parameters[3] = {center, angle_axis, log_axes};
+    // Residuals that fail at the start (ellipsoid behind the plane) would
+    // make the problem infeasible; leave them out.
+    if (!cost->Evaluate(parameters, residual, nullptr)) {
+      delete cost;
+      continue;
+    }
+    problem->AddResidualBlock(cost, new ceres::HuberLoss(options.huber_scale), center, angle_axis,
+                              log_axes);
+    used.push_back(o);
+  }
+  if (used.empty()) return used;
+  if (point_centroid) {
+    const double weight =
+        std::min(options.centre_weight_per_observation * static_cast<double>(used.size()),
+                 options.max_centre_weight);
+    if (weight > 0.0) {
+      auto* cost = new ceres::AutoDiffCostFunction<CentreCost, 3, 3>(
+          new CentreCost{*point_centroid, std::sqrt(weight)});
+      problem->AddResidualBlock(cost, nullptr, center);
+    }
+  }
+  if (options.shape_prior_weight > 0.0) {
+    const double sqrt_weight =
+        std::sqrt(options.shape_prior_weight * static_cast<double>(used.size()));
+    if (options.up && (options.shape_prior_log_aspect != 0.0 ||
+                       options.shape_prior_log_horizontal_aspect != 0.0)) {
+      auto* cost = new ceres::AutoDiffCostFunction<AspectPriorCost, 3, 3, 3>(
+          new AspectPriorCost{options.up->normalized(), options.shape_prior_log_aspect,
+                              options.shape_prior_log_horizontal_aspect, sqrt_weight});
+      problem->AddResidualBlock(cost, nullptr, angle_axis, log_axes);
+    } else {
+      auto* cost =
+          new ceres::AutoDiffCostFunction<ShapePriorCost, 3, 3>(new ShapePriorCost{sqrt_weight});
+      problem->AddResidualBlock(cost, nullptr, log_axes);
+    }
+  }
+  if (options.size_prior_m > 0.0) {
+    const double weight =
+        std::max(1.0, options.size_prior_weight_per_observation * static_cast<double>(used.size()));
+    auto* cost = new ceres::AutoDiffCostFunction<SizePriorCost, 1, 3>(new SizePriorCost{
+        std::log(options.size_prior_m), std::sqrt(weight) / options.size_prior_log_sigma});
+    problem->AddResidualBlock(cost, nullptr, log_axes);
+  }
+  if (options.ground && options.ground_weight_per_observation > 0.0) {
+    const double weight =
+        std::max(1.0, options.ground_weight_per_observation * static_cast<double>(used.size()));
+    auto* cost = new ceres::AutoDiffCostFunction<GroundCost, 1, 3, 3, 3>(
+        new GroundCost{options.ground->normal, options.ground->offset,
+                       std::sqrt(weight) / options.ground_sigma_m});
+    problem->AddResidualBlock(cost, nullptr, center, angle_axis, log_axes);
+  }
+  if (options.gravity_aligned) {
+    problem->SetManifold(angle_axis, new ceres::SubsetManifold(3, {0, 1}));
+  }
+  for (int k = 0; k < 3; ++k) {
+    problem->SetParameterLowerBound(log_axes, k, std::log(options.min_semi_axis_m));
+    problem->SetParameterUpperBound(log_axes, k, std::log(options.max_semi_axis_m));
+  }
+  return used;
+}
+
+}  // namespace
+
 EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation*>& observations,
                                        const std::optional<Eigen::Vector3d>& point_centroid,
                                        const EllipsoidRefineOptions& options,
@@ -606,72 +686,10 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
   ceres::Problem::Options problem_options;
   problem_options.manifold_ownership = ceres::TAKE_OWNERSHIP;
   ceres::Problem problem(problem_options);
-  std::vector<const ObjectObservation*> used;
-  for (const ObjectObservation* o : observations) {
-    if (o->truncated) continue;
-    auto* cost =
-        new WassersteinAutoDiff(new WassersteinCost(MakeCost(*o, ObservationSigma(*o, options))));
-    double residual[5];
-    const double* parameters[3] = {center, angle_axis, log_axes};
-    // Residuals that fail at the start (ellipsoid behind the plane) would
-    // make the problem infeasible; leave them out.
-    if (!cost->Evaluate(parameters, residual, nullptr)) {
-      delete cost;
-      continue;
-    }
-    problem.AddResidualBlock(cost, new ceres::HuberLoss(options.huber_scale), center, angle_axis,
-                             log_axes);
-    used.push_back(o);
-  }
+  const std::vector<const ObjectObservation*> used = BuildRefineProblem(
+      observations, point_centroid, options, center, angle_axis, log_axes, &problem);
   summary.residuals = static_cast<int>(used.size());
   if (used.empty()) return summary;
-  if (point_centroid) {
-    const double weight =
-        std::min(options.centre_weight_per_observation * static_cast<double>(used.size()),
-                 options.max_centre_weight);
-    if (weight > 0.0) {
-      auto* cost = new ceres::AutoDiffCostFunction<CentreCost, 3, 3>(
-          new CentreCost{*point_centroid, std::sqrt(weight)});
-      problem.AddResidualBlock(cost, nullptr, center);
-    }
-  }
-  if (options.shape_prior_weight > 0.0) {
-    const double sqrt_weight =
-        std::sqrt(options.shape_prior_weight * static_cast<double>(used.size()));
-    if (options.up && (options.shape_prior_log_aspect != 0.0 ||
-                       options.shape_prior_log_horizontal_aspect != 0.0)) {
-      auto* cost = new ceres::AutoDiffCostFunction<AspectPriorCost, 3, 3, 3>(
-          new AspectPriorCost{options.up->normalized(), options.shape_prior_log_aspect,
-                              options.shape_prior_log_horizontal_aspect, sqrt_weight});
-      problem.AddResidualBlock(cost, nullptr, angle_axis, log_axes);
-    } else {
-      auto* cost =
-          new ceres::AutoDiffCostFunction<ShapePriorCost, 3, 3>(new ShapePriorCost{sqrt_weight});
-      problem.AddResidualBlock(cost, nullptr, log_axes);
-    }
-  }
-  if (options.size_prior_m > 0.0) {
-    const double weight =
-        std::max(1.0, options.size_prior_weight_per_observation * static_cast<double>(used.size()));
-    auto* cost = new ceres::AutoDiffCostFunction<SizePriorCost, 1, 3>(new SizePriorCost{
-        std::log(options.size_prior_m), std::sqrt(weight) / options.size_prior_log_sigma});
-    problem.AddResidualBlock(cost, nullptr, log_axes);
-  }
-  if (options.ground && options.ground_weight_per_observation > 0.0) {
-    const double weight =
-        std::max(1.0, options.ground_weight_per_observation * static_cast<double>(used.size()));
-    auto* cost = new ceres::AutoDiffCostFunction<GroundCost, 1, 3, 3, 3>(
-        new GroundCost{options.ground->normal, options.ground->offset,
-                       std::sqrt(weight) / options.ground_sigma_m});
-    problem.AddResidualBlock(cost, nullptr, center, angle_axis, log_axes);
-  }
-  if (options.gravity_aligned) {
-    problem.SetManifold(angle_axis, new ceres::SubsetManifold(3, {0, 1}));
-  }
-  for (int k = 0; k < 3; ++k) {
-    problem.SetParameterLowerBound(log_axes, k, std::log(options.min_semi_axis_m));
-    problem.SetParameterUpperBound(log_axes, k, std::log(options.max_semi_axis_m));
-  }
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = ceres::DENSE_QR;
   solver_options.max_num_iterations = options.max_iterations;
@@ -739,6 +757,67 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
       std::sqrt(TotalWasserstein(used, *ellipsoid) / static_cast<double>(used.size()));
   summary.relative_rms = RelativeWassersteinRms(used, *ellipsoid);
   return summary;
+}
+
+std::optional<Eigen::Matrix3d> CentreCovariance(
+    const std::vector<const ObjectObservation*>& observations,
+    const std::optional<Eigen::Vector3d>& point_centroid, const EllipsoidRefineOptions& options,
+    const Ellipsoid& ellipsoid) {
+  const Ellipsoid at = options.gravity_aligned ? MakeUpright(ellipsoid) : ellipsoid;
+  double center[3] = {at.center.x(), at.center.y(), at.center.z()};
+  double angle_axis[3];
+  const Eigen::AngleAxisd aa(at.rotation.normalized());
+  const Eigen::Vector3d v = aa.angle() * aa.axis();
+  for (int k = 0; k < 3; ++k) angle_axis[k] = v[k];
+  double log_axes[3];
+  for (int k = 0; k < 3; ++k) {
+    log_axes[k] = std::log(std::clamp(at.semi_axes[k], options.min_semi_axis_m * 1.001,
+                                      options.max_semi_axis_m * 0.999));
+  }
+  ceres::Problem::Options problem_options;
+  problem_options.manifold_ownership = ceres::TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  const std::vector<const ObjectObservation*> used = BuildRefineProblem(
+      observations, point_centroid, options, center, angle_axis, log_axes, &problem);
+  if (used.empty()) return std::nullopt;
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.parameter_blocks = {center, angle_axis, log_axes};
+  ceres::CRSMatrix crs;
+  if (!problem.Evaluate(evaluate, nullptr, nullptr, nullptr, &crs)) return std::nullopt;
+  Eigen::MatrixXd jacobian = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
+  for (int r = 0; r < crs.num_rows; ++r) {
+    for (int i = crs.rows[r]; i < crs.rows[r + 1]; ++i) jacobian(r, crs.cols[i]) = crs.values[i];
+  }
+  if (!jacobian.allFinite() || crs.num_cols < 3) return std::nullopt;
+  // The centre's marginal: the inverse of the Schur complement of the
+  // information over the other parameters (pseudo-inverted: directions no
+  // residual constrains carry no information about the centre).
+  const Eigen::MatrixXd information = jacobian.transpose() * jacobian;
+  const int others = crs.num_cols - 3;
+  Eigen::Matrix3d reduced = information.topLeftCorner<3, 3>();
+  if (others > 0) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(
+        information.bottomRightCorner(others, others));
+    const Eigen::VectorXd values = eigen.eigenvalues();
+    const double floor = 1e-12 * std::max(1.0, values.cwiseAbs().maxCoeff());
+    Eigen::VectorXd inverse(others);
+    for (int k = 0; k < others; ++k) inverse[k] = values[k] > floor ? 1.0 / values[k] : 0.0;
+    const Eigen::MatrixXd pseudo =
+        eigen.eigenvectors() * inverse.asDiagonal() * eigen.eigenvectors().transpose();
+    const Eigen::MatrixXd cross = information.topRightCorner(3, others);
+    reduced -= cross * pseudo * cross.transpose();
+  }
+  reduced = 0.5 * (reduced + reduced.transpose());
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> centre(reduced);
+  if (centre.info() != Eigen::Success || !(centre.eigenvalues().minCoeff() > 0.0)) {
+    return std::nullopt;
+  }
+  Eigen::Matrix3d covariance = centre.eigenvectors() *
+                               centre.eigenvalues().cwiseInverse().asDiagonal() *
+                               centre.eigenvectors().transpose();
+  covariance = 0.5 * (covariance + covariance.transpose());
+  if (!covariance.allFinite()) return std::nullopt;
+  return covariance;
 }
 
 }  // namespace mcoo::objects

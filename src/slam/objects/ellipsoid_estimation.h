@@ -185,6 +185,19 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
                                        const std::optional<Eigen::Vector3d>& point_centroid,
                                        const EllipsoidRefineOptions& options, Ellipsoid* ellipsoid);
 
+// The covariance (world, m^2) of the centre of `ellipsoid` under the
+// refinement's model (the same residuals, noise, robust weights and priors
+// as RefineEllipsoid with these arguments): the inverse of the Gauss-Newton
+// information J^T J at `ellipsoid`, marginalized over the rotation and the
+// semi-axes. What it measures is how well the views' geometry fixes the
+// centre (parallax, the outlines' sizes); biases of the outlines
+// themselves (occlusion) are not in it. nullopt when no observation is
+// usable or the centre is unconstrained in some direction.
+std::optional<Eigen::Matrix3d> CentreCovariance(
+    const std::vector<const ObjectObservation*>& observations,
+    const std::optional<Eigen::Vector3d>& point_centroid, const EllipsoidRefineOptions& options,
+    const Ellipsoid& ellipsoid);
+
 // Sum of W2_frobenius over the observations at `ellipsoid` (observations
 // whose prediction fails count `failure_cost` each).
 double TotalWasserstein(const std::vector<const ObjectObservation*>& observations,

@@ -1,6 +1,10 @@
 #include "slam/objects/object_graph.h"
 
+#include <algorithm>
+#include <cmath>
 #include <set>
+
+#include <Eigen/Eigenvalues>
 
 namespace mcoo::objects {
 
@@ -41,6 +45,14 @@ size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
     for (const auto& [label, value] : object.label_votes) votes[label] = value;
     metadata["label_votes"] = votes;
     metadata["rms_wasserstein"] = object.rms_wasserstein;
+    if (object.centre_covariance) {
+      const Eigen::Matrix3d& c = *object.centre_covariance;
+      nlohmann::json rows = nlohmann::json::array();
+      for (int r = 0; r < 3; ++r) rows.push_back({c(r, 0), c(r, 1), c(r, 2)});
+      metadata["centre_covariance"] = std::move(rows);
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(c, Eigen::EigenvaluesOnly);
+      metadata["centre_sigma_m"] = std::sqrt(std::max(0.0, eigen.eigenvalues().maxCoeff()));
+    }
     if (options.write_observations) {
       nlohmann::json list = nlohmann::json::array();
       for (const ObjectObservation& o : object.observations) {

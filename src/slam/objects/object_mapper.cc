@@ -868,6 +868,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_s
   };
   if (!object->initialized) {
     if (count < options_.min_init_observations) return;
+    object->centre_covariance.reset();
     if (static_cast<int>(keyframes.size()) < options_.min_init_keyframes &&
         static_cast<int>(views.size()) < options_.min_init_keyframes + 1) {
       return;
@@ -920,6 +921,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_s
   const bool due = count < options_.refine_always_below ||
                    grown >= std::max(options_.refine_interval, object->observations_at_refine / 4);
   if (!force && (!due || grown == 0)) return;
+  object->centre_covariance.reset();
   gather_points();
   Ellipsoid ellipsoid = object->ellipsoid;
   EllipsoidRefineOptions refine = RefineOptionsFor(*object);
@@ -988,6 +990,31 @@ void ObjectMapper::Optimize() {
     EstimateAll(cut, /*force=*/true, /*widen_cut_sides=*/true);
   }
   Prune(false);
+  // Each object's centre covariance at its final estimate (each reads the
+  // shared state and writes only its own object).
+  std::vector<ObjectLandmark*> estimated;
+  for (auto& [id, object] : objects_) {
+    if (object.initialized) estimated.push_back(&object);
+  }
+  ParallelFor(estimated.size(), static_cast<size_t>(WorkerCount(options_.threads)),
+              [&](size_t i) { ComputeCentreCovariance(estimated[i]); });
+}
+
+void ObjectMapper::ComputeCentreCovariance(ObjectLandmark* object) const {
+  std::vector<const ObjectObservation*> usable;
+  for (const ObjectObservation& o : object->observations) {
+    if (!o.truncated) usable.push_back(&o);
+  }
+  // The observations and the centre term of the final refinement.
+  std::optional<Eigen::Vector3d> centroid;
+  if (!object->points.empty()) {
+    centroid = Centroid(ConsistentPoints(*object, SpreadSubset(usable, 20),
+                                         options_.point_min_views, options_.point_min_inside_share),
+                        static_cast<size_t>(options_.init.min_points));
+  }
+  object->centre_covariance =
+      CentreCovariance(SpreadSubset(usable, 2 * options_.max_refine_observations), centroid,
+                       RefineOptionsFor(*object), object->ellipsoid);
 }
 
 bool ObjectMapper::IsDegenerate(const ObjectLandmark& object) const {

@@ -268,6 +268,11 @@ struct ObjectLandmark {
   double rms_wasserstein = 0.0;               // after the last refinement, plane units
   double relative_rms = 0.0;                  // the same relative to the outlines' sizes
   int observations_at_refine = 0;
+  // The covariance (world, m^2) of the centre at the estimate Optimize()
+  // left (CentreCovariance over the observations of the final refinement);
+  // unset before, after a later refinement, or when the views leave the
+  // centre unconstrained.
+  std::optional<Eigen::Matrix3d> centre_covariance;
 
   int64_t observation_count() const { return static_cast<int64_t>(observations.size()); }
   std::optional<Eigen::Vector3d> PointCentroid() const;
@@ -397,6 +402,7 @@ class ObjectMapper {
   // Estimate() for each of `objects` (distinct), on `threads` threads.
   void EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force, bool widen_cut_sides);
   bool IsDegenerate(const ObjectLandmark& object) const;
+  void ComputeCentreCovariance(ObjectLandmark* object) const;
   bool IsBoxLike(const ObjectLandmark& object) const;
   // options_.refine with the size prior of the object's label.
   EllipsoidRefineOptions RefineOptionsFor(const ObjectLandmark& object) const;
