@@ -586,6 +586,28 @@ Ellipsoid MakeUpright(const Ellipsoid& ellipsoid) {
 
 namespace {
 
+// The refinement's parameters at an ellipsoid: centre, angle-axis
+// world_from_object (yaw only when gravity-aligned) and log semi-axes
+// (inside the bounds).
+struct RefineParameters {
+  double center[3];
+  double angle_axis[3];
+  double log_axes[3];
+
+  RefineParameters(const Ellipsoid& ellipsoid, const EllipsoidRefineOptions& options) {
+    const Ellipsoid start = options.gravity_aligned ? MakeUpright(ellipsoid) : ellipsoid;
+    const Eigen::AngleAxisd aa(start.rotation.normalized());
+    const Eigen::Vector3d v = aa.angle() * aa.axis();
+    for (int k = 0; k < 3; ++k) {
+      center[k] = start.center[k];
+      angle_axis[k] = v[k];
+      log_axes[k] = std::log(std::clamp(start.semi_axes[k], options.min_semi_axis_m * 1.001,
+                                        options.max_semi_axis_m * 0.999));
+    }
+    if (options.gravity_aligned) angle_axis[0] = angle_axis[1] = 0.0;
+  }
+};
+
 // The refinement's problem at the parameters: one Wasserstein residual per
 // usable observation (those whose prediction fails at the start are left
 // out) and the priors. Returns the observations used.
@@ -668,20 +690,10 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
                                        const EllipsoidRefineOptions& options,
                                        Ellipsoid* ellipsoid) {
   EllipsoidRefineSummary summary;
-  Ellipsoid start = options.gravity_aligned ? MakeUpright(*ellipsoid) : *ellipsoid;
-  double center[3] = {start.center.x(), start.center.y(), start.center.z()};
-  double angle_axis[3];
-  {
-    const Eigen::AngleAxisd aa(start.rotation.normalized());
-    const Eigen::Vector3d v = aa.angle() * aa.axis();
-    for (int k = 0; k < 3; ++k) angle_axis[k] = v[k];
-    if (options.gravity_aligned) angle_axis[0] = angle_axis[1] = 0.0;
-  }
-  double log_axes[3];
-  for (int k = 0; k < 3; ++k) {
-    log_axes[k] = std::log(std::clamp(start.semi_axes[k], options.min_semi_axis_m * 1.001,
-                                      options.max_semi_axis_m * 0.999));
-  }
+  RefineParameters parameters(*ellipsoid, options);
+  double* center = parameters.center;
+  double* angle_axis = parameters.angle_axis;
+  double* log_axes = parameters.log_axes;
 
   ceres::Problem::Options problem_options;
   problem_options.manifold_ownership = ceres::TAKE_OWNERSHIP;
@@ -763,17 +775,10 @@ std::optional<Eigen::Matrix3d> CentreCovariance(
     const std::vector<const ObjectObservation*>& observations,
     const std::optional<Eigen::Vector3d>& point_centroid, const EllipsoidRefineOptions& options,
     const Ellipsoid& ellipsoid) {
-  const Ellipsoid at = options.gravity_aligned ? MakeUpright(ellipsoid) : ellipsoid;
-  double center[3] = {at.center.x(), at.center.y(), at.center.z()};
-  double angle_axis[3];
-  const Eigen::AngleAxisd aa(at.rotation.normalized());
-  const Eigen::Vector3d v = aa.angle() * aa.axis();
-  for (int k = 0; k < 3; ++k) angle_axis[k] = v[k];
-  double log_axes[3];
-  for (int k = 0; k < 3; ++k) {
-    log_axes[k] = std::log(std::clamp(at.semi_axes[k], options.min_semi_axis_m * 1.001,
-                                      options.max_semi_axis_m * 0.999));
-  }
+  RefineParameters parameters(ellipsoid, options);
+  double* center = parameters.center;
+  double* angle_axis = parameters.angle_axis;
+  double* log_axes = parameters.log_axes;
   ceres::Problem::Options problem_options;
   problem_options.manifold_ownership = ceres::TAKE_OWNERSHIP;
   ceres::Problem problem(problem_options);
