@@ -173,6 +173,17 @@ Node ObjectNode(NodeId id, NodeId session, size_t gt_index, const std::string& l
   return node;
 }
 
+// `node` with the centre covariance `world` (world frame) in its metadata,
+// in the map frame as `mcoo run` writes it.
+Node WithCovariance(Node node, const Eigen::Matrix3d& world) {
+  const Eigen::Matrix3d r = MapFromWorld().rotation.toRotationMatrix();
+  const Eigen::Matrix3d map = r * world * r.transpose();
+  json rows = json::array();
+  for (int k = 0; k < 3; ++k) rows.push_back({map(k, 0), map(k, 1), map(k, 2)});
+  node.metadata["centre_covariance"] = rows;
+  return node;
+}
+
 constexpr NodeId kDrive = 10;
 constexpr NodeId kOther = 11;
 
@@ -195,15 +206,23 @@ void WriteMap(const fs::path& dir, bool other_keyframe = false) {
     graph.UpsertNode(Node(100 + f, keyframe));
   }
   // Car 1, 0.2 m off, from all five front detections.
-  graph.UpsertNode(ObjectNode(200, kDrive, 0, "car", {0.2, 0, 0},
-                              {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {3, 0, 0}, {4, 0, 0}}));
+  // Centre covariances (world frame): sigma 0.1 m along the error (0.2 m
+  // in x, normalized 2), largest sigma 0.5 m.
+  graph.UpsertNode(
+      WithCovariance(ObjectNode(200, kDrive, 0, "car", {0.2, 0, 0},
+                                {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {3, 0, 0}, {4, 0, 0}}),
+                     Eigen::Vector3d(0.01, 0.25, 0.25).asDiagonal()));
   // Car 2, 0.3 m off, from frames 1-2 of the back camera; a duplicate of it
   // holds frame 3.
-  graph.UpsertNode(ObjectNode(201, kDrive, 1, "car", {0, 0.3, 0}, {{1, 1, 0}, {2, 1, 0}}));
+  graph.UpsertNode(  // 0.3 m in y, sigma 0.3 m: normalized 1, largest sigma 0.3 m
+      WithCovariance(ObjectNode(201, kDrive, 1, "car", {0, 0.3, 0}, {{1, 1, 0}, {2, 1, 0}}),
+                     Eigen::Vector3d(0.04, 0.09, 0.04).asDiagonal()));
   graph.UpsertNode(ObjectNode(202, kDrive, 1, "car", {0.5, 0, 0}, {{3, 1, 0}}));
   // The bench, 0.1 m off, with the false-positive detection too.
-  graph.UpsertNode(ObjectNode(203, kDrive, 2, "bench", {0, 0, 0.1},
-                              {{0, 0, 1}, {1, 0, 1}, {2, 0, 1}, {2, 0, 2}}));
+  graph.UpsertNode(  // 0.1 m in z, sigma 0.025 m: normalized 4
+      WithCovariance(ObjectNode(203, kDrive, 2, "bench", {0, 0, 0.1},
+                                {{0, 0, 1}, {1, 0, 1}, {2, 0, 1}, {2, 0, 2}}),
+                     Eigen::Vector3d(0.0004, 0.0004, 0.000625).asDiagonal()));
   if (other_keyframe) {
     KeyframeAttributes keyframe;
     keyframe.timestamp_ns = Timestamp(0);
@@ -283,6 +302,16 @@ TEST_F(EvalObjectsTest, MeasuresTheMapInTheGroundTruthFrame) {
     EXPECT_GT(match["iou"].get<double>(), 0.5);
   }
   EXPECT_EQ(j["matches"][0]["object_id"], 200);
+  // The covariances, turned into the ground-truth frame by the alignment,
+  // against the errors: normalized 2, 1 and 4; sigmas 0.5, 0.3, 0.025
+  // against errors 0.2, 0.3, 0.1 (ranks 2 1 0 and 1 2 0: correlation 0.5).
+  EXPECT_NEAR(j["matches"][0]["centre_sigma_m"].get<double>(), 0.5, 1e-9);
+  const json& u = j["uncertainty"];
+  EXPECT_EQ(u["matched_objects"], 3);
+  EXPECT_NEAR(u["normalized_error_median"].get<double>(), 2.0, 1e-6);
+  EXPECT_NEAR(u["within_3_sigma"].get<double>(), 2.0 / 3.0, 1e-12);
+  EXPECT_EQ(u["ranked_objects"], 3);
+  EXPECT_NEAR(u["rank_correlation"].get<double>(), 0.5, 1e-12);
 
   // Association over the 5 observed frames: instance 1 has 5 detections
   // (10 pairs), instance 2 has 3 (3), the bench 3 (3): 16 same-instance
@@ -399,6 +428,10 @@ TEST_F(EvalObjectsTest, PrintsAReadableTable) {
   EXPECT_TRUE(Contains(result.out, "duplicates 1")) << result.out;
   EXPECT_TRUE(Contains(result.out, "alignment     se3")) << result.out;
   EXPECT_TRUE(Contains(result.out, "F1 0.9333")) << result.out;
+  EXPECT_TRUE(Contains(result.out,
+                       "uncertainty   sigma-error rank correlation 0.500 over 3 objects; "
+                       "normalized error median 2.00, 66.7% within 3 sigma (3 matches)"))
+      << result.out;
   EXPECT_TRUE(Contains(result.out, "bench")) << result.out;
 }
 
