@@ -371,7 +371,8 @@ void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
   }
   if (result.uncertainty) {
     const UncertaintyEvaluation& u = *result.uncertainty;
-    out << "uncertainty   sigma-error rank correlation " << Fixed(u.rank_correlation, 3) << " over "
+    out << "uncertainty   sigma-error rank correlation "
+        << (u.rank_correlation ? Fixed(*u.rank_correlation, 3) : std::string("n/a")) << " over "
         << u.ranked_objects << " objects; normalized error median "
         << Fixed(u.normalized_error_median, 2) << ", " << Fixed(100.0 * u.within_3_sigma, 1)
         << "% within 3 sigma (" << u.matched_objects << " matches)\n";

@@ -606,12 +606,26 @@ TEST(ObjectEvalTest, RelatesCentreCovariancesToTheErrors) {
   // Sigmas 0.1, 1, 0.1, 5 (ranks 0.5, 2, 0.5, 3) against errors 0.1, 0.2,
   // 0.5, 5 (ranks 0-3): 3 / sqrt(4.5 * 5).
   EXPECT_EQ(u.ranked_objects, 4u);
-  EXPECT_NEAR(u.rank_correlation, 3.0 / std::sqrt(22.5), 1e-12);
+  ASSERT_TRUE(u.rank_correlation);
+  EXPECT_NEAR(*u.rank_correlation, 3.0 / std::sqrt(22.5), 1e-12);
   const nlohmann::json json = result.ToJson(gt, est);
   EXPECT_NEAR(json["uncertainty"]["rank_correlation"].get<double>(), 3.0 / std::sqrt(22.5), 1e-12);
   EXPECT_EQ(json["uncertainty"]["matched_objects"], 3);
   EXPECT_NEAR(json["matches"][1]["centre_sigma_m"].get<double>(), 1.0, 1e-12);
   EXPECT_TRUE(json["matches"][3]["centre_sigma_m"].is_null());
+  // Fewer than three ranked: no correlation.
+  std::vector<EstimatedObject> two = est;
+  two[2].centre_covariance.reset();
+  two[4].centre_covariance.reset();
+  const ObjectEvaluation few = EvaluateObjects(gt, two, {}, &detections);
+  ASSERT_TRUE(few.uncertainty);
+  EXPECT_EQ(few.uncertainty->ranked_objects, 2u);
+  EXPECT_FALSE(few.uncertainty->rank_correlation);
+  EXPECT_TRUE(few.ToJson(gt, two)["uncertainty"]["rank_correlation"].is_null());
+  // A covariance that overflowed (a huge scale) is left out, not counted
+  // within 3 sigma.
+  two[1].centre_covariance = Eigen::Matrix3d::Constant(std::numeric_limits<double>::infinity());
+  EXPECT_EQ(EvaluateObjects(gt, two, {}, &detections).uncertainty->matched_objects, 1u);
   // Without covariances: no figures.
   for (EstimatedObject& e : est) e.centre_covariance.reset();
   EXPECT_FALSE(EvaluateObjects(gt, est, {}, &detections).uncertainty);
@@ -726,6 +740,15 @@ TEST(ObjectEvalTest, ReadsCentreCovariancesFromTheMap) {
   ASSERT_TRUE(objects[0].centre_covariance);
   EXPECT_EQ((*objects[0].centre_covariance)(0, 1), 1.0);
   EXPECT_EQ((*objects[0].centre_covariance)(0, 0), 4.0);
+  {  // Integers are numbers too.
+    SceneGraph integers;
+    Node copy = node;
+    copy.metadata = {{"centre_covariance", {{2, 0, 0}, {0, 3, 0}, {0, 0, 1}}}};
+    integers.AddNode(copy);
+    const auto read = EstimatedObjectsFromGraph(integers, std::nullopt, "m");
+    ASSERT_TRUE(read[0].centre_covariance);
+    EXPECT_EQ((*read[0].centre_covariance)(1, 1), 3.0);
+  }
   // Malformed ones are refused, naming the map, the node and the field.
   const auto error_with = [&](const nlohmann::json& covariance) {
     SceneGraph bad;

@@ -695,10 +695,7 @@ TEST(CentreCovarianceTest, DepthIsTheUncertainDirectionWithoutParallax) {
     same.push_back(Observe(truth, Eigen::Vector3d(-1.0, -2.0, 1.6), 0.0, rng));
   const std::optional<Eigen::Matrix3d> free =
       CentreCovariance(Pointers(same), std::nullopt, options, truth);
-  if (free) {
-    EXPECT_GT(std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(*free).eigenvalues()[2]),
-              1e3 * std::sqrt(a.eigenvalues()[2]));
-  }
+  EXPECT_FALSE(free);
   // A centre term (map points) fixes it: at most the term's own sigma,
   // 1 / sqrt(w_c) with w_c = 0.2 per observation (1 m here).
   const std::optional<Eigen::Matrix3d> pinned =

@@ -137,6 +137,8 @@ TEST_F(ObjectMapperStreamTest, PoseUpdatesMoveObjectsAndGraphExport) {
     shifted[kf.id] = pose;
   }
   mapper.UpdateKeyframePoses(shifted);
+  // Moved poses leave the centre covariances stale until the next Optimize().
+  for (const auto& [id, object] : mapper.objects()) EXPECT_FALSE(object.centre_covariance) << id;
   mapper.Optimize();
   std::vector<double> moved;
   for (const auto& [id, object] : mapper.objects()) {

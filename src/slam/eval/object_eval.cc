@@ -215,7 +215,7 @@ std::optional<UncertaintyEvaluation> EvaluateUncertainty(
   std::vector<double> sigmas, errors, normalized;
   for (const ObjectMatch& m : result.matches) {
     const std::optional<Eigen::Matrix3d>& s = estimates[m.est_index].centre_covariance;
-    if (!s) continue;
+    if (!s || !s->allFinite()) continue;
     const Eigen::Vector3d e =
         estimates[m.est_index].ellipsoid.center - gt[m.gt_index].ellipsoid.center;
     sigmas.push_back(CentreSigma(*s));
@@ -232,7 +232,7 @@ std::optional<UncertaintyEvaluation> EvaluateUncertainty(
   for (const MissedObject& m : result.missed_visible) {
     if (m.cause != MissCause::kMisplaced || !m.est_index) continue;
     const std::optional<Eigen::Matrix3d>& s = estimates[*m.est_index].centre_covariance;
-    if (!s || !misplaced.insert(*m.est_index).second) continue;
+    if (!s || !s->allFinite() || !misplaced.insert(*m.est_index).second) continue;
     sigmas.push_back(CentreSigma(*s));
     errors.push_back(m.distance_m);
   }
@@ -244,7 +244,7 @@ std::optional<UncertaintyEvaluation> EvaluateUncertainty(
 }  // namespace
 
 Json UncertaintyEvaluation::ToJson() const {
-  return {{"rank_correlation", rank_correlation},
+  return {{"rank_correlation", rank_correlation ? Json(*rank_correlation) : Json(nullptr)},
           {"ranked_objects", ranked_objects},
           {"matched_objects", matched_objects},
           {"normalized_error_median", normalized_error_median},
@@ -768,6 +768,7 @@ Eigen::Matrix3d ParseCovariance(const Json& value, const std::string& source,
   if (!((m - m.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * m.cwiseAbs().maxCoeff())) {
     fail("not symmetric");
   }
+  m = 0.5 * (m + m.transpose());
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(m);
   if (eigen.info() != Eigen::Success || !(eigen.eigenvalues().minCoeff() > 0.0)) {
     fail("not positive definite");

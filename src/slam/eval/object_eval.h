@@ -197,12 +197,14 @@ struct UncertaintyEvaluation {
   // the covariance's largest eigenvalue) and the centre error, over the
   // matched estimates and the misplaced ones (the estimate holding most of
   // a missed object's detections, outside the gate: its error is its
-  // distance from that object); 0 with fewer than 3.
-  double rank_correlation = 0.0;
+  // distance from that object); none with fewer than 3 (0 when either
+  // list is constant).
+  std::optional<double> rank_correlation;
   size_t ranked_objects = 0;
   // The matched estimates' normalized errors sqrt(e^T S^-1 e): their median
   // (1.54 for errors drawn from the covariance, a 3-D Gaussian) and the
-  // share at most 3 (0.97 then).
+  // share at most 3 (0.97 then). Only matches count: the gate leaves out
+  // the largest errors, which flatters both figures.
   size_t matched_objects = 0;
   double normalized_error_median = 0.0;
   double within_3_sigma = 0.0;

@@ -813,8 +813,11 @@ std::optional<Eigen::Matrix3d> CentreCovariance(
     reduced -= cross * pseudo * cross.transpose();
   }
   reduced = 0.5 * (reduced + reduced.transpose());
+  // Information in some direction below 1e-12 of the best-fixed one's is
+  // round-off: that direction is unconstrained.
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> centre(reduced);
-  if (centre.info() != Eigen::Success || !(centre.eigenvalues().minCoeff() > 0.0)) {
+  if (centre.info() != Eigen::Success ||
+      !(centre.eigenvalues().minCoeff() > 1e-12 * centre.eigenvalues().maxCoeff())) {
     return std::nullopt;
   }
   Eigen::Matrix3d covariance = centre.eigenvectors() *

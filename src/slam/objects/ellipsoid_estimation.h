@@ -192,7 +192,8 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
 // semi-axes. What it measures is how well the views' geometry fixes the
 // centre (parallax, the outlines' sizes); biases of the outlines
 // themselves (occlusion) are not in it. nullopt when no observation is
-// usable or the centre is unconstrained in some direction.
+// usable or the centre is unconstrained in some direction (its information
+// there below 1e-12 of the largest).
 std::optional<Eigen::Matrix3d> CentreCovariance(
     const std::vector<const ObjectObservation*>& observations,
     const std::optional<Eigen::Vector3d>& point_centroid, const EllipsoidRefineOptions& options,

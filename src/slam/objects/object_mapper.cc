@@ -503,6 +503,32 @@ bool ObjectMapper::IsBoxLike(const ObjectLandmark& object) const {
   return options_.box_passes > 0 && options_.box_labels.count(object.label) != 0;
 }
 
+std::vector<ObjectObservation> ObjectMapper::CorrectedObservations(
+    const ObjectLandmark& object, const std::vector<const ObjectObservation*>& observations,
+    const Ellipsoid& ellipsoid, bool box_like, bool widen_cut_sides) const {
+  std::vector<ObjectObservation> corrected;
+  corrected.reserve(observations.size());
+  ObjectLandmark probe;
+  probe.initialized = true;
+  probe.label = object.label;
+  probe.ellipsoid = ellipsoid;
+  for (const ObjectObservation* o : observations) {
+    ObjectObservation c = *o;
+    if (widen_cut_sides && o->cut_sides != 0) {
+      if (const std::optional<Ellipse2d> predicted = PredictEllipse(probe, *o)) {
+        c = WidenCutSides(*o, *predicted);
+      }
+    }
+    if (!box_like) {
+      corrected.push_back(std::move(c));
+    } else if (std::optional<ObjectObservation> b =
+                   BoxToEllipsoidObservation(c, ellipsoid, options_.box_silhouette_weight)) {
+      corrected.push_back(std::move(*b));
+    }
+  }
+  return corrected;
+}
+
 void ObjectMapper::RefineBoxSilhouette(ObjectLandmark* object,
                                        const std::vector<const ObjectObservation*>& observations,
                                        const std::optional<Eigen::Vector3d>& centroid,
@@ -522,26 +548,8 @@ void ObjectMapper::RefineBoxSilhouette(ObjectLandmark* object,
   // the corrected outlines.
   const int passes = std::max(box_like ? options_.box_passes : 0, cut ? options_.occlusion_passes : 0);
   for (int pass = 0; pass < passes; ++pass) {
-    std::vector<ObjectObservation> corrected;
-    corrected.reserve(observations.size());
-    ObjectLandmark probe;
-    probe.initialized = true;
-    probe.label = object->label;
-    probe.ellipsoid = ellipsoid;
-    for (const ObjectObservation* o : observations) {
-      ObjectObservation c = *o;
-      if (cut && o->cut_sides != 0) {
-        if (const std::optional<Ellipse2d> predicted = PredictEllipse(probe, *o)) {
-          c = WidenCutSides(*o, *predicted);
-        }
-      }
-      if (!box_like) {
-        corrected.push_back(std::move(c));
-      } else if (std::optional<ObjectObservation> b =
-                     BoxToEllipsoidObservation(c, ellipsoid, options_.box_silhouette_weight)) {
-        corrected.push_back(std::move(*b));
-      }
-    }
+    const std::vector<ObjectObservation> corrected =
+        CorrectedObservations(*object, observations, ellipsoid, box_like, cut);
     if (corrected.size() < 3) return;
     std::vector<const ObjectObservation*> pointers;
     pointers.reserve(corrected.size());
@@ -636,6 +644,7 @@ void ObjectMapper::AddObservation(ObjectLandmark* object, ObjectObservation obse
                                                                   observation.timestamp_ns};
   }
   object->observations.push_back(std::move(observation));
+  object->centre_covariance.reset();  // until the next Optimize()
   UpdateLabel(object);
 }
 
@@ -946,6 +955,7 @@ void ObjectMapper::UpdateKeyframePoses(const std::map<int64_t, Rigid3d>& world_f
   }
   const std::map<int64_t, Rigid3d>& poses = keyframe_poses_;
   for (auto& [id, object] : objects_) {
+    object.centre_covariance.reset();  // until the next Optimize()
     for (ObjectObservation& o : object.observations) {
       const auto it = poses.find(o.keyframe_id);
       if (it == poses.end()) continue;
@@ -956,6 +966,7 @@ void ObjectMapper::UpdateKeyframePoses(const std::map<int64_t, Rigid3d>& world_f
 
 void ObjectMapper::UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>& positions) {
   for (auto& [id, object] : objects_) {
+    object.centre_covariance.reset();  // until the next Optimize()
     for (auto& [point, position] : object.points) {
       const auto it = positions.find(point);
       if (it != positions.end()) position = it->second;
@@ -1012,9 +1023,27 @@ void ObjectMapper::ComputeCentreCovariance(ObjectLandmark* object) const {
                                          options_.point_min_views, options_.point_min_inside_share),
                         static_cast<size_t>(options_.init.min_points));
   }
+  // The outlines as the last refinement saw them: box silhouettes turned
+  // into the ellipsoid's, and cut sides widened (Optimize's last pass
+  // widens every object with cut observations), at the final estimate.
+  const std::vector<const ObjectObservation*> subset =
+      SpreadSubset(usable, 2 * options_.max_refine_observations);
+  const bool box_like = IsBoxLike(*object);
+  const bool cut = options_.occlusion_passes > 0 &&
+                   std::any_of(subset.begin(), subset.end(),
+                               [](const ObjectObservation* o) { return o->cut_sides != 0; });
+  std::vector<ObjectObservation> corrected;
+  std::vector<const ObjectObservation*> used = subset;
+  if (box_like || cut) {
+    corrected = CorrectedObservations(*object, subset, object->ellipsoid, box_like, cut);
+    // (With fewer than 3 the passes are skipped: the raw outlines were fitted.)
+    if (corrected.size() >= 3) {
+      used.clear();
+      for (const ObjectObservation& o : corrected) used.push_back(&o);
+    }
+  }
   object->centre_covariance =
-      CentreCovariance(SpreadSubset(usable, 2 * options_.max_refine_observations), centroid,
-                       RefineOptionsFor(*object), object->ellipsoid);
+      CentreCovariance(used, centroid, RefineOptionsFor(*object), object->ellipsoid);
 }
 
 bool ObjectMapper::IsDegenerate(const ObjectLandmark& object) const {

@@ -269,9 +269,10 @@ struct ObjectLandmark {
   double relative_rms = 0.0;                  // the same relative to the outlines' sizes
   int observations_at_refine = 0;
   // The covariance (world, m^2) of the centre at the estimate Optimize()
-  // left (CentreCovariance over the observations of the final refinement);
-  // unset before, after a later refinement, or when the views leave the
-  // centre unconstrained.
+  // left (CentreCovariance over the observations as the final refinement
+  // corrected them: box silhouettes, widened cut sides); unset before, once
+  // observations, poses or points change after it, or when the views leave
+  // the centre unconstrained.
   std::optional<Eigen::Matrix3d> centre_covariance;
 
   int64_t observation_count() const { return static_cast<int64_t>(observations.size()); }
@@ -403,6 +404,13 @@ class ObjectMapper {
   void EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force, bool widen_cut_sides);
   bool IsDegenerate(const ObjectLandmark& object) const;
   void ComputeCentreCovariance(ObjectLandmark* object) const;
+  // `observations` as the box-silhouette and occlusion passes correct them
+  // at `ellipsoid` (box-like: turned into the ellipsoid's silhouette;
+  // `widen_cut_sides`: cut sides widened to its prediction); box-like
+  // observations that cannot be turned are left out.
+  std::vector<ObjectObservation> CorrectedObservations(
+      const ObjectLandmark& object, const std::vector<const ObjectObservation*>& observations,
+      const Ellipsoid& ellipsoid, bool box_like, bool widen_cut_sides) const;
   bool IsBoxLike(const ObjectLandmark& object) const;
   // options_.refine with the size prior of the object's label.
   EllipsoidRefineOptions RefineOptionsFor(const ObjectLandmark& object) const;
