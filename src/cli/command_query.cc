@@ -46,6 +46,7 @@ struct QueryFlags {
   std::string box;
   std::string road;
   std::string road_margin;
+  std::string max_sigma;
   std::string relation;
   std::string near_label;
   std::string distance;
@@ -151,6 +152,7 @@ json FiltersFromFlags(const QueryFlags& flags, bool near_is_filter, bool road_is
       filters["road_margin"] = NumberFlag(flags.road_margin, "--road-margin");
     }
   }
+  if (!flags.max_sigma.empty()) filters["max_sigma"] = NumberFlag(flags.max_sigma, "--max-sigma");
   return filters;
 }
 
@@ -282,6 +284,9 @@ void RegisterQueryCommand(CLI::App& app, CommandContext& context) {
                       "Road segment or intersection id: a filter, or the road of on-road");
   command->add_option("--road-margin", flags->road_margin,
                       "Metres beyond the road's half width / intersection radius (default 0)");
+  command->add_option("--max-sigma", flags->max_sigma,
+                      "Only objects whose centre sigma (the estimator's uncertainty) is at most "
+                      "this many metres");
   command->add_option("--relation", flags->relation,
                       "near, nearest, on-road, class-near or between");
   command->add_option("--near-label", flags->near_label, "class-near: the other class");

@@ -50,6 +50,8 @@ std::vector<json> FilterParams() {
       QueryParam("box", "string", "Axis-aligned box 'minx,miny,minz,maxx,maxy,maxz'"),
       QueryParam("road", "integer", "On or near this road segment or intersection"),
       QueryParam("road_margin", "number", "Metres beyond the road's half width / radius"),
+      QueryParam("max_sigma", "number",
+                 "Only objects whose centre sigma (metadata centre_sigma_m) is at most this"),
   };
 }
 
@@ -81,7 +83,8 @@ json Schemas() {
           {"properties", {{"min", Ref("Vec3")}, {"max", Ref("Vec3")}}},
           {"required", {"min", "max"}}}},
         {"road", {{"type", "integer"}}},
-        {"road_margin", {{"type", "number"}, {"minimum", 0}}}}}};
+        {"road_margin", {{"type", "number"}, {"minimum", 0}}},
+        {"max_sigma", {{"type", "number"}, {"minimum", 0}}}}}};
   schemas["Hit"] = {
       {"type", "object"},
       {"required", {"id", "layer", "type", "label", "position"}},

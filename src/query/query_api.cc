@@ -196,6 +196,9 @@ json FilterParamsToJson(const QueryParams& params) {
   if (const std::string* margin = Param(params, "road_margin")) {
     filters["road_margin"] = NumberParam(*margin, "road_margin");
   }
+  if (const std::string* sigma = Param(params, "max_sigma")) {
+    filters["max_sigma"] = NumberParam(*sigma, "max_sigma");
+  }
   return filters;
 }
 
@@ -250,7 +253,9 @@ Anchor ParseAnchor(const json& value, const std::string& what) {
 }
 
 QueryFilter ParseFilter(const json& value, const std::string& what) {
-  CheckObject(value, {"label", "session", "near", "radius", "box", "road", "road_margin"}, what);
+  CheckObject(value,
+              {"label", "session", "near", "radius", "box", "road", "road_margin", "max_sigma"},
+              what);
   QueryFilter filter;
   if (const json* label = Find(value, "label")) {
     if (label->is_string()) {
@@ -284,6 +289,9 @@ QueryFilter ParseFilter(const json& value, const std::string& what) {
       ThrowInputError(Join(what, "road_margin"), "needs a road");
     }
     filter.road_margin_m = NumberValue(*margin, Join(what, "road_margin"));
+  }
+  if (const json* sigma = Find(value, "max_sigma")) {
+    filter.max_sigma_m = NumberValue(*sigma, Join(what, "max_sigma"));
   }
   return filter;
 }
@@ -337,8 +345,9 @@ MapVersion ParseVersionParam(const QueryParams& params) {
 }
 
 json SearchParamsToJson(const QueryParams& params) {
-  CheckParams(params, {"q", "text", "embedding", "model", "k", "layer", "min_score", "label",
-                       "session", "near", "radius", "box", "road", "road_margin", "version"});
+  CheckParams(params,
+              {"q", "text", "embedding", "model", "k", "layer", "min_score", "label", "session",
+               "near", "radius", "box", "road", "road_margin", "max_sigma", "version"});
   json body = json::object();
   const std::string* q = Param(params, "q");
   const std::string* text = Param(params, "text");
@@ -366,8 +375,9 @@ json SearchParamsToJson(const QueryParams& params) {
 }
 
 ListRequest ParseListParams(const QueryParams& params) {
-  CheckParams(params, {"layer", "type", "label", "session", "near", "radius", "box", "road",
-                       "road_margin", "offset", "limit", "cursor", "version", "attributes"});
+  CheckParams(params,
+              {"layer", "type", "label", "session", "near", "radius", "box", "road", "road_margin",
+               "max_sigma", "offset", "limit", "cursor", "version", "attributes"});
   ListRequest request;
   if (const std::string* layer = Param(params, "layer")) {
     request.layer = ParseLayer(ToLower(Trim(*layer)));

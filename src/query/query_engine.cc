@@ -129,6 +129,7 @@ struct QueryEngine::ResolvedFilter {
   std::optional<Box> box;
   const Node* road = nullptr;
   double road_margin_m = 0.0;
+  std::optional<double> max_sigma_m;
   bool empty = true;
 };
 
@@ -376,8 +377,13 @@ QueryEngine::ResolvedFilter QueryEngine::ResolveFilter(const QueryFilter& filter
     resolved.road = road;
     resolved.road_margin_m = filter.road_margin_m;
   }
+  if (filter.max_sigma_m) {
+    CheckDistance(*filter.max_sigma_m, "max_sigma", true);
+    resolved.max_sigma_m = filter.max_sigma_m;
+  }
   resolved.empty = resolved.labels.empty() && resolved.session == kInvalidNodeId &&
-                   !resolved.has_near && !resolved.box && resolved.road == nullptr;
+                   !resolved.has_near && !resolved.box && resolved.road == nullptr &&
+                   !resolved.max_sigma_m;
   return resolved;
 }
 
@@ -412,6 +418,14 @@ bool QueryEngine::Matches(const Node& node, const Eigen::Vector3d* position,
     return false;
   }
   if (filter.session != kInvalidNodeId && SessionOf(node) != filter.session) return false;
+  if (filter.max_sigma_m) {
+    const auto sigma =
+        node.metadata.is_object() ? node.metadata.find("centre_sigma_m") : node.metadata.end();
+    if (sigma == node.metadata.end() || !sigma->is_number() ||
+        !(sigma->get<double>() <= *filter.max_sigma_m)) {
+      return false;
+    }
+  }
   std::optional<Eigen::Vector3d> own_position;
   if (filter.has_near || filter.box || filter.road != nullptr) {
     if (position == nullptr) {

@@ -120,9 +120,14 @@ struct QueryFilter {
   // On or near this road segment or intersection (see QueryEngine::OnRoad).
   NodeId road = kInvalidNodeId;
   double road_margin_m = 0.0;
+  // Objects whose centre sigma (metadata `centre_sigma_m`, the estimator's
+  // uncertainty of the centre) is at most this many metres; nodes without
+  // one do not match.
+  std::optional<double> max_sigma_m;
 
   bool empty() const {
-    return labels.empty() && session.empty() && !near && !box && road == kInvalidNodeId;
+    return labels.empty() && session.empty() && !near && !box && road == kInvalidNodeId &&
+           !max_sigma_m;
   }
 };
 

@@ -250,6 +250,22 @@ TEST_F(HttpServerTest, SearchByTextAndEmbedding) {
   ExpectError(GetJson("/api/v1/search?k=5", 400), 400);
   ExpectError(GetJson("/api/v1/search?q=car&k=1e9", 400), 400);
   ExpectError(GetJson("/api/v1/search?q=car&version=7", 404), 404);
+  // The centre-sigma filter: this map's objects carry no sigma, so none pass
+  // (without it the same search finds cars); bad values are refused by name.
+  EXPECT_FALSE(GetJson("/api/v1/search?q=car")["results"].empty());
+  EXPECT_TRUE(GetJson("/api/v1/search?q=car&max_sigma=5")["results"].empty());
+  EXPECT_TRUE(
+      PostJson("/api/v1/search", R"({"text": "car", "filters": {"max_sigma": 5}})")["results"]
+          .empty());
+  for (const std::string& bad : {std::string("/api/v1/search?q=car&max_sigma=-1"),
+                                 std::string("/api/v1/search?q=car&max_sigma=abc")}) {
+    const json answer = GetJson(bad, 400);
+    ExpectError(answer, 400);
+    EXPECT_NE(answer["error"]["message"].get<std::string>().find("max_sigma"), std::string::npos)
+        << bad;
+  }
+  ExpectError(PostJson("/api/v1/search", R"({"text": "car", "filters": {"max_sigma": "x"}})", 400),
+              400);
   const json wrong_dimension = PostJson("/api/v1/search", R"({"embedding": [1, 2, 3]})", 400);
   EXPECT_NE(wrong_dimension["error"]["message"].get<std::string>().find("16"), std::string::npos);
 }

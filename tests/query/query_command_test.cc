@@ -79,6 +79,13 @@ TEST_F(QueryCommandTest, TextSearchPrintsATableAndJson) {
     const Eigen::Vector3d p(hit["position"][0], hit["position"][1], hit["position"][2]);
     EXPECT_LE((p - Eigen::Vector3d(10, 0, 1)).norm(), 8.0);
   }
+  // --max-sigma: this map's objects carry no centre sigma, so none pass;
+  // a negative bound is an error naming the filter.
+  EXPECT_TRUE(Json({"query", "--map", map_, "automobile", "--max-sigma", "1", "--json"})["results"]
+                  .empty());
+  const CliResult negative = RunCli({"query", "--map", map_, "car", "--max-sigma", "-1"});
+  EXPECT_EQ(negative.code, 1);
+  EXPECT_NE(negative.err.find("max_sigma"), std::string::npos) << negative.err;
 }
 
 TEST_F(QueryCommandTest, EmbeddingFilesJsonAndPlainText) {

@@ -18,6 +18,7 @@
 #include <gtest/gtest.h>
 
 #include "graph/scene/example_scene.h"
+#include "graph/util/error.h"
 #include "query/text_match.h"
 #include "test_util.h"
 
@@ -167,6 +168,60 @@ TEST_F(QueryEngineTest, WithinRadiusAndFiltersMatchBruteForce) {
   const ListResponse page = engine_.List(list);
   EXPECT_EQ(Ids(page.hits), expected);
   EXPECT_EQ(page.total, expected.size());
+}
+
+TEST(QueryEngineSigmaTest, MaxSigmaKeepsObjectsKnownWellEnough) {
+  // Four cars: centre sigmas 0.05 and 0.3 m, none, and a malformed one.
+  auto graph = std::make_shared<SceneGraph>();
+  IdGenerator ids(3);
+  std::vector<NodeId> cars;
+  const std::vector<nlohmann::json> metadata = {
+      {{"centre_sigma_m", 0.05}}, {{"centre_sigma_m", 0.3}}, nullptr, {{"centre_sigma_m", "x"}}};
+  for (size_t k = 0; k < metadata.size(); ++k) {
+    ObjectAttributes car;
+    car.label = "car";
+    car.label_score = 0.9;
+    car.center = Eigen::Vector3d(2.0 * static_cast<double>(k), 0.0, 0.0);
+    Node node(graph->NewNodeId(ids), car);
+    node.metadata = metadata[k];
+    cars.push_back(node.id);
+    graph->AddNode(std::move(node));
+  }
+  const QueryEngine engine(graph, 1);
+  const auto found = [&](std::optional<double> max_sigma) {
+    SearchRequest request;
+    request.text = "car";
+    request.filter.max_sigma_m = max_sigma;
+    std::set<NodeId> hits;
+    for (const QueryHit& hit : engine.Search(request).hits) hits.insert(hit.node->id);
+    return hits;
+  };
+  EXPECT_EQ(found(std::nullopt).size(), 4u);
+  EXPECT_EQ(found(0.1), std::set<NodeId>({cars[0]}));
+  EXPECT_EQ(found(0.3), std::set<NodeId>({cars[0], cars[1]}));
+  EXPECT_TRUE(found(0.0).empty());
+  // Relations and listings filter alike.
+  QueryFilter filter;
+  filter.max_sigma_m = 1.0;
+  std::vector<NodeId> within;
+  for (const QueryHit& hit : engine.Within(Anchor::Point(Eigen::Vector3d::Zero()), 100.0, filter)) {
+    within.push_back(hit.node->id);
+  }
+  EXPECT_EQ(within, std::vector<NodeId>({cars[0], cars[1]}));  // by distance
+  ListRequest list;
+  list.type = NodeType::kObject;
+  list.filter = filter;
+  EXPECT_EQ(engine.List(list).total, 2u);
+  // Out of range: an error naming the field.
+  for (const double bad : {-1.0, std::numeric_limits<double>::infinity()}) {
+    filter.max_sigma_m = bad;
+    try {
+      engine.Within(Anchor::Point(Eigen::Vector3d::Zero()), 100.0, filter);
+      ADD_FAILURE() << bad;
+    } catch (const InputError& error) {
+      EXPECT_NE(std::string(error.what()).find("max_sigma"), std::string::npos);
+    }
+  }
 }
 
 TEST_F(QueryEngineTest, OnRoadMatchesEdgesAndGeometry) {
