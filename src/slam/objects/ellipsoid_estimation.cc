@@ -683,6 +683,27 @@ std::vector<const ObjectObservation*> BuildRefineProblem(
   return used;
 }
 
+// The parameters at an ellipsoid and the refinement's problem on them.
+struct RefineProblem {
+  RefineParameters parameters;
+  ceres::Problem problem;
+  std::vector<const ObjectObservation*> used;
+
+  RefineProblem(const std::vector<const ObjectObservation*>& observations,
+                const std::optional<Eigen::Vector3d>& point_centroid,
+                const EllipsoidRefineOptions& options, const Ellipsoid& ellipsoid)
+      : parameters(ellipsoid, options), problem(OwningProblemOptions()) {
+    used = BuildRefineProblem(observations, point_centroid, options, parameters.center,
+                              parameters.angle_axis, parameters.log_axes, &problem);
+  }
+
+  static ceres::Problem::Options OwningProblemOptions() {
+    ceres::Problem::Options options;
+    options.manifold_ownership = ceres::TAKE_OWNERSHIP;
+    return options;
+  }
+};
+
 }  // namespace
 
 EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation*>& observations,
@@ -690,16 +711,12 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
                                        const EllipsoidRefineOptions& options,
                                        Ellipsoid* ellipsoid) {
   EllipsoidRefineSummary summary;
-  RefineParameters parameters(*ellipsoid, options);
-  double* center = parameters.center;
-  double* angle_axis = parameters.angle_axis;
-  double* log_axes = parameters.log_axes;
-
-  ceres::Problem::Options problem_options;
-  problem_options.manifold_ownership = ceres::TAKE_OWNERSHIP;
-  ceres::Problem problem(problem_options);
-  const std::vector<const ObjectObservation*> used = BuildRefineProblem(
-      observations, point_centroid, options, center, angle_axis, log_axes, &problem);
+  RefineProblem refine(observations, point_centroid, options, *ellipsoid);
+  double* center = refine.parameters.center;
+  double* angle_axis = refine.parameters.angle_axis;
+  double* log_axes = refine.parameters.log_axes;
+  ceres::Problem& problem = refine.problem;
+  const std::vector<const ObjectObservation*>& used = refine.used;
   summary.residuals = static_cast<int>(used.size());
   if (used.empty()) return summary;
   ceres::Solver::Options solver_options;
@@ -775,18 +792,12 @@ std::optional<Eigen::Matrix3d> CentreCovariance(
     const std::vector<const ObjectObservation*>& observations,
     const std::optional<Eigen::Vector3d>& point_centroid, const EllipsoidRefineOptions& options,
     const Ellipsoid& ellipsoid) {
-  RefineParameters parameters(ellipsoid, options);
-  double* center = parameters.center;
-  double* angle_axis = parameters.angle_axis;
-  double* log_axes = parameters.log_axes;
-  ceres::Problem::Options problem_options;
-  problem_options.manifold_ownership = ceres::TAKE_OWNERSHIP;
-  ceres::Problem problem(problem_options);
-  const std::vector<const ObjectObservation*> used = BuildRefineProblem(
-      observations, point_centroid, options, center, angle_axis, log_axes, &problem);
-  if (used.empty()) return std::nullopt;
+  RefineProblem refine(observations, point_centroid, options, ellipsoid);
+  if (refine.used.empty()) return std::nullopt;
+  ceres::Problem& problem = refine.problem;
   ceres::Problem::EvaluateOptions evaluate;
-  evaluate.parameter_blocks = {center, angle_axis, log_axes};
+  evaluate.parameter_blocks = {refine.parameters.center, refine.parameters.angle_axis,
+                               refine.parameters.log_axes};
   ceres::CRSMatrix crs;
   if (!problem.Evaluate(evaluate, nullptr, nullptr, nullptr, &crs)) return std::nullopt;
   Eigen::MatrixXd jacobian = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
