@@ -463,6 +463,73 @@ function markObject(group, object, color) {
   group.add(outline, pin, marker);
 }
 
+// Eigen-decomposition of a symmetric 3x3 matrix (cyclic Jacobi): the
+// eigenvalues and the eigenvectors as the columns of a THREE.Matrix4's
+// rotation part.
+function symmetricEigen3(m) {
+  const a = m.map((row) => row.slice());
+  const v = [[1, 0, 0], [0, 1, 0], [0, 0, 1]];
+  for (let sweep = 0; sweep < 50; sweep += 1) {
+    const off = Math.abs(a[0][1]) + Math.abs(a[0][2]) + Math.abs(a[1][2]);
+    if (off <= 1e-15 * (Math.abs(a[0][0]) + Math.abs(a[1][1]) + Math.abs(a[2][2]))) break;
+    for (const [p, q] of [[0, 1], [0, 2], [1, 2]]) {
+      if (a[p][q] === 0) continue;
+      const theta = (a[q][q] - a[p][p]) / (2 * a[p][q]);
+      const t = Math.sign(theta || 1) / (Math.abs(theta) + Math.sqrt(theta * theta + 1));
+      const c = 1 / Math.sqrt(t * t + 1);
+      const sn = t * c;
+      for (let k = 0; k < 3; k += 1) {
+        const akp = a[k][p];
+        const akq = a[k][q];
+        a[k][p] = c * akp - sn * akq;
+        a[k][q] = sn * akp + c * akq;
+      }
+      for (let k = 0; k < 3; k += 1) {
+        const apk = a[p][k];
+        const aqk = a[q][k];
+        a[p][k] = c * apk - sn * aqk;
+        a[q][k] = sn * apk + c * aqk;
+      }
+      for (let k = 0; k < 3; k += 1) {
+        const vkp = v[k][p];
+        const vkq = v[k][q];
+        v[k][p] = c * vkp - sn * vkq;
+        v[k][q] = sn * vkp + c * vkq;
+      }
+    }
+  }
+  return { values: [a[0][0], a[1][1], a[2][2]], vectors: v };
+}
+
+// The 3-sigma ellipsoid of an object's centre covariance (metadata
+// `centre_covariance`, m^2), as a wireframe around its centre; null when the
+// node has none or it is malformed.
+function uncertaintyShell(node, color) {
+  const cov = node.metadata?.centre_covariance;
+  const center = node.attributes?.center;
+  if (!Array.isArray(cov) || cov.length !== 3 || !Array.isArray(center)) return null;
+  if (!cov.every((row) => Array.isArray(row) && row.length === 3 &&
+                          row.every((x) => Number.isFinite(x)))) return null;
+  const { values, vectors } = symmetricEigen3(cov);
+  if (!values.every((x) => x > 0)) return null;
+  const basis = new THREE.Matrix4().set(
+    vectors[0][0], vectors[0][1], vectors[0][2], 0,
+    vectors[1][0], vectors[1][1], vectors[1][2], 0,
+    vectors[2][0], vectors[2][1], vectors[2][2], 0,
+    0, 0, 0, 1);
+  if (basis.determinant() < 0) basis.scale(new THREE.Vector3(1, 1, -1));
+  // Drawn over everything: the shell is often inside the object's own.
+  const shell = new THREE.Mesh(sphere, new THREE.MeshBasicMaterial({
+    color, wireframe: true, depthTest: false, transparent: true, opacity: 0.8,
+  }));
+  shell.renderOrder = 9;
+  shell.position.fromArray(center);
+  shell.quaternion.setFromRotationMatrix(basis);
+  shell.scale.set(...values.map((x) => 3 * Math.sqrt(x)));
+  shell.userData.uncertainty = true;
+  return shell;
+}
+
 function clearGroup(group) {
   for (const child of group.children) {
     // The unit sphere is shared by every ellipsoid; the rest is per marker.
@@ -670,6 +737,11 @@ async function selectNode(id, { fly = false } = {}) {
     if (serial !== selectSerial) return; // A later click won.
     viewer.selected = details;
     renderPanel(details);
+    const shell = uncertaintyShell(details.node, 0xff8c42);
+    if (shell) {
+      selection.add(shell);
+      requestRender();
+    }
     if (index === undefined && fly && Array.isArray(details.node.position)) {
       const p = new THREE.Vector3().fromArray(details.node.position);
       flyToBox(new THREE.Box3(p.clone().subScalar(6), p.clone().addScalar(6)));
