@@ -16,6 +16,7 @@
 #include "graph/util/error.h"
 #include "graph/util/string_util.h"
 #include "slam/objects/ellipsoid.h"
+#include "slam/objects/ellipsoid_estimation.h"
 #include "slam/objects/hungarian.h"
 #include "slam/sequence/perception.h"
 #include "slam/sequence/sequence.h"
@@ -201,13 +202,6 @@ double SpearmanCorrelation(const std::vector<double>& a, const std::vector<doubl
   return saa > 0.0 && sbb > 0.0 ? sab / std::sqrt(saa * sbb) : 0.0;
 }
 
-double CentreSigma(const Eigen::Matrix3d& covariance) {
-  return std::sqrt(std::max(
-      0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(covariance, Eigen::EigenvaluesOnly)
-               .eigenvalues()
-               .maxCoeff()));
-}
-
 std::optional<UncertaintyEvaluation> EvaluateUncertainty(
     const ObjectEvaluation& result, const std::vector<GroundTruthObject>& gt,
     const std::vector<EstimatedObject>& estimates) {
@@ -218,7 +212,7 @@ std::optional<UncertaintyEvaluation> EvaluateUncertainty(
     if (!s || !s->allFinite()) continue;
     const Eigen::Vector3d e =
         estimates[m.est_index].ellipsoid.center - gt[m.gt_index].ellipsoid.center;
-    sigmas.push_back(CentreSigma(*s));
+    sigmas.push_back(objects::LargestSigma(*s));
     errors.push_back(m.centre_error_m);
     normalized.push_back(std::sqrt(std::max(0.0, e.dot(s->ldlt().solve(e)))));
   }
@@ -233,7 +227,7 @@ std::optional<UncertaintyEvaluation> EvaluateUncertainty(
     if (m.cause != MissCause::kMisplaced || !m.est_index) continue;
     const std::optional<Eigen::Matrix3d>& s = estimates[*m.est_index].centre_covariance;
     if (!s || !s->allFinite() || !misplaced.insert(*m.est_index).second) continue;
-    sigmas.push_back(CentreSigma(*s));
+    sigmas.push_back(objects::LargestSigma(*s));
     errors.push_back(m.distance_m);
   }
   u.ranked_objects = sigmas.size();
@@ -599,7 +593,7 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
                           {"iou", m.iou}});
     const std::optional<Eigen::Matrix3d>& covariance = estimates[m.est_index].centre_covariance;
     match_list.back()["centre_sigma_m"] =
-        covariance ? Json(CentreSigma(*covariance)) : Json(nullptr);
+        covariance ? Json(objects::LargestSigma(*covariance)) : Json(nullptr);
   }
   json["matches"] = std::move(match_list);
   const auto ids = [&](const std::vector<size_t>& indices) {

@@ -839,4 +839,9 @@ std::optional<Eigen::Matrix3d> CentreCovariance(
   return covariance;
 }
 
+double LargestSigma(const Eigen::Matrix3d& covariance) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(covariance, Eigen::EigenvaluesOnly);
+  return std::sqrt(std::max(0.0, eigen.eigenvalues().maxCoeff()));
+}
+
 }  // namespace mcoo::objects

@@ -199,6 +199,10 @@ std::optional<Eigen::Matrix3d> CentreCovariance(
     const std::optional<Eigen::Vector3d>& point_centroid, const EllipsoidRefineOptions& options,
     const Ellipsoid& ellipsoid);
 
+// The standard deviation along the worst-fixed direction of a covariance:
+// the square root of its largest eigenvalue (0 for none positive).
+double LargestSigma(const Eigen::Matrix3d& covariance);
+
 // Sum of W2_frobenius over the observations at `ellipsoid` (observations
 // whose prediction fails count `failure_cost` each).
 double TotalWasserstein(const std::vector<const ObjectObservation*>& observations,

@@ -1,10 +1,8 @@
 #include "slam/objects/object_graph.h"
 
-#include <algorithm>
-#include <cmath>
 #include <set>
 
-#include <Eigen/Eigenvalues>
+#include "slam/objects/ellipsoid_estimation.h"
 
 namespace mcoo::objects {
 
@@ -50,8 +48,7 @@ size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
       nlohmann::json rows = nlohmann::json::array();
       for (int r = 0; r < 3; ++r) rows.push_back({c(r, 0), c(r, 1), c(r, 2)});
       metadata["centre_covariance"] = std::move(rows);
-      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(c, Eigen::EigenvaluesOnly);
-      metadata["centre_sigma_m"] = std::sqrt(std::max(0.0, eigen.eigenvalues().maxCoeff()));
+      metadata["centre_sigma_m"] = LargestSigma(c);
     }
     if (options.write_observations) {
       nlohmann::json list = nlohmann::json::array();

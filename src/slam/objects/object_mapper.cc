@@ -871,8 +871,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_s
   std::optional<Eigen::Vector3d> centroid;
   auto gather_points = [&]() {
     if (object->points.empty()) return;
-    positions = ConsistentPoints(*object, SpreadSubset(usable, 20), options_.point_min_views,
-                                 options_.point_min_inside_share);
+    positions = ConsistentPositions(*object, usable);
     centroid = Centroid(positions, static_cast<size_t>(options_.init.min_points));
   };
   if (!object->initialized) {
@@ -1011,6 +1010,12 @@ void ObjectMapper::Optimize() {
               [&](size_t i) { ComputeCentreCovariance(estimated[i]); });
 }
 
+std::vector<Eigen::Vector3d> ObjectMapper::ConsistentPositions(
+    const ObjectLandmark& object, const std::vector<const ObjectObservation*>& usable) const {
+  return ConsistentPoints(object, SpreadSubset(usable, 20), options_.point_min_views,
+                          options_.point_min_inside_share);
+}
+
 void ObjectMapper::ComputeCentreCovariance(ObjectLandmark* object) const {
   std::vector<const ObjectObservation*> usable;
   for (const ObjectObservation& o : object->observations) {
@@ -1019,8 +1024,7 @@ void ObjectMapper::ComputeCentreCovariance(ObjectLandmark* object) const {
   // The observations and the centre term of the final refinement.
   std::optional<Eigen::Vector3d> centroid;
   if (!object->points.empty()) {
-    centroid = Centroid(ConsistentPoints(*object, SpreadSubset(usable, 20),
-                                         options_.point_min_views, options_.point_min_inside_share),
+    centroid = Centroid(ConsistentPositions(*object, usable),
                         static_cast<size_t>(options_.init.min_points));
   }
   // The outlines as the last refinement saw them: box silhouettes turned

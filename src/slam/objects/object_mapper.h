@@ -404,6 +404,10 @@ class ObjectMapper {
   void EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force, bool widen_cut_sides);
   bool IsDegenerate(const ObjectLandmark& object) const;
   void ComputeCentreCovariance(ObjectLandmark* object) const;
+  // The positions of the object's map points that project inside its
+  // outlines (of up to 20 of `usable`, evenly spread): the centre term's.
+  std::vector<Eigen::Vector3d> ConsistentPositions(
+      const ObjectLandmark& object, const std::vector<const ObjectObservation*>& usable) const;
   // `observations` as the box-silhouette and occlusion passes correct them
   // at `ellipsoid` (box-like: turned into the ellipsoid's silhouette;
   // `widen_cut_sides`: cut sides widened to its prediction); box-like
