@@ -141,6 +141,7 @@ void PrintSummary(const CommandContext& context, const synthetic::SynthOptions& 
                          {"false_positives", p.false_positives},
                          {"label_confusions", p.label_confusions},
                          {"track_switches", p.track_switches},
+                         {"track_swaps", p.track_swaps},
                          {"truncated", p.truncated}}},
                        {"images", options.write_images},
                        {"gt_map", gt_json},
@@ -163,7 +164,8 @@ void PrintSummary(const CommandContext& context, const synthetic::SynthOptions& 
         << Fixed(p.images > 0 ? static_cast<double>(p.false_positives) / p.images : 0.0, 2)
         << " false positives per image, labels confused "
         << Percent(p.label_confusions, p.detectable - p.missed) << ", track switches "
-        << Percent(p.track_switches, p.track_continuations) << ", truncated "
+        << Percent(p.track_switches, p.track_continuations) << ", identity swaps " << p.track_swaps
+        << " (" << Percent(p.track_swaps, p.track_continuations) << "), truncated "
         << Percent(p.truncated, p.border_touching) << " of border objects\n";
   }
   if (gt) {
@@ -244,7 +246,7 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
   command
       ->add_option("--errors", flags->errors_path,
                    "YAML or JSON file with perception error rates (miss_rate, "
-                   "false_positive_rate, label_confusion_rate, track_switch_rate, "
+                   "false_positive_rate, label_confusion_rate, track_switch_rate, track_swap_rate, "
                    "contour_noise_px, bbox_noise_px, truncation_rate); unlisted rates are 0")
       ->check(CLI::ExistingFile)
       ->excludes(perfect);

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <map>
 #include <set>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -118,10 +119,46 @@ TEST_F(ObjectMapperStreamTest, TrackerLinksAloneAreWorse) {
   ObjectMapperOptions options = ExactOutlineOptions();
   options.association.accept_score = 0.0;
   options.association.assign_score = 1.0;
+  options.association.relink_score = 1.0;
   const Evaluation naive = Evaluate(*stream_, RunMapper(*stream_, options));
   Print("links only", naive);
   const Evaluation full = Evaluate(*stream_, RunMapper(*stream_, ExactOutlineOptions()));
   EXPECT_GT(full.pair_f1, naive.pair_f1);
+}
+
+// A tracker that swaps the ids of two overlapping objects of one class: the
+// links then lead to an object the outline still overlaps, so they do not
+// fail outright, but the other object explains it clearly better and the
+// group moves there. Keeping every link that does not fail (the check
+// before link_bonus) leaves the swapped tracks on the wrong objects.
+TEST(ObjectMapperSwapTest, SwappedTracksOfOverlappingObjectsMoveBack) {
+  StreamOptions stream_options;
+  stream_options.identity_swap_rate = 0.0;
+  stream_options.overlap_swap_rate = 0.3;
+  const Stream stream = MakeStream(stream_options);
+  std::printf("stream: %d swaps of overlapping tracks\n", stream.overlap_swaps);
+  ASSERT_GT(stream.overlap_swaps, 20);
+
+  const Evaluation checked = Evaluate(stream, RunMapper(stream, ExactOutlineOptions()));
+  Print("links checked", checked);
+  ObjectMapperOptions kept_options = ExactOutlineOptions();
+  kept_options.association.link_bonus = 10.0;
+  kept_options.association.relink_score = kept_options.association.assign_score;
+  const Evaluation kept = Evaluate(stream, RunMapper(stream, kept_options));
+  Print("links kept", kept);
+  EXPECT_GT(checked.pair_precision, kept.pair_precision + 0.01);
+  EXPECT_GT(checked.pair_f1, kept.pair_f1 + 0.01);
+  EXPECT_GE(checked.pair_f1, 0.93);
+
+  // Here, where links go wrong between overlapping objects, the weighted
+  // score wins (0.985 against 0.980 and 0.983, docs/objects.md).
+  for (const AssociationScore score : {AssociationScore::kIoU, AssociationScore::kWasserstein}) {
+    ObjectMapperOptions options = ExactOutlineOptions();
+    options.association.score = score;
+    const Evaluation plain = Evaluate(stream, RunMapper(stream, options));
+    Print(AssociationScoreName(score).c_str(), plain);
+    EXPECT_GT(checked.pair_f1, plain.pair_f1 + 2e-3) << AssociationScoreName(score);
+  }
 }
 
 TEST_F(ObjectMapperStreamTest, PoseUpdatesMoveObjectsAndGraphExport) {
@@ -351,6 +388,22 @@ TEST(ObjectMapperTest, OptionsAndBadInput) {
   options = ObjectMapperOptions{};
   options.min_init_observations = 1;
   EXPECT_THROW(options.Check(), InputError);
+  auto message = [](const ObjectMapperOptions& o) {
+    try {
+      o.Check();
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  options = ObjectMapperOptions{};
+  options.association.link_bonus = -0.1;
+  EXPECT_NE(message(options).find("association.link_bonus"), std::string::npos);
+  options.association.link_bonus = std::nan("");
+  EXPECT_NE(message(options).find("association.link_bonus"), std::string::npos);
+  options = ObjectMapperOptions{};
+  options.association.relink_score = 1.5;
+  EXPECT_NE(message(options).find("association.relink_score"), std::string::npos);
   // The default size priors are valid and plausible (a car is larger than
   // a bench, a truck than a car); a bad one names its label.
   options = ObjectMapperOptions{};

@@ -6,6 +6,7 @@
 // lens), with tracker ids, view groups and injected detector errors.
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
 #include <random>
@@ -30,6 +31,10 @@ struct StreamOptions {
   double contour_noise_px = 0.5;
   double track_switch_rate = 0.02;   // a continued track gets a fresh id
   double identity_swap_rate = 0.01;  // two tracks of one camera exchange objects
+  // Per image and pair of continued same-class tracks whose boxes overlap
+  // by a quarter of the smaller one: they exchange their ids (a tracker at
+  // an occlusion), as `mcoo synth`'s track_swap_rate.
+  double overlap_swap_rate = 0.0;
   double label_confusion_rate = 0.05;
   double false_positive_rate = 0.2;  // per image
   uint64_t seed = 1;
@@ -50,6 +55,7 @@ struct Stream {
   std::vector<StreamKeyframe> keyframes;
   int track_switches = 0;
   int identity_swaps = 0;
+  int overlap_swaps = 0;
   int label_confusions = 0;
   int detections = 0;
 };
@@ -157,6 +163,33 @@ inline Stream MakeStream(const StreamOptions& options) {
         if (a == b) b = (b + 1) % ids.size();
         std::swap(tracks[c][ids[a]], tracks[c][ids[b]]);
         if (keyframe) ++stream.identity_swaps;
+      }
+      if (options.overlap_swap_rate > 0.0) {
+        std::set<int64_t> swapped;
+        const std::vector<Detection>& d = perception.detections;
+        auto area = [](const std::array<double, 4>& b) { return (b[2] - b[0]) * (b[3] - b[1]); };
+        for (size_t i = 0; i < d.size(); ++i) {
+          for (size_t j = i + 1; j < d.size(); ++j) {
+            const int64_t a = *d[i].gt->instance_id;
+            const int64_t b = *d[j].gt->instance_id;
+            if (d[i].gt->label != d[j].gt->label || visible_before[c].count(a) == 0 ||
+                visible_before[c].count(b) == 0 || swapped.count(a) != 0 || swapped.count(b) != 0) {
+              continue;
+            }
+            const double w =
+                std::min(d[i].bbox[2], d[j].bbox[2]) - std::max(d[i].bbox[0], d[j].bbox[0]);
+            const double h =
+                std::min(d[i].bbox[3], d[j].bbox[3]) - std::max(d[i].bbox[1], d[j].bbox[1]);
+            if (w <= 0.0 || h <= 0.0 || 4.0 * w * h < std::min(area(d[i].bbox), area(d[j].bbox))) {
+              continue;
+            }
+            if (uniform(rng) >= options.overlap_swap_rate) continue;
+            std::swap(tracks[c][a], tracks[c][b]);
+            swapped.insert(a);
+            swapped.insert(b);
+            if (keyframe) ++stream.overlap_swaps;
+          }
+        }
       }
       for (Detection& detection : perception.detections) {
         const int64_t id = *detection.gt->instance_id;

@@ -38,13 +38,16 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
       "  use_aspect_priors: false\n"
       "  min_parallax_span_deg: 10\n"
       "  refine: {shape_prior_weight: 0.25}\n"
-      "  association: {assign_score: 0.4, score: wasserstein}\n",
+      "  association: {assign_score: 0.4, score: wasserstein, link_bonus: 0.2, relink_score: "
+      "0.15}\n",
       "objects.yaml", &options);
   EXPECT_TRUE(options.objects.use_size_priors);
   EXPECT_FALSE(options.objects.use_aspect_priors);
   EXPECT_DOUBLE_EQ(options.objects.min_parallax_span_deg, 10.0);
   EXPECT_DOUBLE_EQ(options.objects.refine.shape_prior_weight, 0.25);
   EXPECT_DOUBLE_EQ(options.objects.association.assign_score, 0.4);
+  EXPECT_DOUBLE_EQ(options.objects.association.link_bonus, 0.2);
+  EXPECT_DOUBLE_EQ(options.objects.association.relink_score, 0.15);
   EXPECT_EQ(options.objects.association.score, objects::AssociationScore::kWasserstein);
   ParseSlamConfig(
       "objects: {ground_labels: [car, street lamp], body_height_m: 1.2,"

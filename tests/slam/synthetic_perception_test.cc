@@ -113,15 +113,18 @@ Rig TwoCameras() {
 }
 
 // Runs the simulator over the moving shapes and keeps all output.
-std::vector<FramePerception> Simulate(const PerceptionSimOptions& options, int frames) {
+std::vector<FramePerception> Simulate(const PerceptionSimOptions& options, int frames,
+                                      std::vector<std::string> labels = Labels(),
+                                      PerceptionStats* stats = nullptr) {
   const Rig rig = TwoCameras();
   const MovingShapes shapes(17);
-  PerceptionSimulator simulator(rig, Labels(), options);
+  PerceptionSimulator simulator(rig, std::move(labels), options);
   std::vector<FramePerception> output;
   for (int f = 0; f < frames; ++f) {
     output.push_back(
         simulator.Process(f, f * 100'000'000LL, {shapes.Render(f, 0), shapes.Render(f, 1)}));
   }
+  if (stats != nullptr) *stats = simulator.stats();
   return output;
 }
 
@@ -214,6 +217,114 @@ TEST(SyntheticPerceptionTest, ProducedErrorRatesMatchTheConfiguredOnes) {
   check_rate(truncated, border, 0.4, "truncation rate");
   const double images = 2.0 * frames;
   EXPECT_NEAR(false_positives / images, 0.5, 4.0 * std::sqrt(0.5 / images)) << false_positives;
+}
+
+// Identity swaps: two tracked objects of one class whose visible boxes
+// overlap exchange their track ids, at the configured rate per such pair and
+// image, and keep the exchanged ids.
+TEST(SyntheticPerceptionTest, IdentitySwapsExchangeTheIdsOfOverlappingSameClassTracks) {
+  PerceptionSimOptions options;
+  options.errors = PerceptionErrorOptions::None();
+  options.errors.track_swap_rate = 0.3;
+  options.seed = 9;
+  const int frames = 300;
+  const std::vector<std::string> cars(kObjects, "car");
+  PerceptionStats stats;
+  const std::vector<FramePerception> output = Simulate(options, frames, cars, &stats);
+  const MovingShapes shapes(17);
+
+  struct Box {
+    int x0 = 1 << 30, y0 = 1 << 30, x1 = -1, y1 = -1;
+    int64_t area = 0;
+  };
+  auto boxes_of = [&](int f, int c) {
+    const cv::Mat ids = shapes.Render(f, c);
+    std::map<int64_t, Box> boxes;
+    for (int y = 0; y < ids.rows; ++y) {
+      for (int x = 0; x < ids.cols; ++x) {
+        const int id = ids.at<int32_t>(y, x);
+        if (id < 1) continue;
+        Box& b = boxes[id];
+        b.x0 = std::min(b.x0, x);
+        b.y0 = std::min(b.y0, y);
+        b.x1 = std::max(b.x1, x);
+        b.y1 = std::max(b.y1, y);
+        ++b.area;
+      }
+    }
+    for (auto it = boxes.begin(); it != boxes.end();) {
+      it = it->second.area < options.min_area_px ? boxes.erase(it) : std::next(it);
+    }
+    return boxes;
+  };
+  auto overlap = [](const Box& a, const Box& b) {
+    const int64_t w = std::min(a.x1, b.x1) - std::max(a.x0, b.x0) + 1;
+    const int64_t h = std::min(a.y1, b.y1) - std::max(a.y0, b.y0) + 1;
+    const int64_t box_a = static_cast<int64_t>(a.x1 - a.x0 + 1) * (a.y1 - a.y0 + 1);
+    const int64_t box_b = static_cast<int64_t>(b.x1 - b.x0 + 1) * (b.y1 - b.y0 + 1);
+    return w > 0 && h > 0 && 4 * w * h >= std::min(box_a, box_b);
+  };
+
+  int64_t candidates = 0;
+  int64_t swaps = 0;
+  for (int c = 0; c < 2; ++c) {
+    std::map<int64_t, int64_t> previous_ids;  // instance -> track id in the last frame
+    std::map<int64_t, Box> previous_boxes;
+    for (int f = 0; f < frames; ++f) {
+      const std::map<int64_t, Box> boxes = boxes_of(f, c);
+      std::map<int64_t, int64_t> ids;
+      for (const Detection& d : output[f].cameras[c].detections) {
+        ASSERT_TRUE(d.gt && d.gt->instance_id && d.track_id);  // no other errors
+        ids[*d.gt->instance_id] = *d.track_id;
+      }
+      ASSERT_EQ(ids.size(), boxes.size());
+      std::vector<int64_t> tracked;  // detected here and in the last frame
+      for (const auto& [id, box] : boxes) {
+        if (previous_boxes.count(id) != 0) tracked.push_back(id);
+      }
+      for (size_t i = 0; i < tracked.size(); ++i) {
+        for (size_t j = i + 1; j < tracked.size(); ++j) {
+          if (overlap(boxes.at(tracked[i]), boxes.at(tracked[j]))) ++candidates;
+        }
+      }
+      for (const int64_t a : tracked) {
+        const int64_t now = ids.at(a);
+        if (now == previous_ids.at(a)) continue;
+        // Not a new id: the one another tracked object had, which took a's.
+        int64_t from = -1;
+        for (const int64_t b : tracked) {
+          if (b != a && previous_ids.at(b) == now) from = b;
+        }
+        ASSERT_GE(from, 0) << "frame " << f << " instance " << a << ": id " << now
+                           << " is nobody's";
+        EXPECT_EQ(ids.at(from), previous_ids.at(a)) << "frame " << f << ": not an exchange";
+        EXPECT_TRUE(overlap(boxes.at(a), boxes.at(from)))
+            << "frame " << f << ": " << a << " and " << from << " swapped without overlapping";
+        if (a < from) ++swaps;
+      }
+      previous_ids = ids;
+      previous_boxes = boxes;
+    }
+  }
+  EXPECT_EQ(stats.swap_candidates, candidates);
+  EXPECT_EQ(stats.track_swaps, swaps);
+  ASSERT_GT(candidates, 300);
+  // At most one swap per object and image, so slightly below the rate.
+  const double rate = static_cast<double>(swaps) / static_cast<double>(candidates);
+  const double sigma = std::sqrt(0.3 * 0.7 / static_cast<double>(candidates));
+  EXPECT_LE(rate, 0.3 + 4.0 * sigma) << swaps << " / " << candidates;
+  EXPECT_GE(rate, 0.22) << swaps << " / " << candidates;
+
+  // Objects of different classes never swap.
+  PerceptionStats mixed;
+  Simulate(options, frames, Labels(), &mixed);
+  std::vector<std::string> alternating;
+  for (int i = 0; i < kObjects; ++i) alternating.push_back(i % 2 == 0 ? "car" : "tree");
+  PerceptionStats two_classes;
+  Simulate(options, frames, alternating, &two_classes);
+  EXPECT_LT(two_classes.swap_candidates, candidates);
+  EXPECT_GT(two_classes.track_swaps, 0);
+  EXPECT_LT(mixed.swap_candidates, two_classes.swap_candidates);
 }
 
 TEST(SyntheticPerceptionTest, ContourNoiseHasTheConfiguredSpread) {
@@ -346,9 +457,11 @@ TEST(SyntheticPerceptionTest, ErrorFilesInYamlOrJson) {
   EXPECT_DOUBLE_EQ(yaml.false_positive_rate, 1.5);
   EXPECT_DOUBLE_EQ(yaml.label_confusion_rate, 0.0);  // unlisted rates are zero
   const PerceptionErrorOptions json = ParsePerceptionErrorOptions(
-      R"({"track_switch_rate": 0.03, "contour_noise_px": 2, "truncation_rate": 0.5})",
+      R"({"track_switch_rate": 0.03, "contour_noise_px": 2, "truncation_rate": 0.5,
+          "track_swap_rate": 0.02})",
       "errors.json");
   EXPECT_DOUBLE_EQ(json.track_switch_rate, 0.03);
+  EXPECT_DOUBLE_EQ(json.track_swap_rate, 0.02);
   EXPECT_DOUBLE_EQ(json.contour_noise_px, 2.0);
   EXPECT_DOUBLE_EQ(json.truncation_rate, 0.5);
   EXPECT_DOUBLE_EQ(json.miss_rate, 0.0);
@@ -365,6 +478,7 @@ TEST(SyntheticPerceptionTest, ErrorFilesInYamlOrJson) {
       << message("miss_rat: 0.1");
   EXPECT_NE(message("miss_rate: lots").find("miss_rate: expected a number"), std::string::npos);
   EXPECT_NE(message("miss_rate: 1.5").find("miss_rate"), std::string::npos);
+  EXPECT_NE(message("track_swap_rate: -0.1").find("track_swap_rate"), std::string::npos);
   EXPECT_NE(message("[1, 2]").find("expected a mapping"), std::string::npos);
   EXPECT_NE(message("{").find("bad.yaml"), std::string::npos);
 

@@ -22,6 +22,12 @@ void AssociationOptions::Check() const {
   if (!(assign_score >= 0.0 && assign_score <= 1.0)) {
     ThrowInputError("association.assign_score", "must be in [0, 1]");
   }
+  if (!(relink_score >= 0.0 && relink_score <= 1.0)) {
+    ThrowInputError("association.relink_score", "must be in [0, 1]");
+  }
+  if (!(link_bonus >= 0.0 && link_bonus <= 10.0)) {
+    ThrowInputError("association.link_bonus", "must be in [0, 10]");
+  }
   if (!(cross_label_factor >= 0.0 && cross_label_factor <= 1.0)) {
     ThrowInputError("association.cross_label_factor", "must be in [0, 1]");
   }
@@ -733,10 +739,13 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
     }
   }
 
-  // 3. Temporal memory: follow the tracker links of the group's members,
-  // then check them geometrically.
+  // 3. Temporal memory: the object each group's tracker links lead to.
+  // Links to objects without an ellipsoid yet cannot be checked and are
+  // kept (two groups following links to one such object: the larger keeps
+  // it); the others are checked in step 4.
   const int64_t horizon_ns = static_cast<int64_t>(association.memory_horizon_s * 1e9);
   std::map<ObjectId, size_t> claimed;  // object -> group
+  std::vector<ObjectId> linked(groups.size(), kNoObject);
   for (size_t g = 0; g < groups.size(); ++g) {
     Group& group = groups[g];
     std::map<ObjectId, int> votes;
@@ -759,71 +768,103 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
       }
     }
     if (candidate == kNoObject) continue;
-    const ObjectLandmark& object = objects_.at(candidate);
-    double score = 1.0;
-    if (object.initialized) {
-      score = GroupScore(object, observations, group);
-      if (score < association.accept_score) {
-        group.rejected_link = true;
-        ++report.rejected_links;
-        continue;
-      }
-    }
-    // Two groups following links to one object: the better one keeps it.
+    linked[g] = candidate;
+    if (objects_.at(candidate).initialized) continue;
     const auto previous = claimed.find(candidate);
     if (previous != claimed.end()) {
       Group& other = groups[previous->second];
-      const bool better = score > other.score ||
-                          (score == other.score && group.members.size() > other.members.size());
-      if (!better) continue;
+      if (group.members.size() <= other.members.size()) continue;
       other.object = kNoObject;
       other.stage = AssociationStage::kIgnored;
     }
     group.object = candidate;
     group.stage = AssociationStage::kMemory;
-    group.score = object.initialized ? score : 0.0;
+    group.score = 0.0;
     claimed[candidate] = g;
   }
 
-  // 4. Geometric re-assignment of the remaining groups among candidate objects.
+  // 4. Geometric check, one assignment over every group not yet placed and
+  // every nearby object with an ellipsoid: a group may stay on the object
+  // its tracker link leads to (when it scores at least accept_score there;
+  // worth its score plus link_bonus), move to another (at least
+  // assign_score, or relink_score for the object another group's link
+  // leads to), or start an object. So a link is broken when the group is
+  // explained clearly better elsewhere (two tracks that swapped their ids
+  // at an occlusion both move back), not only when it fails outright.
   std::vector<size_t> open_groups;
   for (size_t g = 0; g < groups.size(); ++g) {
     if (groups[g].object == kNoObject) open_groups.push_back(g);
   }
   std::vector<ObjectId> candidates;
+  std::set<ObjectId> listed;
+  auto add_candidate = [&](ObjectId id) {
+    if (listed.insert(id).second) candidates.push_back(id);
+  };
   for (const auto& [id, object] : objects_) {
     if (!object.initialized || claimed.count(id) != 0) continue;
     if ((object.ellipsoid.center - world_from_body.translation).norm() >
         association.max_candidate_distance_m) {
       continue;
     }
-    candidates.push_back(id);
+    add_candidate(id);
+  }
+  for (const size_t g : open_groups) {
+    if (linked[g] != kNoObject) add_candidate(linked[g]);
+  }
+  std::set<ObjectId> linked_by_group;  // objects the open groups' links lead to
+  for (const size_t g : open_groups) {
+    if (linked[g] != kNoObject) linked_by_group.insert(linked[g]);
   }
   if (!open_groups.empty() && !candidates.empty()) {
-    Eigen::MatrixXd score = Eigen::MatrixXd::Zero(static_cast<int>(open_groups.size()),
-                                                  static_cast<int>(candidates.size()));
-    for (size_t i = 0; i < open_groups.size(); ++i) {
-      const Group& group = groups[open_groups[i]];
-      for (size_t j = 0; j < candidates.size(); ++j) {
-        const ObjectLandmark& object = objects_.at(candidates[j]);
+    const int rows = static_cast<int>(open_groups.size());
+    const int cols = static_cast<int>(candidates.size());
+    Eigen::MatrixXd score = Eigen::MatrixXd::Zero(rows, cols);  // the groups' scores
+    Eigen::MatrixXd value = Eigen::MatrixXd::Zero(rows, cols);  // what the assignment maximizes
+    for (int i = 0; i < rows; ++i) {
+      const size_t g = open_groups[static_cast<size_t>(i)];
+      const Group& group = groups[g];
+      for (int j = 0; j < cols; ++j) {
+        const ObjectLandmark& object = objects_.at(candidates[static_cast<size_t>(j)]);
+        if (object.id == linked[g]) {
+          // The tracker's link is followed whatever the label vote says.
+          const double s = GroupScore(object, observations, group);
+          score(i, j) = s;
+          if (s >= association.accept_score) value(i, j) = s + association.link_bonus;
+          continue;
+        }
         double factor = 1.0;
         if (object.label != group.label) {
           factor = association.cross_label_factor;
           if (factor <= 0.0) continue;
         }
-        score(static_cast<int>(i), static_cast<int>(j)) =
-            factor * GroupScore(object, observations, group);
+        const double s = factor * GroupScore(object, observations, group);
+        score(i, j) = s;
+        // Taking the object another group's tracker link leads to, while
+        // this group's link leads elsewhere, is the exchange that undoes a
+        // swap of their track ids: it needs less than a plain move.
+        const double threshold = linked[g] != kNoObject && linked_by_group.count(object.id) != 0
+                                     ? association.relink_score
+                                     : association.assign_score;
+        if (s >= threshold) value(i, j) = s;
       }
     }
-    const std::vector<int> assignment = MaximizeAssignment(score, association.assign_score);
-    for (size_t i = 0; i < open_groups.size(); ++i) {
-      if (assignment[i] < 0) continue;
-      Group& group = groups[open_groups[i]];
-      group.object = candidates[static_cast<size_t>(assignment[i])];
-      group.stage = AssociationStage::kGeometric;
-      group.score = score(static_cast<int>(i), assignment[i]);
-      claimed[group.object] = open_groups[i];
-      ++report.reassigned;
+    const std::vector<int> assignment =
+        MaximizeAssignment(value, std::numeric_limits<double>::min());
+    for (int i = 0; i < rows; ++i) {
+      const size_t g = open_groups[static_cast<size_t>(i)];
+      Group& group = groups[g];
+      const int j = assignment[static_cast<size_t>(i)];
+      const bool followed = j >= 0 && candidates[static_cast<size_t>(j)] == linked[g];
+      if (linked[g] != kNoObject && !followed) {
+        group.rejected_link = true;
+        ++report.rejected_links;
+      }
+      if (j < 0) continue;
+      group.object = candidates[static_cast<size_t>(j)];
+      group.stage = followed ? AssociationStage::kMemory : AssociationStage::kGeometric;
+      group.score = score(i, j);
+      claimed[group.object] = g;
+      if (!followed) ++report.reassigned;
     }
   }
 

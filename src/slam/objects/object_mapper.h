@@ -40,8 +40,16 @@ struct AssociationOptions {
   // ... at least this times the observed ellipse's size sqrt(a b) (0 = a
   // constant C): near objects' outlines are off by more plane units.
   double relative_wasserstein_scale = 0.3;
-  // A tracker link (memory) is kept when the group's mean score reaches this.
+  // A tracker link (memory) can be kept when the group's mean score reaches this.
   double accept_score = 0.01;
+  // In the geometric check a kept link is worth its score plus this: a group
+  // leaves the object its tracker link leads to only for one it explains
+  // better by more than this; >= 1: only when the link fails (accept_score).
+  double link_bonus = 0.3;
+  // A linked group may take the object another group's link leads to in the
+  // same keyframe (undoing a swap of their track ids) when it scores at
+  // least this there; any other move needs assign_score.
+  double relink_score = 0.1;
   // The Hungarian re-assignment takes pairs scoring at least this. High
   // since the full-run measurements (0.15 before): a fresh track id near
   // two same-class objects (re-entry, a loop back) was often handed to the

@@ -130,6 +130,8 @@ std::vector<Field> Fields(SlamOptions* o) {
        &ob.association.relative_wasserstein_scale},
       {"objects.association.accept_score", &ob.association.accept_score},
       {"objects.association.assign_score", &ob.association.assign_score},
+      {"objects.association.link_bonus", &ob.association.link_bonus},
+      {"objects.association.relink_score", &ob.association.relink_score},
   };
   for (const auto& [prefix, f] :
        {std::pair<std::string, FeatureExtractorOptions*>{"features.", &o->features},

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include <yaml-cpp/yaml.h>
@@ -67,6 +68,7 @@ PerceptionErrorOptions PerceptionErrorOptions::None() {
   none.false_positive_rate = 0.0;
   none.label_confusion_rate = 0.0;
   none.track_switch_rate = 0.0;
+  none.track_swap_rate = 0.0;
   none.contour_noise_px = 0.0;
   none.bbox_noise_px = 0.0;
   none.truncation_rate = 0.0;
@@ -80,6 +82,7 @@ void PerceptionErrorOptions::Check() const {
   probability(miss_rate, "miss_rate");
   probability(label_confusion_rate, "label_confusion_rate");
   probability(track_switch_rate, "track_switch_rate");
+  probability(track_swap_rate, "track_swap_rate");
   probability(truncation_rate, "truncation_rate");
   if (!(false_positive_rate >= 0.0 && false_positive_rate <= 50.0)) {
     ThrowInputError("false_positive_rate", "must be in [0, 50] detections per image");
@@ -110,6 +113,7 @@ PerceptionErrorOptions ParsePerceptionErrorOptions(const std::string& text,
       {"false_positive_rate", &options.false_positive_rate},
       {"label_confusion_rate", &options.label_confusion_rate},
       {"track_switch_rate", &options.track_switch_rate},
+      {"track_swap_rate", &options.track_swap_rate},
       {"contour_noise_px", &options.contour_noise_px},
       {"bbox_noise_px", &options.bbox_noise_px},
       {"truncation_rate", &options.truncation_rate},
@@ -158,6 +162,44 @@ PerceptionSimulator::PerceptionSimulator(const Rig& rig, std::vector<std::string
                                          const PerceptionSimOptions& options)
     : rig_(rig), labels_(std::move(labels)), options_(options), cameras_(rig.size()) {
   options_.Check();
+}
+
+void PerceptionSimulator::SwapTracks(int64_t frame, size_t camera, int64_t previous_frame,
+                                     const std::vector<int64_t>& order, CameraState* state) {
+  const double rate = options_.errors.track_swap_rate;
+  auto tracked = [&](int64_t id) {
+    const auto it = state->tracks.find(id);
+    return it != state->tracks.end() && it->second.track_id != 0 &&
+           it->second.last_visible_frame == previous_frame && previous_frame >= 0;
+  };
+  std::set<int64_t> swapped;  // one swap per object and image
+  for (size_t i = 0; i < order.size(); ++i) {
+    const int64_t a = order[i];
+    if (!tracked(a)) continue;
+    const Footprint& fa = footprints_[a];
+    for (size_t j = i + 1; j < order.size(); ++j) {
+      const int64_t b = order[j];
+      if (labels_[a - 1] != labels_[b - 1] || !tracked(b)) continue;
+      const Footprint& fb = footprints_[b];
+      const int64_t w = std::min(fa.x1, fb.x1) - std::max(fa.x0, fb.x0) + 1;
+      const int64_t h = std::min(fa.y1, fb.y1) - std::max(fa.y0, fb.y0) + 1;
+      if (w <= 0 || h <= 0) continue;
+      const int64_t box_a = static_cast<int64_t>(fa.x1 - fa.x0 + 1) * (fa.y1 - fa.y0 + 1);
+      const int64_t box_b = static_cast<int64_t>(fb.x1 - fb.x0 + 1) * (fb.y1 - fb.y0 + 1);
+      if (4 * w * h < std::min(box_a, box_b)) continue;
+      ++stats_.swap_candidates;
+      // The pair's own stream, so that other decisions do not move it.
+      Random rng(Mix64(
+          Mix64(Mix64(Mix64(options_.seed ^ 0x5a17c0ffeeULL, static_cast<uint64_t>(frame)), camera),
+                static_cast<uint64_t>(a)),
+          static_cast<uint64_t>(b)));
+      if (rng.Uniform() >= rate || swapped.count(a) != 0 || swapped.count(b) != 0) continue;
+      std::swap(state->tracks[a].track_id, state->tracks[b].track_id);
+      swapped.insert(a);
+      swapped.insert(b);
+      ++stats_.track_swaps;
+    }
+  }
 }
 
 FramePerception PerceptionSimulator::Process(int64_t frame, int64_t timestamp_ns,
@@ -210,6 +252,7 @@ FramePerception PerceptionSimulator::Process(int64_t frame, int64_t timestamp_ns
     }
 
     CameraState& state = cameras_[c];
+    SwapTracks(frame, c, previous_frame, order, &state);
     for (const int64_t id : order) {
       Footprint f = visible[id];
       ++stats_.detectable;

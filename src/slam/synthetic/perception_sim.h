@@ -21,6 +21,10 @@ struct PerceptionErrorOptions {
   double false_positive_rate = 0.3;    // mean number of false detections per image (Poisson)
   double label_confusion_rate = 0.05;  // P(a detection carries the label of a similar class)
   double track_switch_rate = 0.01;     // P(per detection of a continued track) of a new track id
+  // P(per image) that two tracked objects of one class whose visible boxes
+  // overlap (by at least a quarter of the smaller box) exchange their track
+  // ids, the identity swap of a tracker at an occlusion; kept from then on.
+  double track_swap_rate = 0.0;
   double contour_noise_px = 0.8;       // std-dev of Gaussian noise on each contour vertex, pixels
   double bbox_noise_px = 0.5;          // std-dev of Gaussian noise on each box edge, pixels
   // P(a detection whose mask touches the image border is cut back from that
@@ -62,6 +66,8 @@ struct PerceptionStats {
   int64_t label_confusions = 0;
   int64_t track_continuations = 0;  // detections of objects already tracked in that camera
   int64_t track_switches = 0;
+  int64_t swap_candidates = 0;  // per image, pairs of continued same-class tracks that overlap
+  int64_t track_swaps = 0;
   int64_t border_touching = 0;  // true detections whose mask touches the image border
   int64_t truncated = 0;
 };
@@ -104,6 +110,11 @@ class PerceptionSimulator {
     int x1 = -1;  // inclusive
     int y1 = -1;
   };
+
+  // Identity swaps (track_swap_rate) among the continued tracks of `order`
+  // (the image's detectable objects), from the footprints of this image.
+  void SwapTracks(int64_t frame, size_t camera, int64_t previous_frame,
+                  const std::vector<int64_t>& order, CameraState* state);
 
   const Rig& rig_;
   std::vector<std::string> labels_;

@@ -83,6 +83,7 @@ Json ErrorsJson(const PerceptionErrorOptions& errors) {
           {"false_positive_rate", errors.false_positive_rate},
           {"label_confusion_rate", errors.label_confusion_rate},
           {"track_switch_rate", errors.track_switch_rate},
+          {"track_swap_rate", errors.track_swap_rate},
           {"contour_noise_px", errors.contour_noise_px},
           {"bbox_noise_px", errors.bbox_noise_px},
           {"truncation_rate", errors.truncation_rate}};
@@ -100,12 +101,15 @@ Json StatsJson(const PerceptionStats& stats) {
           {"label_confusions", stats.label_confusions},
           {"track_continuations", stats.track_continuations},
           {"track_switches", stats.track_switches},
+          {"swap_candidates", stats.swap_candidates},
+          {"track_swaps", stats.track_swaps},
           {"border_touching", stats.border_touching},
           {"truncated", stats.truncated},
           {"miss_rate", rate(stats.missed, stats.detectable)},
           {"false_positive_rate", rate(stats.false_positives, stats.images)},
           {"label_confusion_rate", rate(stats.label_confusions, stats.detectable - stats.missed)},
           {"track_switch_rate", rate(stats.track_switches, stats.track_continuations)},
+          {"track_swap_rate", rate(stats.track_swaps, stats.swap_candidates)},
           {"truncation_rate", rate(stats.truncated, stats.border_touching)}};
 }
 
