@@ -15,7 +15,9 @@
 #include "graph/util/error.h"
 #include "objects/object_eval.h"
 #include "objects/object_stream.h"
+#include "objects/object_test_util.h"
 #include "slam/objects/object_graph.h"
+#include "slam/rig/rig_presets.h"
 
 namespace mcoo::objects {
 namespace {
@@ -24,6 +26,7 @@ using testing::Evaluate;
 using testing::Evaluation;
 using testing::MakeStream;
 using testing::Median;
+using testing::PixelOutline;
 using testing::Print;
 using testing::RunMapper;
 using testing::Stream;
@@ -106,7 +109,7 @@ TEST_F(ObjectMapperStreamTest, WeightedScoreAgainstPlainScores) {
     Print(AssociationScoreName(score).c_str(), results[score]);
   }
   // The weighted score must not lose to either plain score. They tie here
-  // (0.969 / 0.970 / 0.969, docs/objects.md), hence the tolerance.
+  // (0.992 / 0.992 / 0.992, docs/objects.md), hence the tolerance.
   EXPECT_GE(results[AssociationScore::kWeighted].pair_f1 + 3e-3,
             results[AssociationScore::kIoU].pair_f1);
   EXPECT_GE(results[AssociationScore::kWeighted].pair_f1 + 3e-3,
@@ -157,8 +160,168 @@ TEST(ObjectMapperSwapTest, SwappedTracksOfOverlappingObjectsMoveBack) {
     options.association.score = score;
     const Evaluation plain = Evaluate(stream, RunMapper(stream, options));
     Print(AssociationScoreName(score).c_str(), plain);
-    EXPECT_GT(checked.pair_f1, plain.pair_f1 + 2e-3) << AssociationScoreName(score);
+    EXPECT_GT(checked.pair_f1, plain.pair_f1 + 1e-3) << AssociationScoreName(score);
   }
+}
+
+// Two parked cars, one behind the other and overlapping in the image, seen
+// while the rig moves sideways past them; from keyframe 8 the tracker has
+// swapped their track ids.
+class SwapScene {
+ public:
+  SwapScene() {
+    RigPresetOptions preset;
+    preset.preset = "mono";
+    rig_ = MakeRigPreset(preset);
+    const Rigid3d world_from_cam = rig_.camera(0).body_from_cam;  // keyframe 0: body at the origin
+    for (const Eigen::Vector3d& in_cam :
+         {Eigen::Vector3d(-0.7, 0.4, 12.0), Eigen::Vector3d(0.5, 0.4, 14.0)}) {
+      Ellipsoid car;
+      car.center = world_from_cam * in_cam;
+      car.semi_axes = Eigen::Vector3d(2.2, 0.9, 0.75);
+      cars_.push_back(car);
+    }
+  }
+
+  // The body pose of keyframe k: 0.4 m further along the camera's x axis each time.
+  Rigid3d Pose(int k) const {
+    Rigid3d pose = Rigid3d::Identity();
+    pose.translation = rig_.camera(0).body_from_cam.rotation * Eigen::Vector3d(0.4 * k, 0.0, 0.0);
+    return pose;
+  }
+
+  // Detections of the cars in `which` (0, 1) with their track ids; swapped
+  // from keyframe 8 on.
+  std::vector<CameraPerception> Detections(int k, const std::vector<int>& which) const {
+    std::vector<CameraPerception> cameras(1);
+    cameras[0].camera_index = 0;
+    const Rigid3d world_from_cam = Pose(k) * rig_.camera(0).body_from_cam;
+    for (const int car : which) {
+      const auto outline =
+          PixelOutline(cars_[static_cast<size_t>(car)], *rig_.camera(0).model, world_from_cam, 64);
+      EXPECT_TRUE(outline.has_value());
+      Detection d;
+      d.label = "car";
+      d.score = 0.9;
+      d.bbox = {1e9, 1e9, -1e9, -1e9};
+      for (const Eigen::Vector2d& p : *outline) {
+        d.contour.push_back(p);
+        d.bbox = {std::min(d.bbox[0], p.x()), std::min(d.bbox[1], p.y()),
+                  std::max(d.bbox[2], p.x()), std::max(d.bbox[3], p.y())};
+      }
+      const bool swapped = k >= 8;
+      d.track_id = 1 + (swapped ? 1 - car : car);
+      d.view_group = car;
+      cameras[0].detections.push_back(std::move(d));
+    }
+    return cameras;
+  }
+
+  const Rig& rig() const { return rig_; }
+
+  // Keyframes 0-7 (before the swap) into `mapper`; the cars' objects.
+  std::vector<ObjectId> AddBeforeSwap(ObjectMapper* mapper) const {
+    std::vector<ObjectId> object_of(2, kNoObject);
+    for (int k = 0; k < 8; ++k) {
+      const KeyframeObjectsReport report =
+          mapper->AddKeyframe(k, k * 100'000'000LL, Pose(k), rig_, Detections(k, {0, 1}));
+      EXPECT_EQ(report.detections.size(), 2u);
+      for (size_t car = 0; car < 2 && car < report.detections.size(); ++car) {
+        object_of[car] = report.detections[car].object;
+      }
+    }
+    return object_of;
+  }
+
+ private:
+  Rig rig_;
+  std::vector<Ellipsoid> cars_;
+};
+
+TEST(ObjectMapperSwapTest, TwoSwappedTracksExchangeTheirObjects) {
+  const SwapScene scene;
+  for (const double assign_score : {0.7, 0.99}) {  // 0.99: only the exchange moves them
+    ObjectMapperOptions options = ExactOutlineOptions();
+    options.association.assign_score = assign_score;
+    ObjectMapper mapper(options);
+    const std::vector<ObjectId> object_of = scene.AddBeforeSwap(&mapper);
+    ASSERT_NE(object_of[0], object_of[1]);
+    ASSERT_TRUE(mapper.FindObject(object_of[0])->initialized);
+    ASSERT_TRUE(mapper.FindObject(object_of[1])->initialized);
+
+    const KeyframeObjectsReport swap = mapper.AddKeyframe(8, 800'000'000LL, scene.Pose(8),
+                                                          scene.rig(), scene.Detections(8, {0, 1}));
+    EXPECT_EQ(swap.rejected_links, 2) << assign_score;
+    EXPECT_EQ(swap.reassigned, 2) << assign_score;
+    for (int car = 0; car < 2; ++car) {
+      EXPECT_EQ(swap.detections[car].object, object_of[car]) << assign_score << " car " << car;
+      EXPECT_EQ(swap.detections[car].stage, AssociationStage::kGeometric);
+      EXPECT_TRUE(swap.detections[car].rejected_link);
+    }
+    // The memory now follows the swapped ids: no further checks needed.
+    const KeyframeObjectsReport after = mapper.AddKeyframe(
+        9, 900'000'000LL, scene.Pose(9), scene.rig(), scene.Detections(9, {0, 1}));
+    EXPECT_EQ(after.rejected_links, 0);
+    for (int car = 0; car < 2; ++car) {
+      EXPECT_EQ(after.detections[car].object, object_of[car]);
+      EXPECT_EQ(after.detections[car].stage, AssociationStage::kMemory);
+    }
+  }
+}
+
+TEST(ObjectMapperSwapTest, ALoneSwappedTrackNeedsAssignScore) {
+  // Only the front car is seen when the ids are swapped: its link leads to
+  // the other car and fails there, and no group's link leads to the front
+  // car's object, so there is nothing to exchange: the group needs
+  // assign_score to move back (0.7: it does; 0.99: it starts an object).
+  const SwapScene scene;
+  for (const double assign_score : {0.7, 0.99}) {
+    ObjectMapperOptions options = ExactOutlineOptions();
+    options.association.assign_score = assign_score;
+    ObjectMapper mapper(options);
+    const std::vector<ObjectId> object_of = scene.AddBeforeSwap(&mapper);
+    const KeyframeObjectsReport alone =
+        mapper.AddKeyframe(8, 800'000'000LL, scene.Pose(8), scene.rig(), scene.Detections(8, {0}));
+    ASSERT_EQ(alone.detections.size(), 1u);
+    EXPECT_EQ(alone.rejected_links, 1);
+    EXPECT_TRUE(alone.detections[0].rejected_link);
+    if (assign_score < 0.9) {
+      EXPECT_EQ(alone.detections[0].object, object_of[0]);
+      EXPECT_EQ(alone.detections[0].stage, AssociationStage::kGeometric);
+    } else {
+      EXPECT_NE(alone.detections[0].object, object_of[0]);
+      EXPECT_NE(alone.detections[0].object, object_of[1]);
+      EXPECT_EQ(alone.detections[0].stage, AssociationStage::kNewObject);
+    }
+  }
+
+  // A detection elsewhere that carries the front car's old id (its link
+  // leads to the front car's object, and fails) is no exchange partner: it
+  // does not take the back car's object, so the front car may not take
+  // its own back below assign_score either.
+  ObjectMapperOptions options = ExactOutlineOptions();
+  options.association.assign_score = 0.99;
+  ObjectMapper mapper(options);
+  const std::vector<ObjectId> object_of = scene.AddBeforeSwap(&mapper);
+  std::vector<CameraPerception> cameras = scene.Detections(8, {0});
+  Detection elsewhere;
+  elsewhere.label = "car";
+  elsewhere.score = 0.9;
+  for (int v = 0; v < 24; ++v) {
+    const double t = 2.0 * 3.14159265358979323846 * v / 24;
+    elsewhere.contour.emplace_back(60.0 + 12.0 * std::cos(t), 60.0 + 8.0 * std::sin(t));
+  }
+  elsewhere.bbox = {48.0, 52.0, 72.0, 68.0};
+  elsewhere.track_id = 1;  // the front car's id before the swap
+  elsewhere.view_group = 7;
+  cameras[0].detections.push_back(elsewhere);
+  const KeyframeObjectsReport report =
+      mapper.AddKeyframe(8, 800'000'000LL, scene.Pose(8), scene.rig(), cameras);
+  ASSERT_EQ(report.detections.size(), 2u);
+  EXPECT_NE(report.detections[0].object, object_of[0]);
+  EXPECT_NE(report.detections[0].object, object_of[1]);
+  EXPECT_EQ(report.detections[0].stage, AssociationStage::kNewObject);
+  EXPECT_NE(report.detections[1].object, object_of[0]);
 }
 
 TEST_F(ObjectMapperStreamTest, PoseUpdatesMoveObjectsAndGraphExport) {

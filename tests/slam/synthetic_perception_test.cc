@@ -265,47 +265,59 @@ TEST(SyntheticPerceptionTest, IdentitySwapsExchangeTheIdsOfOverlappingSameClassT
     return w > 0 && h > 0 && 4 * w * h >= std::min(box_a, box_b);
   };
 
+  // Checks every changed id of `out` against the rendered shapes; counts
+  // the overlapping same-class pairs of tracked objects and the swaps.
+  auto check = [&](const std::vector<FramePerception>& out, const std::vector<std::string>& labels,
+                   int64_t* candidates, int64_t* swaps) {
+    *candidates = 0;
+    *swaps = 0;
+    for (int c = 0; c < 2; ++c) {
+      std::map<int64_t, int64_t> previous_ids;  // instance -> track id in the last frame
+      std::map<int64_t, Box> previous_boxes;
+      for (int f = 0; f < frames; ++f) {
+        const std::map<int64_t, Box> boxes = boxes_of(f, c);
+        std::map<int64_t, int64_t> ids;
+        for (const Detection& d : out[f].cameras[c].detections) {
+          ASSERT_TRUE(d.gt && d.gt->instance_id && d.track_id);  // no other errors
+          ids[*d.gt->instance_id] = *d.track_id;
+        }
+        ASSERT_EQ(ids.size(), boxes.size());
+        std::vector<int64_t> tracked;  // detected here and in the last frame
+        for (const auto& [id, box] : boxes) {
+          if (previous_boxes.count(id) != 0) tracked.push_back(id);
+        }
+        for (size_t i = 0; i < tracked.size(); ++i) {
+          for (size_t j = i + 1; j < tracked.size(); ++j) {
+            if (labels[tracked[i] - 1] == labels[tracked[j] - 1] &&
+                overlap(boxes.at(tracked[i]), boxes.at(tracked[j]))) {
+              ++*candidates;
+            }
+          }
+        }
+        for (const int64_t a : tracked) {
+          const int64_t now = ids.at(a);
+          if (now == previous_ids.at(a)) continue;
+          // Not a new id: the one another tracked object had, which took a's.
+          int64_t from = -1;
+          for (const int64_t b : tracked) {
+            if (b != a && previous_ids.at(b) == now) from = b;
+          }
+          ASSERT_GE(from, 0) << "frame " << f << " instance " << a << ": id " << now
+                             << " is nobody's";
+          EXPECT_EQ(ids.at(from), previous_ids.at(a)) << "frame " << f << ": not an exchange";
+          EXPECT_TRUE(overlap(boxes.at(a), boxes.at(from)))
+              << "frame " << f << ": " << a << " and " << from << " swapped without overlapping";
+          EXPECT_EQ(labels[a - 1], labels[from - 1]) << "frame " << f << ": classes differ";
+          if (a < from) ++*swaps;
+        }
+        previous_ids = ids;
+        previous_boxes = boxes;
+      }
+    }
+  };
   int64_t candidates = 0;
   int64_t swaps = 0;
-  for (int c = 0; c < 2; ++c) {
-    std::map<int64_t, int64_t> previous_ids;  // instance -> track id in the last frame
-    std::map<int64_t, Box> previous_boxes;
-    for (int f = 0; f < frames; ++f) {
-      const std::map<int64_t, Box> boxes = boxes_of(f, c);
-      std::map<int64_t, int64_t> ids;
-      for (const Detection& d : output[f].cameras[c].detections) {
-        ASSERT_TRUE(d.gt && d.gt->instance_id && d.track_id);  // no other errors
-        ids[*d.gt->instance_id] = *d.track_id;
-      }
-      ASSERT_EQ(ids.size(), boxes.size());
-      std::vector<int64_t> tracked;  // detected here and in the last frame
-      for (const auto& [id, box] : boxes) {
-        if (previous_boxes.count(id) != 0) tracked.push_back(id);
-      }
-      for (size_t i = 0; i < tracked.size(); ++i) {
-        for (size_t j = i + 1; j < tracked.size(); ++j) {
-          if (overlap(boxes.at(tracked[i]), boxes.at(tracked[j]))) ++candidates;
-        }
-      }
-      for (const int64_t a : tracked) {
-        const int64_t now = ids.at(a);
-        if (now == previous_ids.at(a)) continue;
-        // Not a new id: the one another tracked object had, which took a's.
-        int64_t from = -1;
-        for (const int64_t b : tracked) {
-          if (b != a && previous_ids.at(b) == now) from = b;
-        }
-        ASSERT_GE(from, 0) << "frame " << f << " instance " << a << ": id " << now
-                           << " is nobody's";
-        EXPECT_EQ(ids.at(from), previous_ids.at(a)) << "frame " << f << ": not an exchange";
-        EXPECT_TRUE(overlap(boxes.at(a), boxes.at(from)))
-            << "frame " << f << ": " << a << " and " << from << " swapped without overlapping";
-        if (a < from) ++swaps;
-      }
-      previous_ids = ids;
-      previous_boxes = boxes;
-    }
-  }
+  check(output, cars, &candidates, &swaps);
   EXPECT_EQ(stats.swap_candidates, candidates);
   EXPECT_EQ(stats.track_swaps, swaps);
   ASSERT_GT(candidates, 300);
@@ -316,15 +328,43 @@ TEST(SyntheticPerceptionTest, IdentitySwapsExchangeTheIdsOfOverlappingSameClassT
   EXPECT_GE(rate, 0.22) << swaps << " / " << candidates;
 
   // Objects of different classes never swap.
-  PerceptionStats mixed;
-  Simulate(options, frames, Labels(), &mixed);
   std::vector<std::string> alternating;
   for (int i = 0; i < kObjects; ++i) alternating.push_back(i % 2 == 0 ? "car" : "tree");
   PerceptionStats two_classes;
-  Simulate(options, frames, alternating, &two_classes);
-  EXPECT_LT(two_classes.swap_candidates, candidates);
-  EXPECT_GT(two_classes.track_swaps, 0);
-  EXPECT_LT(mixed.swap_candidates, two_classes.swap_candidates);
+  const std::vector<FramePerception> two_output =
+      Simulate(options, frames, alternating, &two_classes);
+  int64_t two_candidates = 0;
+  int64_t two_swaps = 0;
+  check(two_output, alternating, &two_candidates, &two_swaps);
+  EXPECT_EQ(two_classes.swap_candidates, two_candidates);
+  EXPECT_EQ(two_classes.track_swaps, two_swaps);
+  EXPECT_LT(two_candidates, candidates);
+  EXPECT_GT(two_swaps, 0);
+
+  // Swaps draw from their own streams: the misses, labels and boxes of the
+  // other errors are the same with and without them.
+  PerceptionSimOptions with_misses;
+  with_misses.errors = PerceptionErrorOptions::None();
+  with_misses.errors.miss_rate = 0.2;
+  with_misses.errors.label_confusion_rate = 0.2;
+  with_misses.seed = 9;
+  const std::vector<FramePerception> plain = Simulate(with_misses, 60, cars);
+  with_misses.errors.track_swap_rate = 0.5;
+  PerceptionStats swapped_stats;
+  const std::vector<FramePerception> swapped = Simulate(with_misses, 60, cars, &swapped_stats);
+  EXPECT_GT(swapped_stats.track_swaps, 0);
+  for (int f = 0; f < 60; ++f) {
+    for (int c = 0; c < 2; ++c) {
+      const auto& x = plain[f].cameras[c].detections;
+      const auto& y = swapped[f].cameras[c].detections;
+      ASSERT_EQ(x.size(), y.size()) << "frame " << f;
+      for (size_t k = 0; k < x.size(); ++k) {
+        EXPECT_EQ(x[k].gt->instance_id, y[k].gt->instance_id);
+        EXPECT_EQ(x[k].label, y[k].label);
+        EXPECT_EQ(x[k].bbox, y[k].bbox);
+      }
+    }
+  }
 }
 
 TEST(SyntheticPerceptionTest, ContourNoiseHasTheConfiguredSpread) {

@@ -768,8 +768,10 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
       }
     }
     if (candidate == kNoObject) continue;
-    linked[g] = candidate;
-    if (objects_.at(candidate).initialized) continue;
+    if (objects_.at(candidate).initialized) {
+      linked[g] = candidate;
+      continue;
+    }
     const auto previous = claimed.find(candidate);
     if (previous != claimed.end()) {
       Group& other = groups[previous->second];
@@ -787,39 +789,42 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
   // every nearby object with an ellipsoid: a group may stay on the object
   // its tracker link leads to (when it scores at least accept_score there;
   // worth its score plus link_bonus), move to another (at least
-  // assign_score, or relink_score for the object another group's link
-  // leads to), or start an object. So a link is broken when the group is
+  // assign_score, or relink_score in an exchange with a group linked to
+  // that object), or start an object. So a link is broken when the group is
   // explained clearly better elsewhere (two tracks that swapped their ids
   // at an occlusion both move back), not only when it fails outright.
   std::vector<size_t> open_groups;
   for (size_t g = 0; g < groups.size(); ++g) {
     if (groups[g].object == kNoObject) open_groups.push_back(g);
   }
+  // Columns: the initialized objects within reach, and the objects the
+  // open groups' links lead to (reachable beyond it by their own links only).
   std::vector<ObjectId> candidates;
-  std::set<ObjectId> listed;
-  auto add_candidate = [&](ObjectId id) {
-    if (listed.insert(id).second) candidates.push_back(id);
-  };
+  std::set<ObjectId> in_reach;
   for (const auto& [id, object] : objects_) {
     if (!object.initialized || claimed.count(id) != 0) continue;
     if ((object.ellipsoid.center - world_from_body.translation).norm() >
         association.max_candidate_distance_m) {
       continue;
     }
-    add_candidate(id);
+    candidates.push_back(id);
+    in_reach.insert(id);
   }
-  for (const size_t g : open_groups) {
-    if (linked[g] != kNoObject) add_candidate(linked[g]);
-  }
-  std::set<ObjectId> linked_by_group;  // objects the open groups' links lead to
-  for (const size_t g : open_groups) {
-    if (linked[g] != kNoObject) linked_by_group.insert(linked[g]);
+  std::map<ObjectId, std::vector<int>> linking_rows;  // object -> rows whose link leads there
+  for (size_t i = 0; i < open_groups.size(); ++i) {
+    const ObjectId link = linked[open_groups[i]];
+    if (link == kNoObject) continue;
+    if (linking_rows.count(link) == 0 && in_reach.count(link) == 0) candidates.push_back(link);
+    linking_rows[link].push_back(static_cast<int>(i));
   }
   if (!open_groups.empty() && !candidates.empty()) {
     const int rows = static_cast<int>(open_groups.size());
     const int cols = static_cast<int>(candidates.size());
     Eigen::MatrixXd score = Eigen::MatrixXd::Zero(rows, cols);  // the groups' scores
-    Eigen::MatrixXd value = Eigen::MatrixXd::Zero(rows, cols);  // what the assignment maximizes
+    // What the assignment maximizes; 0 = not allowed (so a pair scoring
+    // exactly 0 is never made, whatever the thresholds).
+    Eigen::MatrixXd value = Eigen::MatrixXd::Zero(rows, cols);
+    std::vector<std::pair<int, int>> exchanges;  // pairs allowed only as an exchange
     for (int i = 0; i < rows; ++i) {
       const size_t g = open_groups[static_cast<size_t>(i)];
       const Group& group = groups[g];
@@ -832,6 +837,7 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
           if (s >= association.accept_score) value(i, j) = s + association.link_bonus;
           continue;
         }
+        if (in_reach.count(object.id) == 0) continue;
         double factor = 1.0;
         if (object.label != group.label) {
           factor = association.cross_label_factor;
@@ -839,17 +845,40 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
         }
         const double s = factor * GroupScore(object, observations, group);
         score(i, j) = s;
-        // Taking the object another group's tracker link leads to, while
-        // this group's link leads elsewhere, is the exchange that undoes a
-        // swap of their track ids: it needs less than a plain move.
-        const double threshold = linked[g] != kNoObject && linked_by_group.count(object.id) != 0
-                                     ? association.relink_score
-                                     : association.assign_score;
-        if (s >= threshold) value(i, j) = s;
+        if (s >= association.assign_score) {
+          value(i, j) = s;
+        } else if (s >= association.relink_score && linked[g] != kNoObject &&
+                   linking_rows.count(object.id) != 0) {
+          // Taking the object another group's link leads to, while this
+          // group's link leads elsewhere: allowed lower when it is the
+          // exchange that undoes a swap of their track ids (checked below).
+          value(i, j) = s;
+          exchanges.emplace_back(i, j);
+        }
       }
     }
-    const std::vector<int> assignment =
-        MaximizeAssignment(value, std::numeric_limits<double>::min());
+    // An exchange pair stands only when a group linked to that object takes
+    // this group's linked object in turn; the others are dropped and the
+    // assignment solved again (each round drops at least one pair).
+    std::vector<int> assignment;
+    for (;;) {
+      assignment = MaximizeAssignment(value, std::numeric_limits<double>::min());
+      bool dropped = false;
+      for (const auto& [i, j] : exchanges) {
+        if (assignment[static_cast<size_t>(i)] != j || value(i, j) == 0.0) continue;
+        const ObjectId own_link = linked[open_groups[static_cast<size_t>(i)]];
+        bool mutual = false;
+        for (const int h : linking_rows.at(candidates[static_cast<size_t>(j)])) {
+          const int taken = assignment[static_cast<size_t>(h)];
+          mutual |= taken >= 0 && candidates[static_cast<size_t>(taken)] == own_link;
+        }
+        if (!mutual) {
+          value(i, j) = 0.0;
+          dropped = true;
+        }
+      }
+      if (!dropped) break;
+    }
     for (int i = 0; i < rows; ++i) {
       const size_t g = open_groups[static_cast<size_t>(i)];
       Group& group = groups[g];

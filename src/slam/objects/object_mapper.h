@@ -42,13 +42,14 @@ struct AssociationOptions {
   double relative_wasserstein_scale = 0.3;
   // A tracker link (memory) can be kept when the group's mean score reaches this.
   double accept_score = 0.01;
-  // In the geometric check a kept link is worth its score plus this: a group
-  // leaves the object its tracker link leads to only for one it explains
-  // better by more than this; >= 1: only when the link fails (accept_score).
+  // In the geometric check a kept link is worth its score plus this, so a
+  // group leaves the object its tracker link leads to only when the
+  // assignment gains more than this by it; >= 2: only when the link fails
+  // (accept_score).
   double link_bonus = 0.3;
-  // A linked group may take the object another group's link leads to in the
-  // same keyframe (undoing a swap of their track ids) when it scores at
-  // least this there; any other move needs assign_score.
+  // Two groups whose links lead to each other's best objects (a swap of
+  // their track ids) exchange them when each scores at least this on the
+  // other's object; any other move needs assign_score.
   double relink_score = 0.1;
   // The Hungarian re-assignment takes pairs scoring at least this. High
   // since the full-run measurements (0.15 before): a fresh track id near
@@ -309,7 +310,7 @@ struct DetectionAssociation {
   ObjectId object = kNoObject;
   AssociationStage stage = AssociationStage::kIgnored;
   double score = 0.0;          // against the object's predicted ellipse (0 when none)
-  bool rejected_link = false;  // the tracker link failed the geometric check
+  bool rejected_link = false;  // the tracker link (to an object with an ellipsoid) was not followed
 };
 
 struct KeyframeObjectsReport {
