@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <set>
@@ -77,6 +78,7 @@ class MovingShapes {
 struct Visible {
   int64_t area = 0;
   bool left = false, top = false, right = false, bottom = false;
+  int x0 = 1 << 30, y0 = 1 << 30, x1 = -1, y1 = -1;  // box of the visible pixels, inclusive
 };
 
 std::map<int64_t, Visible> VisibleObjects(const cv::Mat& ids) {
@@ -87,6 +89,10 @@ std::map<int64_t, Visible> VisibleObjects(const cv::Mat& ids) {
       if (id < 1) continue;
       Visible& v = visible[id];
       ++v.area;
+      v.x0 = std::min(v.x0, x);
+      v.y0 = std::min(v.y0, y);
+      v.x1 = std::max(v.x1, x);
+      v.y1 = std::max(v.y1, y);
       v.left |= x == 0;
       v.top |= y == 0;
       v.right |= x == ids.cols - 1;
@@ -233,31 +239,15 @@ TEST(SyntheticPerceptionTest, IdentitySwapsExchangeTheIdsOfOverlappingSameClassT
   const std::vector<FramePerception> output = Simulate(options, frames, cars, &stats);
   const MovingShapes shapes(17);
 
-  struct Box {
-    int x0 = 1 << 30, y0 = 1 << 30, x1 = -1, y1 = -1;
-    int64_t area = 0;
-  };
+  // The detectable objects of an image, with their boxes.
   auto boxes_of = [&](int f, int c) {
-    const cv::Mat ids = shapes.Render(f, c);
-    std::map<int64_t, Box> boxes;
-    for (int y = 0; y < ids.rows; ++y) {
-      for (int x = 0; x < ids.cols; ++x) {
-        const int id = ids.at<int32_t>(y, x);
-        if (id < 1) continue;
-        Box& b = boxes[id];
-        b.x0 = std::min(b.x0, x);
-        b.y0 = std::min(b.y0, y);
-        b.x1 = std::max(b.x1, x);
-        b.y1 = std::max(b.y1, y);
-        ++b.area;
-      }
-    }
+    std::map<int64_t, Visible> boxes = VisibleObjects(shapes.Render(f, c));
     for (auto it = boxes.begin(); it != boxes.end();) {
       it = it->second.area < options.min_area_px ? boxes.erase(it) : std::next(it);
     }
     return boxes;
   };
-  auto overlap = [](const Box& a, const Box& b) {
+  auto overlap = [](const Visible& a, const Visible& b) {
     const int64_t w = std::min(a.x1, b.x1) - std::max(a.x0, b.x0) + 1;
     const int64_t h = std::min(a.y1, b.y1) - std::max(a.y0, b.y0) + 1;
     const int64_t box_a = static_cast<int64_t>(a.x1 - a.x0 + 1) * (a.y1 - a.y0 + 1);
@@ -273,9 +263,9 @@ TEST(SyntheticPerceptionTest, IdentitySwapsExchangeTheIdsOfOverlappingSameClassT
     *swaps = 0;
     for (int c = 0; c < 2; ++c) {
       std::map<int64_t, int64_t> previous_ids;  // instance -> track id in the last frame
-      std::map<int64_t, Box> previous_boxes;
+      std::map<int64_t, Visible> previous_boxes;
       for (int f = 0; f < frames; ++f) {
-        const std::map<int64_t, Box> boxes = boxes_of(f, c);
+        const std::map<int64_t, Visible> boxes = boxes_of(f, c);
         std::map<int64_t, int64_t> ids;
         for (const Detection& d : out[f].cameras[c].detections) {
           ASSERT_TRUE(d.gt && d.gt->instance_id && d.track_id);  // no other errors

@@ -781,7 +781,6 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
     }
     group.object = candidate;
     group.stage = AssociationStage::kMemory;
-    group.score = 0.0;
     claimed[candidate] = g;
   }
 
@@ -865,7 +864,8 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
       assignment = MaximizeAssignment(value, std::numeric_limits<double>::min());
       bool dropped = false;
       for (const auto& [i, j] : exchanges) {
-        if (assignment[static_cast<size_t>(i)] != j || value(i, j) == 0.0) continue;
+        // A dropped pair (value 0) is never assigned, so it is not seen again.
+        if (assignment[static_cast<size_t>(i)] != j) continue;
         const ObjectId own_link = linked[open_groups[static_cast<size_t>(i)]];
         bool mutual = false;
         for (const int h : linking_rows.at(candidates[static_cast<size_t>(j)])) {
