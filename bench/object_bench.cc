@@ -97,6 +97,8 @@ int Main(int argc, char** argv) {
     if (!merge.empty()) options.merge_centre_factor = std::atof(merge.c_str());
     const std::string max_rms = Flag(argc, argv, "--max-relative-rms", "");
     if (!max_rms.empty()) options.max_relative_rms = std::atof(max_rms.c_str());
+    const std::string max_median = Flag(argc, argv, "--max-relative-median", "");
+    if (!max_median.empty()) options.max_relative_median = std::atof(max_median.c_str());
     objects::ObjectMapper mapper(options);
     std::vector<double> add_ms;
     for (const auto& kf : stream.keyframes) {
@@ -121,7 +123,7 @@ int Main(int argc, char** argv) {
           ++large;
         else if (axes.maxCoeff() > options.max_axis_ratio * axes.minCoeff())
           ++thin;
-        else if (object.relative_rms > options.max_relative_rms)
+        else if (object.relative_median > options.max_relative_median)
           ++poor;
         else if (object.observation_count() < options.min_observations)
           ++few;

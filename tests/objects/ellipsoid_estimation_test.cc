@@ -281,6 +281,51 @@ OnePlace ViewsFromOnePlace(const Ellipsoid& truth, const Eigen::Vector3d& eye, u
   return place;
 }
 
+TEST(EllipsoidRefineTest, RelativeErrorsRmsAndMedian) {
+  // Nine exact views of the ellipsoid, three of them replaced by thin,
+  // shifted outlines. Each observation's W2 / (a b), computed here from the
+  // closed form with Eigen's matrix square roots.
+  const Ellipsoid truth = Truth();
+  std::vector<ObjectObservation> views = Drive(truth, 9, 0.0, 5);
+  for (const int k : {1, 4, 7}) {
+    views[k].ellipse.semi_axes =
+        views[k].ellipse.semi_axes.cwiseProduct(Eigen::Vector2d(0.8, 0.02));
+    views[k].ellipse.center += Eigen::Vector2d(0.02, -0.03 * k);
+    views[k].gaussian = EllipseToGaussian(views[k].ellipse);
+  }
+  const auto sqrtm = [](const Eigen::Matrix2d& m) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> solver(m);
+    return Eigen::Matrix2d(solver.eigenvectors() * solver.eigenvalues().cwiseSqrt().asDiagonal() *
+                           solver.eigenvectors().transpose());
+  };
+  std::vector<double> relative;
+  for (const ObjectObservation& o : views) {
+    const std::optional<Ellipse2d> predicted = ProjectEllipsoid(truth, o.plane);
+    ASSERT_TRUE(predicted);
+    const Gaussian2d p = EllipseToGaussian(*predicted);
+    const double w2 = (p.mean - o.gaussian.mean).squaredNorm() +
+                      (sqrtm(p.covariance) - sqrtm(o.gaussian.covariance)).squaredNorm();
+    relative.push_back(w2 / o.ellipse.semi_axes.prod());
+  }
+  double mean = 0.0;
+  for (const double r : relative) mean += r / static_cast<double>(relative.size());
+  std::vector<double> sorted = relative;
+  std::sort(sorted.begin(), sorted.end());
+  const RelativeWassersteinFit fit = RelativeWassersteinErrors(Pointers(views), truth);
+  EXPECT_NEAR(fit.rms, std::sqrt(mean), 1e-6 * std::sqrt(mean));
+  EXPECT_NEAR(fit.median, std::sqrt(sorted[4]), 1e-9);
+  // The thin outlines dominate the root mean square, not the median.
+  EXPECT_GT(fit.rms, 5.0);
+  EXPECT_LT(fit.median, 1e-6);
+  // An even count: the upper of the two middle values.
+  views.pop_back();
+  sorted = relative;
+  sorted.pop_back();
+  std::sort(sorted.begin(), sorted.end());
+  EXPECT_NEAR(RelativeWassersteinErrors(Pointers(views), truth).median, std::sqrt(sorted[4]), 1e-9);
+  EXPECT_EQ(RelativeWassersteinErrors({}, truth).rms, 0.0);
+}
+
 TEST(EllipsoidRefineTest, SizePriorFixesTheDepthWithoutParallax) {
   const Ellipsoid truth = Truth();
   const Eigen::Vector3d eye(-6.0, -2.0, 1.6);

@@ -167,6 +167,24 @@ TEST(ObjectMapperSwapTest, SwappedTracksOfOverlappingObjectsMoveBack) {
 // Two parked cars, one behind the other and overlapping in the image, seen
 // while the rig moves sideways past them; from keyframe 8 the tracker has
 // swapped their track ids.
+// A detection whose contour is the ellipsoid's exact outline in the camera
+// at world_from_cam (64 points) and whose box bounds it.
+Detection OutlineDetection(const Ellipsoid& ellipsoid, const CameraModel& camera,
+                           const Rigid3d& world_from_cam, const std::string& label) {
+  const auto outline = PixelOutline(ellipsoid, camera, world_from_cam, 64);
+  EXPECT_TRUE(outline.has_value());
+  Detection d;
+  d.label = label;
+  d.score = 0.9;
+  d.bbox = {1e9, 1e9, -1e9, -1e9};
+  for (const Eigen::Vector2d& p : outline.value_or(std::vector<Eigen::Vector2d>{})) {
+    d.contour.push_back(p);
+    d.bbox = {std::min(d.bbox[0], p.x()), std::min(d.bbox[1], p.y()), std::max(d.bbox[2], p.x()),
+              std::max(d.bbox[3], p.y())};
+  }
+  return d;
+}
+
 class SwapScene {
  public:
   SwapScene() {
@@ -197,18 +215,8 @@ class SwapScene {
     cameras[0].camera_index = 0;
     const Rigid3d world_from_cam = Pose(k) * rig_.camera(0).body_from_cam;
     for (const int car : which) {
-      const auto outline =
-          PixelOutline(cars_[static_cast<size_t>(car)], *rig_.camera(0).model, world_from_cam, 64);
-      EXPECT_TRUE(outline.has_value());
-      Detection d;
-      d.label = "car";
-      d.score = 0.9;
-      d.bbox = {1e9, 1e9, -1e9, -1e9};
-      for (const Eigen::Vector2d& p : *outline) {
-        d.contour.push_back(p);
-        d.bbox = {std::min(d.bbox[0], p.x()), std::min(d.bbox[1], p.y()),
-                  std::max(d.bbox[2], p.x()), std::max(d.bbox[3], p.y())};
-      }
+      Detection d = OutlineDetection(cars_[static_cast<size_t>(car)], *rig_.camera(0).model,
+                                     world_from_cam, "car");
       const bool swapped = k >= 8;
       d.track_id = 1 + (swapped ? 1 - car : car);
       d.view_group = car;
@@ -322,6 +330,62 @@ TEST(ObjectMapperSwapTest, ALoneSwappedTrackNeedsAssignScore) {
   EXPECT_NE(report.detections[0].object, object_of[1]);
   EXPECT_EQ(report.detections[0].stage, AssociationStage::kNewObject);
   EXPECT_NE(report.detections[1].object, object_of[0]);
+}
+
+TEST(ObjectMapperTest, AFewUnexplainedOutlinesDoNotRemoveAWellFittedObject) {
+  // A pole 10 m ahead, seen whole from 12 keyframes and then, under the
+  // same track id, only its top (the rest hidden, no side marked cut) from
+  // 5 more. Those thin outlines' errors relative to their size dominate the
+  // root mean square; the end-of-run prune judges the median, which the
+  // whole views keep small.
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  const Rig rig = MakeRigPreset(preset);
+  const Rigid3d body_from_cam = rig.camera(0).body_from_cam;
+  Ellipsoid pole;  // long along the camera's y axis (down in the image)
+  pole.center = body_from_cam * Eigen::Vector3d(0.0, 0.0, 10.0);
+  pole.rotation = body_from_cam.rotation;
+  pole.semi_axes = Eigen::Vector3d(0.12, 2.0, 0.12);
+  Ellipsoid top = pole;
+  top.center = body_from_cam * Eigen::Vector3d(0.0, -1.75, 10.0);
+  top.semi_axes = Eigen::Vector3d(0.12, 0.25, 0.12);
+  const auto pose = [&](int k) {
+    Rigid3d p = Rigid3d::Identity();
+    p.translation = body_from_cam.rotation * Eigen::Vector3d(0.4 * (k - 8), 0.0, 0.0);
+    return p;
+  };
+  const auto detections = [&](int k, const Ellipsoid& seen) {
+    std::vector<CameraPerception> cameras(1);
+    cameras[0].camera_index = 0;
+    Detection d =
+        OutlineDetection(seen, *rig.camera(0).model, pose(k) * body_from_cam, "street lamp");
+    d.track_id = 1;
+    cameras[0].detections.push_back(std::move(d));
+    return cameras;
+  };
+  const auto run = [&](const ObjectMapperOptions& options) {
+    ObjectMapper mapper(options);
+    for (int k = 0; k < 17; ++k) {
+      const KeyframeObjectsReport report = mapper.AddKeyframe(k, k * 100'000'000LL, pose(k), rig,
+                                                              detections(k, k < 12 ? pole : top));
+      EXPECT_EQ(report.detections.size(), 1u);
+    }
+    mapper.Optimize();
+    mapper.Prune(/*final=*/true);
+    return mapper;
+  };
+  ObjectMapperOptions options = ExactOutlineOptions();
+  options.association.accept_score = 1e-6;  // keep the tracker's link to the tops
+  const ObjectMapper mapper = run(options);
+  ASSERT_EQ(mapper.objects().size(), 1u);
+  const ObjectLandmark& object = mapper.objects().begin()->second;
+  EXPECT_EQ(object.observation_count(), 17);
+  EXPECT_GT(object.relative_rms, options.max_relative_rms);  // the old test removed it
+  EXPECT_LT(object.relative_median, 0.5);
+  EXPECT_LT((object.ellipsoid.center - pole.center).norm(), 0.5);
+  // The median is what the end of the run judges: below it the object goes.
+  options.max_relative_median = 0.5 * object.relative_median;
+  EXPECT_TRUE(run(options).objects().empty());
 }
 
 TEST_F(ObjectMapperStreamTest, PoseUpdatesMoveObjectsAndGraphExport) {
@@ -567,6 +631,11 @@ TEST(ObjectMapperTest, OptionsAndBadInput) {
   options = ObjectMapperOptions{};
   options.association.relink_score = 1.5;
   EXPECT_NE(message(options).find("association.relink_score"), std::string::npos);
+  options = ObjectMapperOptions{};
+  options.max_relative_median = std::nan("");
+  EXPECT_NE(message(options).find("max_relative_median"), std::string::npos);
+  options.max_relative_median = 0.0;
+  EXPECT_NE(message(options).find("max_relative_median"), std::string::npos);
   // The default size priors are valid and plausible (a car is larger than
   // a bench, a truck than a car); a bad one names its label.
   options = ObjectMapperOptions{};

@@ -37,6 +37,8 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
       "  use_size_priors: true\n"
       "  use_aspect_priors: false\n"
       "  min_parallax_span_deg: 10\n"
+      "  max_relative_rms: 4\n"
+      "  max_relative_median: 2.5\n"
       "  refine: {shape_prior_weight: 0.25}\n"
       "  association: {assign_score: 0.4, score: wasserstein, link_bonus: 0.2, relink_score: "
       "0.15}\n",
@@ -44,6 +46,8 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_TRUE(options.objects.use_size_priors);
   EXPECT_FALSE(options.objects.use_aspect_priors);
   EXPECT_DOUBLE_EQ(options.objects.min_parallax_span_deg, 10.0);
+  EXPECT_DOUBLE_EQ(options.objects.max_relative_rms, 4.0);
+  EXPECT_DOUBLE_EQ(options.objects.max_relative_median, 2.5);
   EXPECT_DOUBLE_EQ(options.objects.refine.shape_prior_weight, 0.25);
   EXPECT_DOUBLE_EQ(options.objects.association.assign_score, 0.4);
   EXPECT_DOUBLE_EQ(options.objects.association.link_bonus, 0.2);

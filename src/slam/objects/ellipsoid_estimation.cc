@@ -540,19 +540,29 @@ double ObservationSigma(const ObjectObservation& observation,
   return std::sqrt(options.sigma * options.sigma + std::pow(options.relative_sigma * size, 2));
 }
 
-double RelativeWassersteinRms(const std::vector<const ObjectObservation*>& observations,
-                              const Ellipsoid& ellipsoid, double failure_cost) {
-  if (observations.empty()) return 0.0;
-  double total = 0.0;
+RelativeWassersteinFit RelativeWassersteinErrors(
+    const std::vector<const ObjectObservation*>& observations, const Ellipsoid& ellipsoid,
+    double failure_cost) {
+  RelativeWassersteinFit fit;
+  if (observations.empty()) return fit;
+  std::vector<double> relative;  // W2 / size^2 per observation
+  relative.reserve(observations.size());
   for (const ObjectObservation* o : observations) {
     const std::optional<Eigen::Matrix3d> dual = ProjectEllipsoidDualConic(ellipsoid, o->plane);
     const std::optional<Gaussian2d> predicted =
         dual ? DualConicToGaussian(*dual) : std::optional<Gaussian2d>();
     const double size2 = o->ellipse.semi_axes.prod();
-    total +=
-        predicted ? Wasserstein2SquaredFrobenius(*predicted, o->gaussian) / size2 : failure_cost;
+    relative.push_back(predicted ? Wasserstein2SquaredFrobenius(*predicted, o->gaussian) / size2
+                                 : failure_cost);
   }
-  return std::sqrt(total / static_cast<double>(observations.size()));
+  double total = 0.0;
+  for (const double r : relative) total += r;
+  fit.rms = std::sqrt(total / static_cast<double>(relative.size()));
+  // The upper median (of an even count, the larger middle value).
+  const auto middle = relative.begin() + static_cast<std::ptrdiff_t>(relative.size() / 2);
+  std::nth_element(relative.begin(), middle, relative.end());
+  fit.median = std::sqrt(*middle);
+  return fit;
 }
 
 double TotalWasserstein(const std::vector<const ObjectObservation*>& observations,
@@ -784,7 +794,9 @@ EllipsoidRefineSummary RefineEllipsoid(const std::vector<const ObjectObservation
   if (refined.center.allFinite() && refined.semi_axes.allFinite()) *ellipsoid = refined;
   summary.rms_wasserstein =
       std::sqrt(TotalWasserstein(used, *ellipsoid) / static_cast<double>(used.size()));
-  summary.relative_rms = RelativeWassersteinRms(used, *ellipsoid);
+  const RelativeWassersteinFit fit = RelativeWassersteinErrors(used, *ellipsoid);
+  summary.relative_rms = fit.rms;
+  summary.relative_median = fit.median;
   return summary;
 }
 

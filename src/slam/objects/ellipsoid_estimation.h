@@ -148,6 +148,7 @@ struct EllipsoidRefineSummary {
   double final_cost = 0.0;
   double rms_wasserstein = 0.0;  // sqrt(mean W2) over observations after, plane units
   double relative_rms = 0.0;     // sqrt(mean W2 / size^2), size = sqrt(a b) of the observed ellipse
+  double relative_median = 0.0;  // sqrt(median W2 / size^2) over the same observations
   int iterations = 0;
   bool converged = false;
 };
@@ -208,11 +209,20 @@ double LargestSigma(const Eigen::Matrix3d& covariance);
 double TotalWasserstein(const std::vector<const ObjectObservation*>& observations,
                         const Ellipsoid& ellipsoid, double failure_cost = 1.0);
 
-// sqrt(mean over the observations of W2_frobenius / size^2), size =
-// sqrt(a b) of the observed ellipse: the fit error relative to the
-// outlines' sizes (failed predictions count `failure_cost` each).
-double RelativeWassersteinRms(const std::vector<const ObjectObservation*>& observations,
-                              const Ellipsoid& ellipsoid, double failure_cost = 1.0);
+// The fit errors relative to the outlines' sizes, sqrt(W2_frobenius /
+// size^2) per observation with size = sqrt(a b) of the observed ellipse
+// (failed predictions count `failure_cost` as W2 / size^2), as their root
+// mean square and their median. The median says how well the ellipsoid
+// explains most outlines however badly it explains a few (outlines a few
+// pixels across, whose small size magnifies their error), which the root
+// mean square lets dominate.
+struct RelativeWassersteinFit {
+  double rms = 0.0;
+  double median = 0.0;
+};
+RelativeWassersteinFit RelativeWassersteinErrors(
+    const std::vector<const ObjectObservation*>& observations, const Ellipsoid& ellipsoid,
+    double failure_cost = 1.0);
 
 // The residual noise of one observation: sqrt(sigma^2 + (relative_sigma size)^2).
 double ObservationSigma(const ObjectObservation& observation,

@@ -103,6 +103,7 @@ void ObjectMapperOptions::Check() const {
   if (!(max_axis_ratio >= 1.0)) ThrowInputError("max_axis_ratio", "must be >= 1");
   if (!(max_semi_axis_m > 0.0)) ThrowInputError("max_semi_axis_m", "must be > 0");
   if (!(max_relative_rms > 0.0)) ThrowInputError("max_relative_rms", "must be > 0");
+  if (!(max_relative_median > 0.0)) ThrowInputError("max_relative_median", "must be > 0");
   if (!(merge_iou > 0.0 && merge_iou <= 1.0)) ThrowInputError("merge_iou", "must be in (0, 1]");
   if (!(merge_centre_factor >= 0.0)) ThrowInputError("merge_centre_factor", "must be >= 0");
   if (box_passes < 0) ThrowInputError("box_passes", "must be >= 0");
@@ -566,6 +567,7 @@ void ObjectMapper::RefineBoxSilhouette(ObjectLandmark* object,
   object->ellipsoid = ellipsoid;
   object->rms_wasserstein = summary.rms_wasserstein;
   object->relative_rms = summary.relative_rms;
+  object->relative_median = summary.relative_median;
 }
 
 double ObjectMapper::Score(const ObjectLandmark& object,
@@ -971,7 +973,8 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_s
     const EllipsoidRefineOptions full = RefineOptionsFor(*object);
     EllipsoidRefineOptions quick = full;
     quick.max_iterations = std::min(quick.max_iterations, options_.incremental_iterations);
-    double best_cost = std::numeric_limits<double>::infinity();
+    double best_cost = std::numeric_limits<double>::infinity();  // relative RMS
+    double best_median = 0.0;
     Ellipsoid best;
     for (Ellipsoid start : starts) {
       const EllipsoidRefineSummary summary =
@@ -979,17 +982,22 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_s
       if (summary.residuals == 0) continue;
       if (summary.relative_rms < best_cost) {
         best_cost = summary.relative_rms;
+        best_median = summary.relative_median;
         best = start;
       }
     }
     if (!std::isfinite(best_cost)) return;
     if (starts.size() > 1) {
       const EllipsoidRefineSummary summary = RefineEllipsoid(subset, centroid, full, &best);
-      if (summary.residuals > 0) best_cost = summary.relative_rms;
+      if (summary.residuals > 0) {
+        best_cost = summary.relative_rms;
+        best_median = summary.relative_median;
+      }
     }
     object->ellipsoid = best;
     object->rms_wasserstein = std::sqrt(TotalWasserstein(subset, best) / subset.size());
     object->relative_rms = best_cost;
+    object->relative_median = best_median;
     object->initialized = true;
     object->observations_at_refine = count;
     RefineBoxSilhouette(object, subset, centroid, options_.incremental_iterations, false);
@@ -1013,6 +1021,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_s
   object->ellipsoid = ellipsoid;
   object->rms_wasserstein = summary.rms_wasserstein;
   object->relative_rms = summary.relative_rms;
+  object->relative_median = summary.relative_median;
   object->observations_at_refine = count;
   RefineBoxSilhouette(object, subset, centroid, refine.max_iterations, widen_cut_sides);
 }
@@ -1069,7 +1078,7 @@ void ObjectMapper::Optimize() {
     }
     EstimateAll(cut, /*force=*/true, /*widen_cut_sides=*/true);
   }
-  Prune(false);
+  Prune(/*final=*/false, /*by_median=*/true);
   // Each object's centre covariance at its final estimate (each reads the
   // shared state and writes only its own object).
   std::vector<ObjectLandmark*> estimated;
@@ -1120,13 +1129,14 @@ void ObjectMapper::ComputeCentreCovariance(ObjectLandmark* object) const {
       CentreCovariance(used, centroid, RefineOptionsFor(*object), object->ellipsoid);
 }
 
-bool ObjectMapper::IsDegenerate(const ObjectLandmark& object) const {
+bool ObjectMapper::IsDegenerate(const ObjectLandmark& object, bool by_median) const {
   if (!object.initialized) return false;
   const Eigen::Vector3d& axes = object.ellipsoid.semi_axes;
   if (!axes.allFinite() || !object.ellipsoid.center.allFinite()) return true;
   if (axes.maxCoeff() > options_.max_semi_axis_m) return true;
   if (axes.maxCoeff() > options_.max_axis_ratio * axes.minCoeff()) return true;
-  return object.relative_rms > options_.max_relative_rms;
+  return by_median ? object.relative_median > options_.max_relative_median
+                   : object.relative_rms > options_.max_relative_rms;
 }
 
 double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {
@@ -1153,14 +1163,16 @@ void ObjectMapper::RemoveObject(ObjectId id) {
   }
 }
 
-std::vector<ObjectId> ObjectMapper::Prune(bool final) {
+std::vector<ObjectId> ObjectMapper::Prune(bool final) { return Prune(final, final); }
+
+std::vector<ObjectId> ObjectMapper::Prune(bool final, bool by_median) {
   std::vector<ObjectId> removed;
   // The newest keyframe id seen, to measure how long an object has been unseen.
   int64_t newest = -1;
   for (const auto& [id, pose] : keyframe_poses_) newest = std::max(newest, id);
   for (auto& [id, object] : objects_) {
     bool remove = false;
-    if (IsDegenerate(object)) {
+    if (IsDegenerate(object, by_median)) {
       if (final) {
         remove = true;
       } else if (options_.reset_degenerate) {

@@ -125,9 +125,17 @@ struct ObjectMapperOptions {
   double max_axis_ratio = 100.0;  // longest / shortest semi-axis (signs, poles are thin)
   double max_semi_axis_m = 15.0;
   // Fit error after refinement relative to the outlines' sizes (see
-  // RelativeWassersteinRms); above it the ellipsoid explains its
-  // observations poorly.
+  // RelativeWassersteinErrors); above it the ellipsoid explains its
+  // observations poorly. During the run the root mean square is judged
+  // (a degenerate object is reset and later re-initialized from all its
+  // observations); the estimate from all observations that Optimize()
+  // leaves, by Optimize() and the final prune, is judged by the median,
+  // so that a few outlines it cannot explain do not remove an object that
+  // fits the rest (at 1280x960, sightings of a lamp's head a few pixels
+  // across, off by 15-50 times their own size, removed near lamps and
+  // signs).
   double max_relative_rms = 5.0;
+  double max_relative_median = 5.0;
   // The final prune drops objects whose observation rays (from each
   // observing camera to the estimated centre) span less than this angle:
   // their depth rests on little parallax, and the outlines' biases (far
@@ -276,6 +284,7 @@ struct ObjectLandmark {
   std::map<int64_t, Eigen::Vector3d> points;  // associated map points by id (latest position)
   double rms_wasserstein = 0.0;               // after the last refinement, plane units
   double relative_rms = 0.0;                  // the same relative to the outlines' sizes
+  double relative_median = 0.0;               // their median (RelativeWassersteinErrors)
   int observations_at_refine = 0;
   // The covariance (world, m^2) of the centre at the estimate Optimize()
   // left (CentreCovariance over the observations as the final refinement
@@ -363,8 +372,9 @@ class ObjectMapper {
   void Optimize();
 
   // Removes under-observed objects and resets degenerate ones (see the
-  // options); with `final` degenerate, never-initialized and under-observed
-  // objects go regardless of when they were seen. Returns the removed ids.
+  // options); with `final` degenerate (by the median fit error),
+  // never-initialized and under-observed objects go regardless of when they
+  // were seen. Returns the removed ids.
   std::vector<ObjectId> Prune(bool final = false);
 
   // Merges same-label objects never seen in one image whose ellipsoids
@@ -411,7 +421,8 @@ class ObjectMapper {
   std::optional<GroundPlane> GroundFor(const ObjectLandmark& object, const Rigid3d* nearest) const;
   // Estimate() for each of `objects` (distinct), on `threads` threads.
   void EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force, bool widen_cut_sides);
-  bool IsDegenerate(const ObjectLandmark& object) const;
+  bool IsDegenerate(const ObjectLandmark& object, bool by_median) const;
+  std::vector<ObjectId> Prune(bool final, bool by_median);
   void ComputeCentreCovariance(ObjectLandmark* object) const;
   // The positions of the object's map points that project inside its
   // outlines (of up to 20 of `usable`, evenly spread): the centre term's.

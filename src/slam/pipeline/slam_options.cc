@@ -97,6 +97,8 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.min_init_observations", &ob.min_init_observations},
       {"objects.min_observations", &ob.min_observations},
       {"objects.min_parallax_span_deg", &ob.min_parallax_span_deg},
+      {"objects.max_relative_rms", &ob.max_relative_rms},
+      {"objects.max_relative_median", &ob.max_relative_median},
       {"objects.merge_iou", &ob.merge_iou},
       {"objects.merge_score", &ob.merge_score},
       {"objects.merge_ray_max_observations", &ob.merge_ray_max_observations},
