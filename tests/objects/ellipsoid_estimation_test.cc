@@ -323,6 +323,15 @@ TEST(EllipsoidRefineTest, RelativeErrorsRmsAndMedian) {
   sorted.pop_back();
   std::sort(sorted.begin(), sorted.end());
   EXPECT_NEAR(RelativeWassersteinErrors(Pointers(views), truth).median, std::sqrt(sorted[4]), 1e-9);
+  // An error that is not a number counts as the worst for the median.
+  views[0].gaussian.mean.x() = std::nan("");
+  sorted = relative;
+  sorted.pop_back();
+  sorted[0] = std::numeric_limits<double>::infinity();
+  std::sort(sorted.begin(), sorted.end());
+  const RelativeWassersteinFit with_nan = RelativeWassersteinErrors(Pointers(views), truth);
+  EXPECT_TRUE(std::isnan(with_nan.rms));
+  EXPECT_NEAR(with_nan.median, std::sqrt(sorted[4]), 1e-9);
   EXPECT_EQ(RelativeWassersteinErrors({}, truth).rms, 0.0);
 }
 

@@ -558,7 +558,11 @@ RelativeWassersteinFit RelativeWassersteinErrors(
   double total = 0.0;
   for (const double r : relative) total += r;
   fit.rms = std::sqrt(total / static_cast<double>(relative.size()));
-  // The upper median (of an even count, the larger middle value).
+  // The upper median (of an even count, the larger middle value); an error
+  // that is not a number counts as the worst (and keeps the ordering strict).
+  for (double& r : relative) {
+    if (std::isnan(r)) r = std::numeric_limits<double>::infinity();
+  }
   const auto middle = relative.begin() + static_cast<std::ptrdiff_t>(relative.size() / 2);
   std::nth_element(relative.begin(), middle, relative.end());
   fit.median = std::sqrt(*middle);

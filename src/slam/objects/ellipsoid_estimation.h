@@ -212,7 +212,8 @@ double TotalWasserstein(const std::vector<const ObjectObservation*>& observation
 // The fit errors relative to the outlines' sizes, sqrt(W2_frobenius /
 // size^2) per observation with size = sqrt(a b) of the observed ellipse
 // (failed predictions count `failure_cost` as W2 / size^2), as their root
-// mean square and their median. The median says how well the ellipsoid
+// mean square and their (upper) median, in which an error that is not a
+// number counts as the largest. The median says how well the ellipsoid
 // explains most outlines however badly it explains a few (outlines a few
 // pixels across, whose small size magnifies their error), which the root
 // mean square lets dominate.
