@@ -171,6 +171,13 @@ std::optional<Eigen::Vector3d> ObjectLandmark::PointCentroid() const {
 
 namespace {
 
+// The fit figures of the refinement that left the object's ellipsoid.
+void StoreFit(const EllipsoidRefineSummary& summary, ObjectLandmark* object) {
+  object->rms_wasserstein = summary.rms_wasserstein;
+  object->relative_rms = summary.relative_rms;
+  object->relative_median = summary.relative_median;
+}
+
 // The sides of detection `index`'s box that a detection in front (reaching
 // lower in an upright camera's image) overlaps: ObjectObservation::cut_sides.
 uint8_t CutSides(const std::vector<Detection>& detections, size_t index, double min_score) {
@@ -565,9 +572,7 @@ void ObjectMapper::RefineBoxSilhouette(ObjectLandmark* object,
     if (summary.residuals == 0) return;
   }
   object->ellipsoid = ellipsoid;
-  object->rms_wasserstein = summary.rms_wasserstein;
-  object->relative_rms = summary.relative_rms;
-  object->relative_median = summary.relative_median;
+  StoreFit(summary, object);
 }
 
 double ObjectMapper::Score(const ObjectLandmark& object,
@@ -973,31 +978,27 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_s
     const EllipsoidRefineOptions full = RefineOptionsFor(*object);
     EllipsoidRefineOptions quick = full;
     quick.max_iterations = std::min(quick.max_iterations, options_.incremental_iterations);
-    double best_cost = std::numeric_limits<double>::infinity();  // relative RMS
-    double best_median = 0.0;
+    // The start that fits best (lowest relative RMS) after its refinement.
+    std::optional<EllipsoidRefineSummary> best_fit;
     Ellipsoid best;
     for (Ellipsoid start : starts) {
       const EllipsoidRefineSummary summary =
           RefineEllipsoid(subset, centroid, starts.size() > 1 ? quick : full, &start);
       if (summary.residuals == 0) continue;
-      if (summary.relative_rms < best_cost) {
-        best_cost = summary.relative_rms;
-        best_median = summary.relative_median;
+      const double best_rms =
+          best_fit ? best_fit->relative_rms : std::numeric_limits<double>::infinity();
+      if (summary.relative_rms < best_rms) {
+        best_fit = summary;
         best = start;
       }
     }
-    if (!std::isfinite(best_cost)) return;
+    if (!best_fit) return;
     if (starts.size() > 1) {
       const EllipsoidRefineSummary summary = RefineEllipsoid(subset, centroid, full, &best);
-      if (summary.residuals > 0) {
-        best_cost = summary.relative_rms;
-        best_median = summary.relative_median;
-      }
+      if (summary.residuals > 0) best_fit = summary;
     }
     object->ellipsoid = best;
-    object->rms_wasserstein = std::sqrt(TotalWasserstein(subset, best) / subset.size());
-    object->relative_rms = best_cost;
-    object->relative_median = best_median;
+    StoreFit(*best_fit, object);
     object->initialized = true;
     object->observations_at_refine = count;
     RefineBoxSilhouette(object, subset, centroid, options_.incremental_iterations, false);
@@ -1019,9 +1020,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_s
   const EllipsoidRefineSummary summary = RefineEllipsoid(subset, centroid, refine, &ellipsoid);
   if (summary.residuals == 0) return;
   object->ellipsoid = ellipsoid;
-  object->rms_wasserstein = summary.rms_wasserstein;
-  object->relative_rms = summary.relative_rms;
-  object->relative_median = summary.relative_median;
+  StoreFit(summary, object);
   object->observations_at_refine = count;
   RefineBoxSilhouette(object, subset, centroid, refine.max_iterations, widen_cut_sides);
 }

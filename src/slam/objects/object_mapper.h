@@ -422,6 +422,8 @@ class ObjectMapper {
   // Estimate() for each of `objects` (distinct), on `threads` threads.
   void EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force, bool widen_cut_sides);
   bool IsDegenerate(const ObjectLandmark& object, bool by_median) const;
+  // Prune(final) judging the relative fit error by its median
+  // (`by_median`: the estimate from all observations) or its RMS.
   std::vector<ObjectId> Prune(bool final, bool by_median);
   void ComputeCentreCovariance(ObjectLandmark* object) const;
   // The positions of the object's map points that project inside its
