@@ -1,11 +1,13 @@
 #pragma once
 
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -59,6 +61,20 @@ inline std::string ReadFile(const std::filesystem::path& path) {
   std::stringstream buffer;
   buffer << file.rdbuf();
   return buffer.str();
+}
+
+// Leaves holes of assorted sizes in the heap (freed while the returned blocks
+// hold their neighbours), different for each `seed`: the allocations that
+// follow land in them in an order that changes with the seed, as threads
+// and earlier work leave a real process's heap. For tests of results that
+// must not depend on where the heap puts things.
+inline std::vector<std::vector<char>> HeapHoles(uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<size_t> size(16, 4096);
+  std::vector<std::vector<char>> blocks;
+  for (int i = 0; i < 64; ++i) blocks.emplace_back(size(rng));
+  for (size_t i = seed % 2; i < blocks.size(); i += 2) std::vector<char>().swap(blocks[i]);
+  return blocks;
 }
 
 }  // namespace mcoo::testing

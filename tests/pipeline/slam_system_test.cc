@@ -12,6 +12,7 @@
 #include "graph/util/error.h"
 #include "pipeline/pipeline_test_util.h"
 #include "slam/pipeline/run_evaluation.h"
+#include "test_util.h"
 
 namespace mcoo {
 namespace {
@@ -70,6 +71,24 @@ TEST(SlamSystem, Surround4SyncMeetsTheAccuracyTarget) {
   ExpectAccurate(outcome, 0.5, 0.01);
   EXPECT_GE(outcome.keyframes, 5u);
   EXPECT_GE(outcome.points, 1000u);
+}
+
+// `mcoo run --sync` promises repeatable results: the same sequence gives the
+// same trajectory bit for bit, whatever the heap looked like before.
+TEST(SlamSystem, SyncMappingIsRepeatableBitForBit) {
+  const RunOutcome first = RunSlam(testing::Surround4Sequence(kFrames), false);
+  for (uint64_t trial = 0; trial < 2; ++trial) {
+    const std::vector<std::vector<char>> holes = testing::HeapHoles(trial);
+    const RunOutcome again = RunSlam(testing::Surround4Sequence(kFrames), false);
+    ASSERT_EQ(again.trajectory.size(), first.trajectory.size());
+    for (size_t i = 0; i < first.trajectory.size(); ++i) {
+      const Rigid3d& a = first.trajectory.poses[i].world_from_body;
+      const Rigid3d& b = again.trajectory.poses[i].world_from_body;
+      ASSERT_EQ(a.translation, b.translation) << "trial " << trial << ", frame " << i;
+      ASSERT_EQ(a.rotation.coeffs(), b.rotation.coeffs()) << "trial " << trial << ", frame " << i;
+    }
+    EXPECT_EQ(again.points, first.points);
+  }
 }
 
 TEST(SlamSystem, Surround4AsyncMapping) {

@@ -11,6 +11,7 @@
 #include "graph/util/error.h"
 #include "slam/geometry/bearing_scene.h"
 #include "slam/geometry/bundle_adjustment.h"
+#include "test_util.h"
 
 namespace mcoo {
 namespace {
@@ -179,6 +180,29 @@ TEST(GeometryBundleAdjustment, IsRepeatable) {
   for (size_t i = 0; i < first.perturbed.world_from_body.size(); ++i) {
     EXPECT_EQ(first.perturbed.world_from_body[i].translation,
               second.perturbed.world_from_body[i].translation);
+  }
+}
+
+// Ceres orders the parameter blocks of an elimination group by address, so
+// the solution's last bits must not depend on where the heap puts the
+// solver's pose blocks: runs of one input after different allocation
+// histories (as threads and earlier work leave them) give the same bits.
+TEST(GeometryBundleAdjustment, IsRepeatableWhateverTheHeapLayout) {
+  const Scene scene = MakeScene(4, 1.0 / 400.0, 0.01);
+  BundleAdjustmentData reference = scene.perturbed;
+  BundleAdjust(BundleAdjustmentOptions(), &reference);
+  for (uint64_t trial = 0; trial < 40; ++trial) {
+    const std::vector<std::vector<char>> holes = testing::HeapHoles(trial);
+    BundleAdjustmentData data = scene.perturbed;
+    BundleAdjust(BundleAdjustmentOptions(), &data);
+    for (size_t i = 0; i < data.world_from_body.size(); ++i) {
+      ASSERT_EQ(data.world_from_body[i].translation, reference.world_from_body[i].translation)
+          << "trial " << trial << ", keyframe " << i;
+      ASSERT_EQ(data.world_from_body[i].rotation.coeffs(),
+                reference.world_from_body[i].rotation.coeffs())
+          << "trial " << trial << ", keyframe " << i;
+    }
+    ASSERT_EQ(data.points_in_world, reference.points_in_world) << "trial " << trial;
   }
 }
 

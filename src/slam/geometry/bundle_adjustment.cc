@@ -108,12 +108,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& options,
   }
 
   const size_t keyframes = data->world_from_body.size();
-  std::vector<Eigen::Vector4d> rotations(keyframes);  // quaternion coefficients x y z w
-  std::vector<Eigen::Vector3d> translations(keyframes);
-  for (size_t index = 0; index < keyframes; ++index) {
-    rotations[index] = data->world_from_body[index].rotation.normalized().coeffs();
-    translations[index] = data->world_from_body[index].translation;
-  }
+  geometry_internal::PoseBlocks poses(data->world_from_body);
   std::vector<bool> keyframe_used(keyframes, false);
   std::vector<bool> point_used(data->points_in_world.size(), false);
 
@@ -125,7 +120,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& options,
     problem.AddResidualBlock(
         new geometry_internal::BundleBearingCost(observation.bearing_in_cam.normalized(),
                                                  data->body_from_cam[observation.camera]),
-        loss, rotations[observation.keyframe].data(), translations[observation.keyframe].data(),
+        loss, poses.rotation(observation.keyframe), poses.translation(observation.keyframe),
         data->points_in_world[observation.point].data());
     keyframe_used[observation.keyframe] = true;
     point_used[observation.point] = true;
@@ -136,16 +131,16 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& options,
   for (size_t index = 0; index < keyframes; ++index) {
     if (!keyframe_used[index]) continue;
     ++summary.num_keyframes;
-    ordering->AddElementToGroup(rotations[index].data(), 1);
-    ordering->AddElementToGroup(translations[index].data(), 1);
+    ordering->AddElementToGroup(poses.rotation(index), 1);
+    ordering->AddElementToGroup(poses.translation(index), 1);
     const bool fixed = !data->fixed_keyframes.empty() && data->fixed_keyframes[index];
     if (fixed) {
       ++summary.num_fixed_keyframes;
-      problem.SetParameterBlockConstant(rotations[index].data());
-      problem.SetParameterBlockConstant(translations[index].data());
+      problem.SetParameterBlockConstant(poses.rotation(index));
+      problem.SetParameterBlockConstant(poses.translation(index));
     } else {
       ++free_keyframes;
-      problem.SetManifold(rotations[index].data(), new ceres::EigenQuaternionManifold);
+      problem.SetManifold(poses.rotation(index), new ceres::EigenQuaternionManifold);
     }
   }
   for (size_t index = 0; index < point_used.size(); ++index) {
@@ -178,8 +173,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& options,
   if (ceres_summary.IsSolutionUsable()) {
     for (size_t index = 0; index < keyframes; ++index) {
       if (!keyframe_used[index]) continue;
-      data->world_from_body[index] =
-          Rigid3d(Eigen::Quaterniond(rotations[index]), translations[index]);
+      data->world_from_body[index] = poses.pose(index);
     }
   }
 

@@ -80,6 +80,33 @@ std::unique_ptr<ceres::LossFunction> CreateLoss(RobustLoss loss, double scale_ra
 bool SqrtInformation(const Eigen::Matrix<double, 6, 6>& information,
                      Eigen::Matrix<double, 6, 6>* sqrt_information);
 
+// The Ceres parameter blocks of a set of poses: per pose a rotation block
+// (quaternion coefficients x y z w) and a translation block, all in one
+// array in pose order. Ceres orders the parameter blocks of an elimination
+// group (and of a sparse Cholesky problem) by address, so blocks in separate
+// allocations would make that order, and so the last bits of the solution,
+// depend on where the heap put them: runs of one input would differ.
+class PoseBlocks {
+ public:
+  explicit PoseBlocks(const std::vector<Rigid3d>& poses) : values_(kSize * poses.size()) {
+    for (size_t index = 0; index < poses.size(); ++index) {
+      Eigen::Map<Eigen::Vector4d>(rotation(index)) = poses[index].rotation.normalized().coeffs();
+      Eigen::Map<Eigen::Vector3d>(translation(index)) = poses[index].translation;
+    }
+  }
+  double* rotation(size_t index) { return values_.data() + kSize * index; }
+  double* translation(size_t index) { return values_.data() + kSize * index + 4; }
+  Rigid3d pose(size_t index) const {
+    const double* values = values_.data() + kSize * index;
+    return Rigid3d(Eigen::Quaterniond(Eigen::Map<const Eigen::Vector4d>(values)),
+                   Eigen::Map<const Eigen::Vector3d>(values + 4));
+  }
+
+ private:
+  static constexpr size_t kSize = 7;
+  std::vector<double> values_;
+};
+
 // Evaluates `cost` with all Jacobians at the parameter blocks `blocks`;
 // nullopt when the cost reports failure.
 std::optional<CostEvaluation> EvaluateCostFunction(const ceres::CostFunction& cost,

@@ -72,12 +72,7 @@ PoseGraphSummary OptimizePoseGraph(const PoseGraphOptions& options,
     return summary;
   }
 
-  std::vector<Eigen::Vector4d> rotations(nodes);  // quaternion coefficients x y z w
-  std::vector<Eigen::Vector3d> translations(nodes);
-  for (int index = 0; index < nodes; ++index) {
-    rotations[index] = (*world_from_body)[index].rotation.normalized().coeffs();
-    translations[index] = (*world_from_body)[index].translation;
-  }
+  geometry_internal::PoseBlocks poses(*world_from_body);
   std::vector<bool> used(nodes, false);
   ceres::Problem problem;  // owns the costs, the loss and the manifolds
   ceres::LossFunction* loss =
@@ -86,8 +81,8 @@ PoseGraphSummary OptimizePoseGraph(const PoseGraphOptions& options,
     const PoseGraphEdge& edge = edges[index];
     problem.AddResidualBlock(
         geometry_internal::CreatePoseGraphCost(edge.a_from_b, sqrt_informations[index]).release(),
-        loss, rotations[edge.a].data(), translations[edge.a].data(), rotations[edge.b].data(),
-        translations[edge.b].data());
+        loss, poses.rotation(edge.a), poses.translation(edge.a), poses.rotation(edge.b),
+        poses.translation(edge.b));
     used[edge.a] = true;
     used[edge.b] = true;
   }
@@ -100,10 +95,10 @@ PoseGraphSummary OptimizePoseGraph(const PoseGraphOptions& options,
     if (!used[index]) continue;
     ++summary.num_poses;
     if (fixed[index]) {
-      problem.SetParameterBlockConstant(rotations[index].data());
-      problem.SetParameterBlockConstant(translations[index].data());
+      problem.SetParameterBlockConstant(poses.rotation(index));
+      problem.SetParameterBlockConstant(poses.translation(index));
     } else {
-      problem.SetManifold(rotations[index].data(), new ceres::EigenQuaternionManifold);
+      problem.SetManifold(poses.rotation(index), new ceres::EigenQuaternionManifold);
     }
   }
 
@@ -127,8 +122,7 @@ PoseGraphSummary OptimizePoseGraph(const PoseGraphOptions& options,
   if (ceres_summary.IsSolutionUsable()) {
     for (int index = 0; index < nodes; ++index) {
       if (!used[index]) continue;
-      (*world_from_body)[index] =
-          Rigid3d(Eigen::Quaterniond(rotations[index]), translations[index]);
+      (*world_from_body)[index] = poses.pose(static_cast<size_t>(index));
     }
   }
   return summary;
