@@ -510,6 +510,7 @@ TEST(ObjectEvalTest, SaysWhyEachVisibleObjectWasMissed) {
   EXPECT_EQ(visible["missed"][2]["frames"], 2);
   EXPECT_EQ(visible["missed"][3]["cause"], "mislabelled");
   EXPECT_EQ(visible["missed"][3]["label"], "truck");
+  EXPECT_TRUE(visible["missed"][0]["closest_approach_m"].is_null());  // no drive given
   // Without detections there is no visibility, so no list.
   EXPECT_TRUE(EvaluateObjects(gt, est).missed_visible.empty());
   EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["visible"].is_null());
@@ -546,8 +547,14 @@ TEST(ObjectEvalTest, RecallByRangeUsesTheClosestApproach) {
   expect_bin(2, 20.0, 30.0, 1, 0, 1, 0);
   expect_bin(3, 30.0, 50.0, 0, 0, 0, 0);
   expect_bin(4, 50.0, std::nullopt, 1, 1, 1, 1);
+  // The one visible miss (4) carries its closest approach.
+  ASSERT_EQ(result.missed_visible.size(), 1u);
+  EXPECT_EQ(gt[result.missed_visible[0].gt_index].instance_id, 4);
+  ASSERT_TRUE(result.missed_visible[0].closest_approach_m);
+  EXPECT_DOUBLE_EQ(*result.missed_visible[0].closest_approach_m, 25.0);
 
   const nlohmann::json json = result.ToJson(gt, observed);
+  EXPECT_DOUBLE_EQ(json["visible"]["missed"][0]["closest_approach_m"].get<double>(), 25.0);
   ASSERT_EQ(json["by_range"].size(), 5u);
   EXPECT_TRUE(json["by_range"][4]["to_m"].is_null());
   EXPECT_DOUBLE_EQ(json["by_range"][1]["recall"].get<double>(), 0.5);

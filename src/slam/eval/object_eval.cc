@@ -518,8 +518,10 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       if (k < edges.size()) bin.to_m = edges[k];
       if (detections != nullptr) bin.visible_gt = bin.matched_visible_gt = 0;
     }
+    std::vector<double> closest_of_gt(gt.size());
     for (size_t i = 0; i < gt.size(); ++i) {
-      double closest = std::numeric_limits<double>::infinity();
+      double& closest = closest_of_gt[i];
+      closest = std::numeric_limits<double>::infinity();
       for (const Eigen::Vector3d& p : drive) {
         closest = std::min(closest, (gt[i].ellipsoid.center - p).norm());
       }
@@ -533,6 +535,9 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
         ++*bin.visible_gt;
         if (matched) ++*bin.matched_visible_gt;
       }
+    }
+    for (MissedObject& missed : result.missed_visible) {
+      missed.closest_approach_m = closest_of_gt[missed.gt_index];
     }
   }
   result.uncertainty = EvaluateUncertainty(result, gt, estimates);
@@ -615,7 +620,9 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
                     {"class", gt[m.gt_index].class_name},
                     {"frames", m.frames},
                     {"detections", m.detections},
-                    {"cause", MissCauseName(m.cause)}};
+                    {"cause", MissCauseName(m.cause)},
+                    {"closest_approach_m",
+                     m.closest_approach_m ? Json(*m.closest_approach_m) : Json(nullptr)}};
       if (m.est_index) {
         entry["object_id"] = estimates[*m.est_index].id;
         entry["label"] = estimates[*m.est_index].label;

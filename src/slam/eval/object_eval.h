@@ -179,6 +179,9 @@ struct MissedObject {
   std::optional<size_t> est_index;  // the estimate holding most of its detections
   size_t held = 0;                  // ... how many of them
   double distance_m = 0.0;          // ... its centre's distance from the object's
+  // Its closest approach to the drive (as the by-range bins count it); none
+  // without drive positions.
+  std::optional<double> closest_approach_m;
 };
 
 // The recall of one distance bin (ObjectEvalOptions::range_bins_m).
