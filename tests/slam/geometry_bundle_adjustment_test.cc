@@ -167,34 +167,23 @@ TEST(GeometryBundleAdjustment, NoisyObservationsAndOutliers) {
   EXPECT_LE(false_alarms, static_cast<int>(0.01 * reported.size()));
 }
 
-TEST(GeometryBundleAdjustment, IsRepeatable) {
-  Scene first = MakeScene(4, 1.0 / 400.0, 0.01);
-  Scene second = MakeScene(4, 1.0 / 400.0, 0.01);
-  const BundleAdjustmentSummary summary1 =
-      BundleAdjust(BundleAdjustmentOptions(), &first.perturbed);
-  const BundleAdjustmentSummary summary2 =
-      BundleAdjust(BundleAdjustmentOptions(), &second.perturbed);
-  EXPECT_EQ(summary1.final_cost, summary2.final_cost);
-  EXPECT_EQ(summary1.iterations, summary2.iterations);
-  EXPECT_EQ(summary1.outlier_observations, summary2.outlier_observations);
-  for (size_t i = 0; i < first.perturbed.world_from_body.size(); ++i) {
-    EXPECT_EQ(first.perturbed.world_from_body[i].translation,
-              second.perturbed.world_from_body[i].translation);
-  }
-}
-
-// Ceres orders the parameter blocks of an elimination group by address, so
-// the solution's last bits must not depend on where the heap puts the
-// solver's pose blocks: runs of one input after different allocation
-// histories (as threads and earlier work leave them) give the same bits.
+// Runs of one input give the same bits, also after different allocation
+// histories (as threads and earlier work leave a process's heap): Ceres
+// orders the parameter blocks of an elimination group by address, so the
+// solution must not depend on where the heap puts the solver's pose blocks.
 TEST(GeometryBundleAdjustment, IsRepeatableWhateverTheHeapLayout) {
   const Scene scene = MakeScene(4, 1.0 / 400.0, 0.01);
   BundleAdjustmentData reference = scene.perturbed;
-  BundleAdjust(BundleAdjustmentOptions(), &reference);
+  const BundleAdjustmentSummary reference_summary =
+      BundleAdjust(BundleAdjustmentOptions(), &reference);
   for (uint64_t trial = 0; trial < 40; ++trial) {
     const std::vector<std::vector<char>> holes = testing::HeapHoles(trial);
     BundleAdjustmentData data = scene.perturbed;
-    BundleAdjust(BundleAdjustmentOptions(), &data);
+    const BundleAdjustmentSummary summary = BundleAdjust(BundleAdjustmentOptions(), &data);
+    ASSERT_EQ(summary.final_cost, reference_summary.final_cost) << "trial " << trial;
+    ASSERT_EQ(summary.iterations, reference_summary.iterations) << "trial " << trial;
+    ASSERT_EQ(summary.outlier_observations, reference_summary.outlier_observations)
+        << "trial " << trial;
     for (size_t i = 0; i < data.world_from_body.size(); ++i) {
       ASSERT_EQ(data.world_from_body[i].translation, reference.world_from_body[i].translation)
           << "trial " << trial << ", keyframe " << i;

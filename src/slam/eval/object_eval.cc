@@ -518,10 +518,9 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       if (k < edges.size()) bin.to_m = edges[k];
       if (detections != nullptr) bin.visible_gt = bin.matched_visible_gt = 0;
     }
-    std::vector<double> closest_of_gt(gt.size());
+    std::vector<double> closest_of_gt(gt.size(), std::numeric_limits<double>::infinity());
     for (size_t i = 0; i < gt.size(); ++i) {
       double& closest = closest_of_gt[i];
-      closest = std::numeric_limits<double>::infinity();
       for (const Eigen::Vector3d& p : drive) {
         closest = std::min(closest, (gt[i].ellipsoid.center - p).norm());
       }
