@@ -12,7 +12,10 @@ mkdir -p "$OUT"
 "$MCOO" --version
 echo
 echo "== Rendering the synthetic town (images, perception, ground truth) to $SEQUENCE"
-"$MCOO" synth --out "$SEQUENCE" --frames "${MCOO_DEMO_FRAMES:-300}"
+# Every detection also carries a 64-d embedding of the synthetic model,
+# which the run fuses into one embedding per object.
+"$MCOO" synth --out "$SEQUENCE" --frames "${MCOO_DEMO_FRAMES:-300}" \
+  --detection-embeddings --embedding-dim 64
 echo
 echo "== The rig it was rendered with"
 "$MCOO" rig check --rig "$SEQUENCE"
@@ -29,7 +32,14 @@ echo
 echo "== The estimate against the ground truth (SE(3) alignment, ATE and RPE)"
 "$MCOO" eval traj --gt "$SEQUENCE/groundtruth.tum" --est "$OUT/trajectory.tum" --align se3
 echo
+echo "== Its object landmarks against the ground-truth objects"
+"$MCOO" eval objects --map "$OUT/map" --gt "$SEQUENCE/objects_gt.json"
+echo
 echo "== The map it wrote"
 "$MCOO" info --map "$OUT/map"
+echo
+echo "== Which objects look like a car? (the class's vector in the synthetic embedding model)"
+"$MCOO" synth --class-embedding car --embedding-dim 64 --out "$OUT/car.json"
+"$MCOO" query --map "$OUT/map" --embedding "$OUT/car.json" --k 5
 echo
 echo "Browse it: $MCOO serve --map $OUT/map   (then open http://127.0.0.1:8080/)"

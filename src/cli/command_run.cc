@@ -269,14 +269,22 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
       // +z): the effective config leaves an unset one out.
       const Eigen::Vector3d up = object_map->options().BodyUp();
       write.metadata["body_up"] = {up.x(), up.y(), up.z()};
+      if (object_map->embedding_dimension() > 0) {
+        write.embedding_model = slam.PerceptionEmbeddingModel();
+        if (write.embedding_model.empty()) write.embedding_model = "unspecified";
+      }
     }
     const SessionWriteResult written =
         WriteSlamSession(flags.map, slam.map(), slam.keyframe_frames(), write,
                          object_map ? &*object_map : nullptr);
+    if (!written.embedding_problem.empty()) {
+      spdlog::warn("objects written without embeddings: {}", written.embedding_problem);
+    }
     summary["map"] = {{"path", flags.map},
                       {"version", written.version},
                       {"session", written.session_name},
                       {"objects", written.objects},
+                      {"object_embeddings", written.object_embeddings},
                       {"nodes", written.nodes},
                       {"edges", written.edges}};
   }
@@ -317,7 +325,12 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
   if (!config_path.empty()) out << "  config: " << config_path << "\n";
   if (summary.contains("map")) {
     out << "  map: " << flags.map << " version " << summary["map"]["version"].get<uint64_t>()
-        << " (session " << summary["map"]["session"].get<std::string>() << ")\n";
+        << " (session " << summary["map"]["session"].get<std::string>();
+    if (const size_t embedded = summary["map"]["object_embeddings"].get<size_t>(); embedded > 0) {
+      out << "; " << embedded << " of " << summary["map"]["objects"].get<size_t>()
+          << " objects with fused embeddings";
+    }
+    out << ")\n";
   }
   if (flags.profile) {
     out << "  profile (ms):      count   median      p95      max      total\n";

@@ -166,7 +166,12 @@ void PrintSummary(const CommandContext& context, const synthetic::SynthOptions& 
         << Percent(p.label_confusions, p.detectable - p.missed) << ", track switches "
         << Percent(p.track_switches, p.track_continuations) << ", identity swaps " << p.track_swaps
         << " (" << Percent(p.track_swaps, p.track_continuations) << "), truncated "
-        << Percent(p.truncated, p.border_touching) << " of border objects\n";
+        << Percent(p.truncated, p.border_touching) << " of border objects";
+    if (p.embeddings > 0) {
+      out << "; " << Plural(p.embeddings, "embedding") << " ("
+          << options.perception.embeddings.dimension << "-d)";
+    }
+    out << "\n";
   }
   if (gt) {
     out << "  gt-map: " << gt->map.map_dir.string() << " version " << gt->map.version << ": "
@@ -205,6 +210,7 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
     bool perfect = false;
     bool no_perception = false;
     bool no_images = false;
+    bool detection_embeddings = false;
   };
   auto flags = std::make_shared<Flags>();
   auto options = std::make_shared<synthetic::SynthOptions>();
@@ -262,13 +268,18 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
   command->add_flag("--masks", options->perception.write_masks,
                     "Attach an RLE mask to every detection");
   command->add_flag("--no-perception", flags->no_perception, "Do not write perception/");
+  command->add_flag("--detection-embeddings", flags->detection_embeddings,
+                    "Give every detection an embedding in the synthetic model "
+                    "(mcoo-synthetic-class-v1, --embedding-dim; its object's ground-truth "
+                    "embedding plus view noise), which `mcoo run` fuses into object embeddings");
   command
       ->add_flag("--no-images", flags->no_images,
                  "Render nothing: write only synth.json, rig.yaml and the ground truth (and the "
                  "--gt-map); no images, frames.csv or perception")
       ->excludes("--instance-ids")
       ->excludes("--masks")
-      ->excludes("--motion-blur");
+      ->excludes("--motion-blur")
+      ->excludes("--detection-embeddings");
   CLI::Option* gt_map =
       command
           ->add_option("--gt-map", flags->gt_map,
@@ -290,8 +301,8 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
   CLI::Option* embedding_dim =
       command
           ->add_option("--embedding-dim", gt_options->embedding_dimension,
-                       "Ground-truth map and --class-embedding: dimension of the synthetic "
-                       "object embeddings (mcoo-synthetic-class-v1)")
+                       "Ground-truth map, --detection-embeddings and --class-embedding: "
+                       "dimension of the synthetic object embeddings (mcoo-synthetic-class-v1)")
           ->check(CLI::Range(1, 65536))
           ->capture_default_str();
   command
@@ -304,8 +315,14 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
       ->excludes("--no-images");
 
   command->callback([&context, flags, options, gt_options, embedding_dim]() {
-    if (embedding_dim->count() > 0 && flags->gt_map.empty() && flags->class_embedding.empty()) {
-      throw CLI::ValidationError("--embedding-dim", "requires --gt-map or --class-embedding");
+    if (embedding_dim->count() > 0 && flags->gt_map.empty() && flags->class_embedding.empty() &&
+        !flags->detection_embeddings) {
+      throw CLI::ValidationError("--embedding-dim",
+                                 "requires --gt-map, --detection-embeddings or --class-embedding");
+    }
+    if (flags->detection_embeddings && flags->no_perception) {
+      throw CLI::ValidationError("--detection-embeddings",
+                                 "needs perception (not --no-perception)");
     }
     if (!flags->class_embedding.empty()) {
       WriteClassEmbedding(context, flags->class_embedding, gt_options->embedding_dimension,
@@ -316,6 +333,10 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
     run.out_dir = flags->out;
     run.write_images = !flags->no_images;
     run.write_perception = !flags->no_perception && !flags->no_images;
+    if (flags->detection_embeddings) {
+      run.perception.embeddings.dimension = gt_options->embedding_dimension;
+      run.perception.embeddings.instance_spread = gt_options->embedding_spread;
+    }
     if (flags->perfect) {
       run.perception.errors = synthetic::PerceptionErrorOptions::None();
     } else if (!flags->errors_path.empty()) {

@@ -57,6 +57,7 @@ add_library(mcoo_slam
   objects/ellipse.cc
   objects/ellipsoid.cc
   objects/object_observation.cc
+  objects/object_embedding.cc
   objects/ellipsoid_estimation.cc
   objects/hungarian.cc
   objects/object_mapper.cc

@@ -1,5 +1,7 @@
 // `mcoo run` end to end: outputs, the map version it commits, the summary,
 // and its errors for bad input.
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <string>
 
@@ -10,6 +12,8 @@
 #include "graph/store/map_store.h"
 #include "graph/trajectory/trajectory_io.h"
 #include "pipeline/pipeline_test_util.h"
+#include "slam/synthetic/gt_scene_graph.h"
+#include "slam/synthetic/object_catalog.h"
 #include "test_util.h"
 
 namespace mcoo::cli {
@@ -182,6 +186,107 @@ TEST(RunCommand, LiveReplayIsPacedAndReportsLatency) {
   EXPECT_GE(latency["median_ms"].get<double>(),
             summary["stages"]["live_queued"]["median_ms"].get<double>());
   EXPECT_TRUE(summary["lost_intervals"].empty());
+}
+
+double Cosine(const std::vector<float>& a, const std::vector<float>& b) {
+  double dot = 0.0, na = 0.0, nb = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    dot += static_cast<double>(a[i]) * b[i];
+    na += static_cast<double>(a[i]) * a[i];
+    nb += static_cast<double>(b[i]) * b[i];
+  }
+  return dot / std::sqrt(na * nb);
+}
+
+// Detections that carry embeddings give every object the embedding fused
+// from its own: it lies near the object's ground-truth instance embedding
+// (the world's, which the run never sees), names its class among the
+// class prototypes, and a class's prototype finds that class's objects.
+TEST(RunCommand, FusesDetectionEmbeddingsIntoObjectEmbeddings) {
+  constexpr int kDimension = 32;
+  const std::filesystem::path sequence =
+      ::mcoo::testing::Surround4EmbeddingSequence(40, kDimension);
+  TempDir dir;
+  const std::string map = (dir / "map").string();
+  const CliResult result =
+      RunCli({"run", "--sequence", sequence.string(), "--map", map, "--sync", "--json"});
+  ASSERT_EQ(result.code, 0) << result.err;
+  const nlohmann::json summary = nlohmann::json::parse(result.out);
+  const size_t objects = summary["map"]["objects"].get<size_t>();
+  ASSERT_GE(objects, 10u);
+  EXPECT_EQ(summary["map"]["object_embeddings"].get<size_t>(), objects);
+
+  MapStoreOptions read_only;
+  read_only.mode = MapOpenMode::kReadOnly;
+  const SceneGraph graph = MapStore::Open(map, read_only)->LoadLatest();
+  ASSERT_TRUE(graph.embedding_model().has_value());
+  EXPECT_EQ(*graph.embedding_model(),
+            (EmbeddingModel{synthetic::kSyntheticEmbeddingModelName, kDimension}));
+
+  const CliResult eval = RunCli(
+      {"eval", "objects", "--map", map, "--gt", (sequence / "objects_gt.json").string(), "--json"});
+  ASSERT_EQ(eval.code, 0) << eval.err;
+  const nlohmann::json matches = nlohmann::json::parse(eval.out)["matches"];
+  ASSERT_GE(matches.size(), 10u);
+  std::vector<double> cosines;
+  size_t class_right = 0;
+  for (const nlohmann::json& match : matches) {
+    const Node& node = graph.GetNode(match["object_id"].get<NodeId>());
+    ASSERT_EQ(node.embedding.size(), static_cast<size_t>(kDimension));
+    EXPECT_GE(node.metadata["embedding_observations"].get<int>(), 1);
+    EXPECT_GT(node.metadata["embedding_consistency"].get<double>(), 0.7);
+    const std::string truth = match["class"].get<std::string>();
+    cosines.push_back(
+        Cosine(node.embedding, synthetic::SyntheticInstanceEmbedding(
+                                   truth, match["gt_id"].get<int64_t>(), 1, kDimension, 0.35)));
+    std::string nearest;
+    double best = -2.0;
+    for (const synthetic::ObjectClass& object_class : synthetic::ObjectClasses()) {
+      const double c =
+          Cosine(node.embedding, synthetic::SyntheticClassEmbedding(object_class.name, kDimension));
+      if (c > best) {
+        best = c;
+        nearest = object_class.name;
+      }
+    }
+    class_right += nearest == truth ? 1 : 0;
+  }
+  // A single view lies at cosine ~0.85-0.97 from its instance; fused views nearer.
+  std::sort(cosines.begin(), cosines.end());
+  EXPECT_GT(cosines[cosines.size() / 2], 0.97);
+  EXPECT_GT(cosines[cosines.size() / 10], 0.9);
+  EXPECT_GE(class_right, matches.size() * 9 / 10);
+
+  // The class prototype is the query vector that finds the cars.
+  const std::string car = (dir / "car.json").string();
+  ASSERT_EQ(RunCli({"synth", "--class-embedding", "car", "--embedding-dim",
+                    std::to_string(kDimension), "--out", car})
+                .code,
+            0);
+  const CliResult query = RunCli({"query", "--map", map, "--embedding", car, "--model",
+                                  synthetic::kSyntheticEmbeddingModelName, "--k", "3", "--json"});
+  ASSERT_EQ(query.code, 0) << query.err;
+  const nlohmann::json results = nlohmann::json::parse(query.out)["results"];
+  ASSERT_EQ(results.size(), 3u);
+  for (const nlohmann::json& hit : results) EXPECT_EQ(hit["label"], "car") << hit.dump();
+
+  // A map that holds another model's vectors keeps them: the run's objects
+  // are written without embeddings, with a warning that says why.
+  const std::string other = (dir / "other").string();
+  ASSERT_EQ(RunCli({"synth", "--out", (dir / "gt").string(), "--no-images", "--frames", "10",
+                    "--gt-map", other, "--embedding-dim", "16"})
+                .code,
+            0);
+  const CliResult mixed = RunCli({"run", "--sequence", sequence.string(), "--map", other, "--sync",
+                                  "--no-eval", "--max-frames", "20", "--json"});
+  ASSERT_EQ(mixed.code, 0) << mixed.err;
+  EXPECT_TRUE(Contains(mixed.err, "without embeddings")) << mixed.err;
+  EXPECT_TRUE(Contains(mixed.err, "16-d")) << mixed.err;
+  const nlohmann::json mixed_summary = nlohmann::json::parse(mixed.out);
+  EXPECT_GE(mixed_summary["map"]["objects"].get<size_t>(), 1u);
+  EXPECT_EQ(mixed_summary["map"]["object_embeddings"], 0);
+  const SceneGraph kept = MapStore::Open(other, read_only)->LoadLatest();
+  EXPECT_EQ(kept.embedding_model()->dimension, 16);
 }
 
 TEST(RunCommand, BadInputGetsAClearError) {

@@ -81,4 +81,15 @@ inline std::filesystem::path Surround4PerceptionSequence(int frames) {
   return CachedSyntheticSequence("surround4_perception_" + std::to_string(frames), options);
 }
 
+// The default surround rig with the default (realistic) detection errors
+// and `dimension`-d detection embeddings (mcoo synth --detection-embeddings).
+inline std::filesystem::path Surround4EmbeddingSequence(int frames, int dimension) {
+  synthetic::SynthOptions options;
+  options.drive.frames = frames;
+  options.write_perception = true;
+  options.perception.embeddings.dimension = dimension;
+  return CachedSyntheticSequence(
+      "surround4_embeddings_" + std::to_string(frames) + "_" + std::to_string(dimension), options);
+}
+
 }  // namespace mcoo::testing

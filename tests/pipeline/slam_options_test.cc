@@ -41,8 +41,11 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
       "  max_relative_median: 2.5\n"
       "  refine: {shape_prior_weight: 0.25}\n"
       "  association: {assign_score: 0.4, score: wasserstein, link_bonus: 0.2, relink_score: "
-      "0.15}\n",
+      "0.15}\n"
+      "  embedding: {outlier_sigmas: 2.5, masked_crop_weight: 1}\n",
       "objects.yaml", &options);
+  EXPECT_DOUBLE_EQ(options.objects.embedding.outlier_sigmas, 2.5);
+  EXPECT_DOUBLE_EQ(options.objects.embedding.masked_crop_weight, 1.0);
   EXPECT_TRUE(options.objects.use_size_priors);
   EXPECT_FALSE(options.objects.use_aspect_priors);
   EXPECT_DOUBLE_EQ(options.objects.min_parallax_span_deg, 10.0);

@@ -52,7 +52,7 @@ std::shared_ptr<const CameraModel> Pinhole(int width, int height) {
 
 TEST(Perception, ParsesEveryField) {
   const std::string text = R"({
-    "version": 1, "frame": 7, "timestamp_ns": 700,
+    "version": 1, "frame": 7, "timestamp_ns": 700, "embedding_model": "clip-vit-b32",
     "cameras": [
       {"camera": "front", "image_embedding": [0.5, 0.25],
        "detections": [
@@ -70,6 +70,8 @@ TEST(Perception, ParsesEveryField) {
   const FramePerception perception = ParsePerceptionJson(text, "p.json");
   EXPECT_EQ(perception.frame, 7);
   EXPECT_EQ(perception.timestamp_ns, 700);
+  EXPECT_EQ(perception.embedding_model, "clip-vit-b32");
+  EXPECT_TRUE(ParsePerceptionJson(ValidFrame().dump(), "p.json").embedding_model.empty());
   ASSERT_EQ(perception.cameras.size(), 3u);
   const CameraPerception& front = perception.cameras[0];
   EXPECT_EQ(front.camera, "front");
@@ -108,6 +110,7 @@ TEST(Perception, WriteThenReadRoundTrips) {
   FramePerception perception;
   perception.frame = 3;
   perception.timestamp_ns = 123456789;
+  perception.embedding_model = "clip-vit-l14";
   CameraPerception camera;
   camera.camera = "cam1";
   camera.image_embedding = {0.1f, 0.2f, 0.3f};
@@ -136,6 +139,7 @@ TEST(Perception, WriteThenReadRoundTrips) {
     const FramePerception back = ParsePerceptionJson(text, "round trip");
     EXPECT_EQ(back.frame, 3);
     EXPECT_EQ(back.timestamp_ns, 123456789);
+    EXPECT_EQ(back.embedding_model, "clip-vit-l14");
     ASSERT_EQ(back.cameras.size(), 1u);
     EXPECT_EQ(back.cameras[0].camera, "cam1");
     EXPECT_EQ(back.cameras[0].image_embedding, camera.image_embedding);
@@ -279,6 +283,10 @@ TEST(Perception, ErrorsNameTheFileAndJsonPath) {
       {"cameras type", [](Json& j) { j["cameras"] = Json::object(); },
        "cameras: expected an array, got an object"},
       {"version", [](Json& j) { j["version"] = 2; }, "version: unsupported version"},
+      {"embedding model", [](Json& j) { j["embedding_model"] = ""; },
+       "embedding_model: empty name"},
+      {"embedding model type", [](Json& j) { j["embedding_model"] = 3; },
+       "embedding_model: expected a string"},
   };
   for (const Case& test_case : cases) {
     Json document = ValidFrame();

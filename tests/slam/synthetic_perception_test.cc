@@ -13,6 +13,7 @@
 #include "graph/util/error.h"
 #include "slam/rig/rig_presets.h"
 #include "slam/sequence/perception.h"
+#include "slam/synthetic/gt_scene_graph.h"
 #include "slam/synthetic/object_catalog.h"
 #include "slam/synthetic/perception_sim.h"
 #include "slam/synthetic/synthetic_math.h"
@@ -459,6 +460,90 @@ TEST(SyntheticPerceptionTest, TracksPersistWhileVisibleAndViewGroupsLinkCameras)
   for (int k = 1; k < 5; ++k) EXPECT_EQ(car_tracks[k], car_tracks[0]);
   EXPECT_NE(car_tracks[5], car_tracks[4]);  // a new track after the object was gone
   for (int k = 6; k < 9; ++k) EXPECT_EQ(car_tracks[k], car_tracks[5]);
+}
+
+double Cosine(const std::vector<float>& a, const std::vector<float>& b) {
+  double dot = 0.0, na = 0.0, nb = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    dot += static_cast<double>(a[i]) * b[i];
+    na += static_cast<double>(a[i]) * a[i];
+    nb += static_cast<double>(b[i]) * b[i];
+  }
+  return dot / std::sqrt(na * nb);
+}
+
+// Detection embeddings: the instance's ground-truth embedding (the one the
+// ground-truth map holds) plus view noise, background classes for false
+// positives, and nothing else of the perception changes.
+TEST(SyntheticPerceptionTest, DetectionEmbeddingsFollowTheInstanceAndChangeNothingElse) {
+  PerceptionSimOptions plain;  // default errors, false positives included
+  PerceptionStats plain_stats;
+  const std::vector<FramePerception> without = Simulate(plain, 30, Labels(), &plain_stats);
+  PerceptionSimOptions options = plain;
+  options.embeddings.dimension = 48;
+  options.embeddings.world_seed = 5;
+  PerceptionStats stats;
+  const std::vector<FramePerception> with = Simulate(options, 30, Labels(), &stats);
+  const std::vector<std::string> labels = Labels();
+  ASSERT_EQ(with.size(), without.size());
+  std::vector<double> true_cosines;
+  int false_positives = 0;
+  for (size_t f = 0; f < with.size(); ++f) {
+    EXPECT_TRUE(without[f].embedding_model.empty());
+    EXPECT_EQ(with[f].embedding_model, kSyntheticEmbeddingModelName);
+    for (size_t c = 0; c < with[f].cameras.size(); ++c) {
+      const std::vector<Detection>& a = with[f].cameras[c].detections;
+      const std::vector<Detection>& b = without[f].cameras[c].detections;
+      ASSERT_EQ(a.size(), b.size()) << "frame " << f;
+      for (size_t k = 0; k < a.size(); ++k) {
+        // Everything but the embedding is what the simulator gives without.
+        EXPECT_EQ(a[k].label, b[k].label);
+        EXPECT_EQ(a[k].score, b[k].score);
+        EXPECT_EQ(a[k].bbox, b[k].bbox);
+        EXPECT_EQ(a[k].contour, b[k].contour);
+        EXPECT_EQ(a[k].track_id, b[k].track_id);
+        EXPECT_EQ(a[k].view_group, b[k].view_group);
+        EXPECT_TRUE(b[k].embedding.empty());
+        ASSERT_EQ(a[k].embedding.size(), 48u);
+        EXPECT_NEAR(Cosine(a[k].embedding, a[k].embedding), 1.0, 1e-6);
+        double norm2 = 0.0;
+        for (const float v : a[k].embedding) norm2 += static_cast<double>(v) * v;
+        EXPECT_NEAR(norm2, 1.0, 1e-3);
+        if (const std::optional<int64_t> id = a[k].gt->instance_id) {
+          const std::string& truth = labels[static_cast<size_t>(*id - 1)];
+          const std::vector<float> instance =
+              SyntheticInstanceEmbedding(truth, *id, 5, 48, options.embeddings.instance_spread);
+          true_cosines.push_back(Cosine(a[k].embedding, instance));
+        } else {
+          ++false_positives;
+          // A background crop: unrelated to every object class.
+          for (const ObjectClass& object_class : ObjectClasses()) {
+            EXPECT_LT(Cosine(a[k].embedding, SyntheticClassEmbedding(object_class.name, 48)), 0.6)
+                << object_class.name;
+          }
+        }
+      }
+    }
+  }
+  EXPECT_EQ(stats.embeddings, stats.detections);
+  EXPECT_EQ(stats.detections, plain_stats.detections);
+  EXPECT_EQ(plain_stats.embeddings, 0);
+  ASSERT_GT(false_positives, 5);
+  ASSERT_GT(true_cosines.size(), 200u);
+  // View noise of norm 0.25-0.625: cosine 1/sqrt(1 + s^2) = 0.85-0.97 to the instance.
+  std::sort(true_cosines.begin(), true_cosines.end());
+  EXPECT_GT(true_cosines.front(), 0.75);
+  EXPECT_LT(true_cosines.back(), 0.995);
+  const double median = true_cosines[true_cosines.size() / 2];
+  EXPECT_GT(median, 0.85);
+  EXPECT_LT(median, 0.98);
+  // Reproducible, and the JSON keeps the model and the vectors.
+  EXPECT_EQ(Simulate(options, 3)[2].cameras[1].detections.front().embedding,
+            with[2].cameras[1].detections.front().embedding);
+  const FramePerception parsed = ParsePerceptionJson(PerceptionToJson(with[4]), "test");
+  EXPECT_EQ(parsed.embedding_model, kSyntheticEmbeddingModelName);
+  EXPECT_EQ(parsed.cameras[0].detections.front().embedding,
+            with[4].cameras[0].detections.front().embedding);
 }
 
 TEST(SyntheticPerceptionTest, OutputIsValidPerceptionJson) {

@@ -2,6 +2,7 @@
 
 #include <set>
 
+#include "graph/util/error.h"
 #include "slam/objects/ellipsoid_estimation.h"
 
 namespace mcoo::objects {
@@ -22,7 +23,26 @@ ObjectAttributes ToObjectAttributes(const ObjectLandmark& object) {
 size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
                                 const std::map<int64_t, NodeId>& keyframe_nodes, NodeId session,
                                 IdGenerator& ids, ObjectNodeIds* object_nodes, SceneGraph* graph,
-                                const ObjectGraphOptions& options) {
+                                const ObjectGraphOptions& options, ObjectWriteStats* stats) {
+  ObjectWriteStats counts;
+  // The fused embeddings, and whether the map can take them.
+  std::map<ObjectId, FusedEmbedding> embeddings;
+  if (!options.embedding_model.empty() && mapper.embedding_dimension() > 0) {
+    for (const auto& [id, object] : mapper.objects()) {
+      if (!object.initialized || object.observation_count() < options.min_observations) continue;
+      FusedEmbedding fused = mapper.ObjectEmbedding(object);
+      if (!fused.embedding.empty()) embeddings.emplace(id, std::move(fused));
+    }
+    if (!embeddings.empty()) {
+      const EmbeddingModel model{options.embedding_model, mapper.embedding_dimension()};
+      try {
+        graph->SetEmbeddingModel(model);  // refused when the map holds another model's vectors
+      } catch (const InputError& error) {
+        counts.embedding_problem = error.what();
+        embeddings.clear();
+      }
+    }
+  }
   std::set<ObjectId> written;
   for (const auto& [id, object] : mapper.objects()) {
     if (!object.initialized || object.observation_count() < options.min_observations) continue;
@@ -67,6 +87,13 @@ size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
       for (const auto& [point, position] : object.points) point_ids.push_back(point);
       metadata["point_ids"] = std::move(point_ids);
     }
+    if (const auto fused = embeddings.find(id); fused != embeddings.end()) {
+      metadata["embedding_observations"] = fused->second.used;
+      metadata["embedding_outliers"] = fused->second.outliers;
+      metadata["embedding_consistency"] = fused->second.mean_cosine;
+      node.embedding = fused->second.embedding;
+      ++counts.embeddings;
+    }
     node.metadata = std::move(metadata);
     graph->UpsertNode(std::move(node));
     written.insert(id);
@@ -96,6 +123,8 @@ size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
       ++it;
     }
   }
+  counts.objects = written.size();
+  if (stats != nullptr) *stats = counts;
   return written.size();
 }
 

@@ -2,6 +2,7 @@
 
 #include <cstdint>
 #include <map>
+#include <string>
 
 #include "graph/scene/node.h"
 #include "graph/scene/scene_graph.h"
@@ -17,6 +18,19 @@ struct ObjectGraphOptions {
   bool write_observations = true;
   // Also write the associated map point ids ("point_ids").
   bool write_point_ids = true;
+  // Give each object the embedding fused from its detections'
+  // (ObjectMapper::ObjectEmbedding), in the model of this name; the map's
+  // embedding model becomes (name, the detections' dimension). "" = none.
+  std::string embedding_model;
+};
+
+// What WriteObjectsToSceneGraph wrote.
+struct ObjectWriteStats {
+  size_t objects = 0;     // object nodes written
+  size_t embeddings = 0;  // ... of which with an embedding
+  // Why objects whose detections carry embeddings got none (the map holds
+  // embeddings of another model); empty when they did.
+  std::string embedding_problem;
 };
 
 // Node ids given to objects so far: kept by the caller between commits so an
@@ -32,10 +46,17 @@ ObjectAttributes ToObjectAttributes(const ObjectLandmark& object);
 // observation edges (weight = detections in that keyframe; keyframes
 // missing from `keyframe_nodes` are skipped) and removes the nodes of
 // objects that were pruned or merged since the last call. New node ids come
-// from `ids`. Returns the number of object nodes written.
+// from `ids`. With options.embedding_model set and embeddings in the
+// detections, sets the graph's embedding model (unless it holds vectors of
+// another model: then no object gets one, and `stats` says why) and gives
+// each object its fused embedding, with "embedding_observations",
+// "embedding_outliers" and "embedding_consistency" (mean cosine of the
+// fused detections to it) in its metadata. Returns the number of object
+// nodes written.
 size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
                                 const std::map<int64_t, NodeId>& keyframe_nodes, NodeId session,
                                 IdGenerator& ids, ObjectNodeIds* object_nodes, SceneGraph* graph,
-                                const ObjectGraphOptions& options = {});
+                                const ObjectGraphOptions& options = {},
+                                ObjectWriteStats* stats = nullptr);
 
 }  // namespace mcoo::objects

@@ -5,6 +5,8 @@
 #include <limits>
 #include <tuple>
 
+#include <spdlog/spdlog.h>
+
 #include "graph/util/error.h"
 #include "graph/util/parallel.h"
 #include "slam/objects/hungarian.h"
@@ -75,6 +77,7 @@ std::map<std::string, ObjectSizePrior> DefaultObjectSizePriors() {
 }
 
 void ObjectMapperOptions::Check() const {
+  embedding.Check();
   for (const auto& [label, prior] : size_priors) {
     if (!(prior.semi_axis_m > 0.0) || !std::isfinite(prior.semi_axis_m) ||
         !(prior.log_sigma > 0.0) || !std::isfinite(prior.log_sigma)) {
@@ -661,6 +664,18 @@ void ObjectMapper::AddObservation(ObjectLandmark* object, ObjectObservation obse
   UpdateLabel(object);
 }
 
+FusedEmbedding ObjectMapper::ObjectEmbedding(const ObjectLandmark& object) const {
+  std::vector<const std::vector<float>*> vectors;
+  std::vector<double> weights;
+  vectors.reserve(object.observations.size());
+  weights.reserve(object.observations.size());
+  for (const ObjectObservation& o : object.observations) {
+    vectors.push_back(o.embedding.get());
+    weights.push_back(o.score);
+  }
+  return FuseEmbeddings(vectors, weights, options_.embedding);
+}
+
 KeyframeObjectsReport ObjectMapper::AddKeyframe(
     int64_t keyframe_id, int64_t timestamp_ns, const Rigid3d& world_from_body, const Rig& rig,
     const std::vector<CameraPerception>& detections_per_camera, const PointsInDetections* points) {
@@ -703,6 +718,19 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
       observation->timestamp_ns = timestamp_ns;
       observation->camera = camera;
       observation->detection = static_cast<int>(k);
+      if (std::vector<float> embedding = DetectionEmbedding(detection, options_.embedding);
+          !embedding.empty()) {
+        const int dimension = static_cast<int>(embedding.size());
+        if (embedding_dimension_ == 0) embedding_dimension_ = dimension;
+        if (dimension == embedding_dimension_) {
+          observation->embedding = std::make_shared<const std::vector<float>>(std::move(embedding));
+        } else if (embedding_mismatches_++ == 0) {
+          spdlog::warn(
+              "objects: keyframe {} camera {} detection {}: a {}-d embedding where the earlier "
+              "ones are {}-d; such embeddings are left out",
+              keyframe_id, camera, k, dimension, embedding_dimension_);
+        }
+      }
       if (points != nullptr && c < points->size() && k < (*points)[c].size()) {
         const DetectionPoints& inside = (*points)[c][k];
         const size_t count = std::min(inside.ids.size(), inside.positions.size());

@@ -14,6 +14,7 @@
 #include "graph/geometry/rigid3.h"
 #include "slam/objects/ellipsoid.h"
 #include "slam/objects/ellipsoid_estimation.h"
+#include "slam/objects/object_embedding.h"
 #include "slam/objects/object_observation.h"
 #include "slam/rig/rig.h"
 #include "slam/sequence/perception.h"
@@ -97,6 +98,8 @@ std::map<std::string, ObjectSizePrior> DefaultObjectSizePriors();
 
 struct ObjectMapperOptions {
   ObservationOptions observation;
+  // How detections' embeddings become one per object (ObjectEmbedding).
+  EmbeddingFusionOptions embedding;
   EllipsoidInitOptions init;
   EllipsoidRefineOptions refine;
   AssociationOptions association;
@@ -388,6 +391,14 @@ class ObjectMapper {
   const ObjectMapperOptions& options() const { return options_; }
   // Number of keyframes added.
   int64_t keyframe_count() const { return keyframe_count_; }
+  // The dimension of the detections' embeddings (the first one seen; 0:
+  // none yet). Observations with another dimension keep no embedding and
+  // are counted in embedding_mismatches().
+  int embedding_dimension() const { return embedding_dimension_; }
+  int64_t embedding_mismatches() const { return embedding_mismatches_; }
+  // The object's embedding fused over its observations (FuseEmbeddings,
+  // weighted by detection score).
+  FusedEmbedding ObjectEmbedding(const ObjectLandmark& object) const;
 
   // The predicted ellipse of an object on an observation's plane, or nullopt.
   std::optional<Ellipse2d> PredictEllipse(const ObjectLandmark& object,
@@ -468,6 +479,8 @@ class ObjectMapper {
   std::unordered_map<int64_t, std::vector<size_t>> ground_grid_;  // cell -> ground_points_ indices
   ObjectId next_id_ = 1;
   int64_t keyframe_count_ = 0;
+  int embedding_dimension_ = 0;
+  int64_t embedding_mismatches_ = 0;
 };
 
 std::string AssociationScoreName(AssociationScore score);  // "weighted", "iou", "wasserstein"

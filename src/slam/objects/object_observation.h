@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -49,6 +50,10 @@ struct ObjectObservation {
   double fit_inlier_ratio = 0.0;
   std::vector<int64_t> point_ids;                // map points inside the detection
   std::vector<Eigen::Vector3d> point_positions;  // their world positions (same order)
+  // The detection's open-vocabulary embedding, unit length (see
+  // DetectionEmbedding); null when it has none. Shared: observations are
+  // copied during estimation and the vector never changes.
+  std::shared_ptr<const std::vector<float>> embedding;
 };
 
 // Which ellipse stands for a detection's outline on its local plane.

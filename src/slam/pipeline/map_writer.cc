@@ -12,7 +12,7 @@ namespace mcoo {
 NodeId AddSlamSession(const SlamMap& map, const std::map<KeyframeId, int64_t>& keyframe_frames,
                       const SessionWriteOptions& options, SceneGraph* graph,
                       std::string* session_name, const objects::ObjectMapper* objects,
-                      size_t* objects_written) {
+                      objects::ObjectWriteStats* object_stats) {
   std::unique_ptr<IdGenerator> ids = options.id_seed != 0
                                          ? std::make_unique<IdGenerator>(options.id_seed)
                                          : std::make_unique<IdGenerator>();
@@ -119,14 +119,17 @@ NodeId AddSlamSession(const SlamMap& map, const std::map<KeyframeId, int64_t>& k
       keyframe_nodes[static_cast<int64_t>(keyframe)] = node;
     }
     objects::ObjectNodeIds object_nodes;
-    const size_t written = objects::WriteObjectsToSceneGraph(*objects, keyframe_nodes, session_id,
-                                                             *ids, &object_nodes, graph);
+    objects::ObjectGraphOptions object_options;
+    object_options.embedding_model = options.embedding_model;
+    objects::ObjectWriteStats stats;
+    objects::WriteObjectsToSceneGraph(*objects, keyframe_nodes, session_id, *ids, &object_nodes,
+                                      graph, object_options, &stats);
     for (const auto& [object, node] : object_nodes) {
       if (graph->HasNode(node) && !graph->Parent(node)) {
         graph->AddEdge(Edge(environment, node, EdgeType::kHierarchy));
       }
     }
-    if (objects_written != nullptr) *objects_written = written;
+    if (object_stats != nullptr) *object_stats = stats;
   }
   return session_id;
 }
@@ -138,8 +141,12 @@ SessionWriteResult WriteSlamSession(const std::string& map_dir, const SlamMap& m
   std::unique_ptr<MapStore> store = MapStore::OpenOrCreate(map_dir);
   SceneGraph graph = store->LoadLatest();
   SessionWriteResult result;
+  objects::ObjectWriteStats object_stats;
   result.session = AddSlamSession(map, keyframe_frames, options, &graph, &result.session_name,
-                                  objects, &result.objects);
+                                  objects, &object_stats);
+  result.objects = object_stats.objects;
+  result.object_embeddings = object_stats.embeddings;
+  result.embedding_problem = object_stats.embedding_problem;
   result.version = store->Commit(graph, CommitInfo("run", result.session_name));
   result.keyframes = map.keyframes().size();
   result.points = map.points().size();

@@ -12,6 +12,7 @@
 #include "graph/scene/scene_graph.h"
 #include "graph/store/map_store.h"
 #include "slam/map/slam_map.h"
+#include "slam/objects/object_graph.h"
 #include "slam/objects/object_mapper.h"
 
 namespace mcoo {
@@ -27,6 +28,10 @@ struct SessionWriteOptions {
   nlohmann::json metadata = nlohmann::json::object();
   // Seeds node ids (0 = random, as for real sessions).
   uint64_t id_seed = 0;
+  // The model of the detections' embeddings (FramePerception::embedding_model,
+  // "unspecified" when the perception names none): objects get fused
+  // embeddings in it. "" = write no object embeddings.
+  std::string embedding_model;
 };
 
 struct SessionWriteResult {
@@ -36,6 +41,8 @@ struct SessionWriteResult {
   size_t keyframes = 0;
   size_t points = 0;
   size_t objects = 0;  // object nodes written
+  size_t object_embeddings = 0;   // ... of which with an embedding
+  std::string embedding_problem;  // why they have none (ObjectWriteStats)
   size_t nodes = 0;  // in the map after the commit
   size_t edges = 0;
 };
@@ -46,13 +53,13 @@ struct SessionWriteResult {
 // chunk per keyframe holding the points it created. `keyframe_frames` maps
 // keyframes to their frame numbers. Returns the session node's id.
 // `objects`, when given, are written into the object layer (children of
-// the environment, observation edges from their keyframes); the number
-// written goes to `objects_written`.
+// the environment, observation edges from their keyframes, embeddings in
+// options.embedding_model); what was written goes to `object_stats`.
 NodeId AddSlamSession(const SlamMap& map, const std::map<KeyframeId, int64_t>& keyframe_frames,
                       const SessionWriteOptions& options, SceneGraph* graph,
                       std::string* session_name = nullptr,
                       const objects::ObjectMapper* objects = nullptr,
-                      size_t* objects_written = nullptr);
+                      objects::ObjectWriteStats* object_stats = nullptr);
 
 // Opens (or creates) the map at `map_dir`, adds the session to its latest
 // version and commits it as one version (command "run").

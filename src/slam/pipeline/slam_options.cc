@@ -134,6 +134,12 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.association.assign_score", &ob.association.assign_score},
       {"objects.association.link_bonus", &ob.association.link_bonus},
       {"objects.association.relink_score", &ob.association.relink_score},
+      {"objects.embedding.outlier_sigmas", &ob.embedding.outlier_sigmas},
+      {"objects.embedding.min_outlier_margin", &ob.embedding.min_outlier_margin},
+      {"objects.embedding.iterations", &ob.embedding.iterations},
+      {"objects.embedding.full_crop_weight", &ob.embedding.full_crop_weight},
+      {"objects.embedding.masked_crop_weight", &ob.embedding.masked_crop_weight},
+      {"objects.embedding.masked_no_bg_crop_weight", &ob.embedding.masked_no_bg_crop_weight},
   };
   for (const auto& [prefix, f] :
        {std::pair<std::string, FeatureExtractorOptions*>{"features.", &o->features},

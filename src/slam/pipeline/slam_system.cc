@@ -791,6 +791,26 @@ void SlamSystem::SetKeyframePerception(KeyframeId id, FramePerception perception
   keyframe_perception_[id] = std::move(perception);
 }
 
+std::string SlamSystem::PerceptionEmbeddingModel() const {
+  std::lock_guard<std::mutex> lock(source_mutex_);
+  std::string model;
+  size_t others = 0;
+  for (const auto& [id, perception] : keyframe_perception_) {
+    if (perception.embedding_model.empty()) continue;
+    if (model.empty()) {
+      model = perception.embedding_model;
+    } else if (perception.embedding_model != model) {
+      if (others++ == 0) {
+        spdlog::warn("perception of frame {} names embedding model '{}', earlier frames '{}'",
+                     perception.frame, perception.embedding_model, model);
+      }
+    }
+  }
+  if (others > 1)
+    spdlog::warn("{} keyframes name another embedding model than '{}'", others, model);
+  return model;
+}
+
 size_t SlamSystem::keyframes_with_perception() const {
   std::lock_guard<std::mutex> lock(source_mutex_);
   return keyframe_perception_.size();

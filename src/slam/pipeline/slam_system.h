@@ -144,6 +144,10 @@ class SlamSystem {
   // pruning. Call after Finish(). The objects' body up is the options', else
   // the rig's (ObjectOptionsForRig).
   objects::ObjectMapper MapObjects(const objects::ObjectMapperOptions& options = {}) const;
+  // The embedding model the keyframes' perception names (the earliest
+  // keyframe's that names one; "" when none does). Keyframes naming another
+  // are logged.
+  std::string PerceptionEmbeddingModel() const;
 
  private:
   std::vector<CameraFeatures> ExtractAll(const MultiFrame& frame);

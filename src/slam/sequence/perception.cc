@@ -373,6 +373,10 @@ FramePerception ParsePerceptionJson(const std::string& json_text, const std::str
   if (const Json* timestamp = reader.Find(document, "timestamp_ns")) {
     perception.timestamp_ns = reader.Int(*timestamp, "timestamp_ns");
   }
+  if (const Json* model = reader.Find(document, "embedding_model")) {
+    perception.embedding_model = reader.String(*model, "embedding_model");
+    if (perception.embedding_model.empty()) reader.Fail("embedding_model", "empty name");
+  }
   const Json& cameras = reader.Require(document, "cameras", "");
   reader.ExpectArray(cameras, "cameras");
   perception.cameras.reserve(cameras.size());
@@ -530,6 +534,7 @@ std::string PerceptionToJson(const FramePerception& perception,
   json["version"] = 1;
   json["frame"] = perception.frame;
   if (perception.timestamp_ns) json["timestamp_ns"] = *perception.timestamp_ns;
+  if (!perception.embedding_model.empty()) json["embedding_model"] = perception.embedding_model;
   Json cameras = Json::array();
   for (const CameraPerception& camera : perception.cameras) {
     Json camera_json = Json::object();

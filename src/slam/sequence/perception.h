@@ -79,6 +79,9 @@ struct CameraPerception {
 struct FramePerception {
   int64_t frame = 0;                    // the sequence's frame number
   std::optional<int64_t> timestamp_ns;  // when given, must match the sequence
+  // The encoder that made the frame's embeddings ("clip-vit-b32"); empty
+  // when not given. A run's map records it as its embedding model.
+  std::string embedding_model;
   std::vector<CameraPerception> cameras;
 
   // The entry for rig camera `camera_index` (after resolving), or null.

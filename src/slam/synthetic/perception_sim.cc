@@ -12,6 +12,7 @@
 
 #include "graph/util/error.h"
 #include "slam/sequence/mask_codec.h"
+#include "slam/synthetic/gt_scene_graph.h"
 #include "slam/synthetic/object_catalog.h"
 #include "slam/synthetic/synthetic_math.h"
 
@@ -151,8 +152,22 @@ PerceptionErrorOptions ReadPerceptionErrorOptions(const std::filesystem::path& p
   return ParsePerceptionErrorOptions(text.str(), path.string());
 }
 
+void DetectionEmbeddingOptions::Check() const {
+  if (dimension < 0 || dimension > 65536) {
+    ThrowInputError("embedding dimension",
+                    "must be in [0, 65536] (0 = no embeddings), got " + std::to_string(dimension));
+  }
+  if (!(instance_spread >= 0.0 && instance_spread <= 100.0)) {
+    ThrowInputError("embedding instance_spread", "must be in [0, 100]");
+  }
+  if (!(view_spread >= 0.0 && view_spread <= 100.0)) {
+    ThrowInputError("embedding view_spread", "must be in [0, 100]");
+  }
+}
+
 void PerceptionSimOptions::Check() const {
   errors.Check();
+  embeddings.Check();
   if (min_area_px < 1 || min_area_px > 1000000) {
     ThrowInputError("min_area_px", "must be in [1, 1e6]");
   }
@@ -202,6 +217,50 @@ void PerceptionSimulator::SwapTracks(int64_t frame, size_t camera, int64_t previ
   }
 }
 
+std::vector<float> PerceptionSimulator::DetectionEmbedding(int64_t frame, size_t camera, int64_t id,
+                                                           int64_t k, double area_term) {
+  const DetectionEmbeddingOptions& options = options_.embeddings;
+  // Its own stream per detection: nothing else draws from it.
+  Random rng(
+      Mix64(Mix64(Mix64(Mix64(options_.seed, 0x656d62ULL), static_cast<uint64_t>(frame)), camera),
+            static_cast<uint64_t>(id != 0 ? id : -1 - k)));
+  std::vector<float> base;
+  if (id != 0) {
+    auto found = instance_embeddings_.find(id);
+    if (found == instance_embeddings_.end()) {
+      found = instance_embeddings_
+                  .emplace(id, SyntheticInstanceEmbedding(labels_[static_cast<size_t>(id - 1)], id,
+                                                          options.world_seed, options.dimension,
+                                                          options.instance_spread))
+                  .first;
+    }
+    base = found->second;
+  } else {
+    static const char* const kBackground[] = {"building", "road", "sidewalk", "grass"};
+    const char* background = kBackground[rng.Index(4)];
+    base =
+        SyntheticInstanceEmbedding(background, static_cast<int64_t>(rng.Next() >> 2),
+                                   options.world_seed, options.dimension, options.instance_spread);
+  }
+  const double spread = options.view_spread * (1.0 + 1.5 * (1.0 - std::clamp(area_term, 0.0, 1.0)));
+  const double scale = spread / std::sqrt(static_cast<double>(options.dimension));
+  std::vector<double> noisy(base.begin(), base.end());
+  double norm2 = 0.0;
+  for (double& value : noisy) {
+    value += scale * rng.Normal();
+    norm2 += value * value;
+  }
+  const double inverse = norm2 > 0.0 ? 1.0 / std::sqrt(norm2) : 0.0;
+  std::vector<float> embedding(noisy.size());
+  for (size_t i = 0; i < noisy.size(); ++i) {
+    // Four significant decimals keep the JSON small and lose nothing a
+    // cosine notices.
+    embedding[i] = static_cast<float>(std::round(noisy[i] * inverse * 1e4) / 1e4);
+  }
+  ++stats_.embeddings;
+  return embedding;
+}
+
 FramePerception PerceptionSimulator::Process(int64_t frame, int64_t timestamp_ns,
                                              const std::vector<cv::Mat>& instance_ids) {
   if (instance_ids.size() != rig_.size()) {
@@ -213,6 +272,7 @@ FramePerception PerceptionSimulator::Process(int64_t frame, int64_t timestamp_ns
   FramePerception perception;
   perception.frame = frame;
   perception.timestamp_ns = timestamp_ns;
+  if (options_.embeddings.dimension > 0) perception.embedding_model = kSyntheticEmbeddingModelName;
   // Detection -> instance (0 for false positives), for view groups.
   std::vector<std::vector<int64_t>> instances(rig_.size());
   const std::vector<ObjectClass>& classes = ObjectClasses();
@@ -377,6 +437,9 @@ FramePerception PerceptionSimulator::Process(int64_t frame, int64_t timestamp_ns
       }
       detection.track_id = track.track_id;
       detection.gt = DetectionGroundTruth{id, truth};
+      if (options_.embeddings.dimension > 0) {
+        detection.embedding = DetectionEmbedding(frame, c, id, 0, area_term);
+      }
       camera.detections.push_back(std::move(detection));
       instances[c].push_back(id);
     }
@@ -418,6 +481,9 @@ FramePerception PerceptionSimulator::Process(int64_t frame, int64_t timestamp_ns
       }
       detection.track_id = state.next_track_id++;
       detection.gt = DetectionGroundTruth{std::nullopt, ""};
+      if (options_.embeddings.dimension > 0) {
+        detection.embedding = DetectionEmbedding(frame, c, 0, k, 0.5);
+      }
       camera.detections.push_back(std::move(detection));
       instances[c].push_back(0);
       ++stats_.false_positives;

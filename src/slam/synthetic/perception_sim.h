@@ -46,8 +46,30 @@ PerceptionErrorOptions ParsePerceptionErrorOptions(const std::string& text,
                                                    const std::string& source);
 PerceptionErrorOptions ReadPerceptionErrorOptions(const std::filesystem::path& path);
 
+// Per-detection embeddings in the synthetic embedding model
+// (mcoo-synthetic-class-v1, see gt_scene_graph.h), standing in for the CLIP
+// features of each detection's crop. A true detection carries its object's
+// instance embedding (SyntheticInstanceEmbedding with `world_seed`, the
+// vector the ground-truth map gives that object) plus per-view Gaussian
+// noise of norm ~`view_spread` for a large detection, up to 2.5 times that
+// for the smallest (small crops give noisier features), renormalized; a
+// label confusion keeps the embedding of what the crop shows. A false
+// positive carries the embedding of a background class (building, road,
+// sidewalk, grass: unrelated to every object class). Drawn from their own
+// random streams, so turning embeddings on changes nothing else.
+struct DetectionEmbeddingOptions {
+  int dimension = 0;              // 0 = no embeddings
+  double instance_spread = 0.35;  // as GtSceneGraphOptions::embedding_spread
+  double view_spread = 0.25;
+  uint64_t world_seed = 1;  // the synth seed (the ground-truth map's instance embeddings)
+
+  // Throws InputError naming the field that is out of range.
+  void Check() const;
+};
+
 struct PerceptionSimOptions {
   PerceptionErrorOptions errors;  // what goes wrong
+  DetectionEmbeddingOptions embeddings;
   int min_area_px = 40;      // objects with fewer visible pixels in an image are not detectable
   bool write_masks = false;  // also attach each detection's RLE mask
   uint64_t seed = 1;         // all random decisions derive from it (and frame, camera, object)
@@ -70,6 +92,7 @@ struct PerceptionStats {
   int64_t track_swaps = 0;
   int64_t border_touching = 0;  // true detections whose mask touches the image border
   int64_t truncated = 0;
+  int64_t embeddings = 0;  // detections given an embedding
 };
 
 // Turns per-camera instance-id images (CV_32SC1, object id >= 1, anything
@@ -116,6 +139,11 @@ class PerceptionSimulator {
   void SwapTracks(int64_t frame, size_t camera, int64_t previous_frame,
                   const std::vector<int64_t>& order, CameraState* state);
 
+  // The embedding of a detection of instance `id` (0: a false positive)
+  // with `area_term` in (0, 1] (1 for large detections).
+  std::vector<float> DetectionEmbedding(int64_t frame, size_t camera, int64_t id, int64_t k,
+                                        double area_term);
+
   const Rig& rig_;
   std::vector<std::string> labels_;
   std::vector<Footprint> footprints_;  // scratch, per image
@@ -123,6 +151,7 @@ class PerceptionSimulator {
   std::vector<CameraState> cameras_;
   int64_t last_frame_ = -1;
   PerceptionStats stats_;
+  std::map<int64_t, std::vector<float>> instance_embeddings_;  // by instance id
 };
 
 }  // namespace mcoo::synthetic

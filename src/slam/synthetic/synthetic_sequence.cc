@@ -16,6 +16,7 @@
 #include "slam/rig/rig_io.h"
 #include "slam/sequence/native_sequence.h"
 #include "slam/sequence/perception.h"
+#include "slam/synthetic/gt_scene_graph.h"
 #include "slam/synthetic/object_catalog.h"
 #include "slam/synthetic/parallel.h"
 #include "slam/synthetic/synthetic_math.h"
@@ -105,6 +106,7 @@ Json StatsJson(const PerceptionStats& stats) {
           {"track_swaps", stats.track_swaps},
           {"border_touching", stats.border_touching},
           {"truncated", stats.truncated},
+          {"embeddings", stats.embeddings},
           {"miss_rate", rate(stats.missed, stats.detectable)},
           {"false_positive_rate", rate(stats.false_positives, stats.images)},
           {"label_confusion_rate", rate(stats.label_confusions, stats.detectable - stats.missed)},
@@ -144,6 +146,13 @@ std::string MetadataJson(const SynthOptions& options, const Rig& rig, const Synt
         {"min_area_px", options.perception.min_area_px},
         {"errors", ErrorsJson(options.perception.errors)}}},
   };
+  if (options.perception.embeddings.dimension > 0) {
+    const DetectionEmbeddingOptions& embeddings = options.perception.embeddings;
+    document["perception"]["embeddings"] = {{"model", kSyntheticEmbeddingModelName},
+                                            {"dimension", embeddings.dimension},
+                                            {"instance_spread", embeddings.instance_spread},
+                                            {"view_spread", embeddings.view_spread}};
+  }
   if (summary != nullptr) {
     document["trajectory"] = {
         {"path_length_m", summary->trajectory.path_length_m},
@@ -233,6 +242,7 @@ SynthOptions ResolveSynthSeeds(const SynthOptions& requested) {
   options.world.seed = options.seed;
   options.drive.seed = options.seed;
   options.perception.seed = Mix64(options.seed, 0x7065726365ULL);  // "perce"
+  options.perception.embeddings.world_seed = options.seed;
   return options;
 }
 
