@@ -377,6 +377,14 @@ void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
         << Fixed(u.normalized_error_median, 2) << ", " << Fixed(100.0 * u.within_3_sigma, 1)
         << "% within 3 sigma (" << u.matched_objects << " matches)\n";
   }
+  if (result.embeddings) {
+    const EmbeddingEvaluation& e = *result.embeddings;
+    out << "embeddings    cosine to the true embedding median " << Fixed(e.cosine.median, 3)
+        << " (min " << Fixed(e.cosine.min, 3) << "); nearest true embedding is its own object's "
+        << Fixed(100.0 * e.nearest_is_own, 1) << "%, of its class "
+        << Fixed(100.0 * e.nearest_has_class, 1) << "% (" << e.matched_objects << " matches, "
+        << e.gt_with_embedding << " candidates)\n";
+  }
   out << "\n";
   char line[256];
   std::snprintf(line, sizeof(line), "%-20s %6s %7s %6s %7s %5s %9s %7s %10s %7s\n", "class", "gt",

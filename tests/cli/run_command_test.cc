@@ -226,8 +226,16 @@ TEST(RunCommand, FusesDetectionEmbeddingsIntoObjectEmbeddings) {
   const CliResult eval = RunCli(
       {"eval", "objects", "--map", map, "--gt", (sequence / "objects_gt.json").string(), "--json"});
   ASSERT_EQ(eval.code, 0) << eval.err;
-  const nlohmann::json matches = nlohmann::json::parse(eval.out)["matches"];
+  const nlohmann::json evaluation = nlohmann::json::parse(eval.out);
+  const nlohmann::json& matches = evaluation["matches"];
   ASSERT_GE(matches.size(), 10u);
+  // objects_gt.json carries the instance embeddings: the evaluation's figures.
+  const nlohmann::json& figures = evaluation["embeddings"];
+  ASSERT_TRUE(figures.is_object()) << eval.out;
+  EXPECT_EQ(figures["matched_objects"], matches.size());
+  EXPECT_GT(figures["cosine"]["median"].get<double>(), 0.97);
+  EXPECT_GE(figures["nearest_is_own"].get<double>(), 0.95);
+  EXPECT_GE(figures["nearest_has_class"].get<double>(), 0.95);
   std::vector<double> cosines;
   size_t class_right = 0;
   for (const nlohmann::json& match : matches) {

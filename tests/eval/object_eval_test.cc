@@ -639,6 +639,44 @@ TEST(ObjectEvalTest, RelatesCentreCovariancesToTheErrors) {
   EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["uncertainty"].is_null());
 }
 
+// Embeddings: cosine to the true one, and whether the nearest true
+// embedding is the object's own / of its class, on hand-made vectors.
+TEST(ObjectEvalTest, ComparesEmbeddingsWithTheTrueOnes) {
+  std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {10, 0, 0}),
+                                       Gt(3, "tree", {20, 0, 0}), Gt(4, "tree", {30, 0, 0})};
+  gt[0].embedding = {1, 0, 0, 0};
+  gt[1].embedding = {0.8f, 0.6f, 0, 0};  // another car: near car 1
+  gt[2].embedding = {0, 0, 1, 0};
+  gt[3].embedding = {0, 0, 0, 1};
+  std::vector<EstimatedObject> est = {Est(100, "car", {0, 0, 0}), Est(101, "car", {10, 0, 0}),
+                                      Est(102, "tree", {20, 0, 0}), Est(103, "tree", {30, 0, 0})};
+  est[0].embedding = {2, 0, 0, 0};        // cosine 1 (not normalized on purpose)
+  est[1].embedding = {1, 0, 0, 0};        // cosine 0.8 to its own, 1 to car 1: wrong instance
+  est[2].embedding = {0, 0, 0.6f, 0.8f};  // 0.6 to its own, 0.8 to tree 4: wrong instance
+  // est[3] has none; not counted.
+  const ObjectEvaluation result = EvaluateObjects(gt, est);
+  ASSERT_EQ(result.matches.size(), 4u);
+  ASSERT_TRUE(result.embeddings);
+  const EmbeddingEvaluation& e = *result.embeddings;
+  EXPECT_EQ(e.matched_objects, 3u);
+  EXPECT_EQ(e.gt_with_embedding, 4u);
+  EXPECT_NEAR(e.cosine.median, 0.8, 1e-6);
+  EXPECT_NEAR(e.cosine.min, 0.6, 1e-6);
+  EXPECT_NEAR(e.cosine.max, 1.0, 1e-6);
+  EXPECT_NEAR(e.nearest_is_own, 1.0 / 3.0, 1e-12);
+  EXPECT_NEAR(e.nearest_has_class, 1.0, 1e-12);  // each nearest is of the right class
+  const nlohmann::json json = result.ToJson(gt, est);
+  EXPECT_EQ(json["embeddings"]["matched_objects"], 3);
+  EXPECT_NEAR(json["embeddings"]["cosine"]["median"].get<double>(), 0.8, 1e-6);
+  // Another dimension, or no true embeddings: no figures.
+  est[0].embedding = {1, 0};
+  est[1].embedding.clear();
+  est[2].embedding.clear();
+  EXPECT_FALSE(EvaluateObjects(gt, est).embeddings);
+  for (GroundTruthObject& g : gt) g.embedding.clear();
+  EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["embeddings"].is_null());
+}
+
 TEST(ObjectEvalTest, PerfectAssociationScoresOne) {
   const std::vector<DetectionTruth> detections = {Det(1, 0, 0, 1), Det(2, 0, 0, 1), Det(2, 1, 0, 2),
                                                   Det(3, 1, 0, 2)};
@@ -669,9 +707,12 @@ TEST(ObjectGroundTruthTest, ParsesObjectsGtJson) {
       R"({"frame": "world", "objects": [
            {"id": 1, "class": "car", "center": [1, 2, 0.7], "semi_axes": [2.2, 0.9, 0.7],
             "rotation": [0, 0, 0.7071067811865476, 0.7071067811865476], "road_segment": 3},
-           {"id": 7, "class": "fire hydrant", "center": [4, 5, 0.4], "semi_axes": [0.2, 0.2, 0.4]}]})",
+           {"id": 7, "class": "fire hydrant", "center": [4, 5, 0.4], "semi_axes": [0.2, 0.2, 0.4],
+            "embedding": [0.5, -0.25, 1]}]})",
       "objects_gt.json");
   ASSERT_EQ(objects.size(), 2u);
+  EXPECT_TRUE(objects[0].embedding.empty());
+  EXPECT_EQ(objects[1].embedding, (std::vector<float>{0.5f, -0.25f, 1.0f}));
   EXPECT_EQ(objects[0].instance_id, 1);
   EXPECT_EQ(objects[0].class_name, "car");
   EXPECT_EQ(objects[0].ellipsoid.center, Eigen::Vector3d(1, 2, 0.7));
@@ -708,6 +749,20 @@ TEST(ObjectGroundTruthTest, BadInputNamesTheFileAndField) {
                 .find("objects[1].id: repeated id 1"),
             std::string::npos);
   EXPECT_NE(error(R"({"objects": [{"class": "car"}]})").find("objects[0].id"), std::string::npos);
+  EXPECT_NE(error(R"({"objects": [{"id": 1, "class": "car", "center": [0, 0, 0],
+                                   "semi_axes": [1, 1, 1], "embedding": []}]})")
+                .find("objects[0].embedding: expected an array of 1 to 65536 numbers"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"objects": [{"id": 1, "class": "car", "center": [0, 0, 0],
+                                   "semi_axes": [1, 1, 1], "embedding": [1, "x"]}]})")
+                .find("objects[0].embedding[1]: expected a number"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"objects": [{"id": 1, "class": "car", "center": [0, 0, 0],
+                                   "semi_axes": [1, 1, 1], "embedding": [1, 0]},
+                                  {"id": 2, "class": "car", "center": [5, 0, 0],
+                                   "semi_axes": [1, 1, 1], "embedding": [1, 0, 0]}]})")
+                .find("objects[1].embedding: 3 values where objects[0].embedding has 2"),
+            std::string::npos);
   EXPECT_NE(InputErrorOf([] {
               ReadObjectsGroundTruth("/nonexistent/objects_gt.json");
             }).find("/nonexistent/objects_gt.json: no such file"),

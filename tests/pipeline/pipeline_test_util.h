@@ -17,8 +17,9 @@
 namespace mcoo::testing {
 
 // Bump when what the generator writes changes, so build trees re-render
-// (2: rig.yaml says body_up).
-constexpr const char* kSyntheticCacheVersion = "ok 2";
+// (2: rig.yaml says body_up; 3: objects_gt.json carries instance embeddings
+// with detection embeddings).
+constexpr const char* kSyntheticCacheVersion = "ok 3";
 
 inline std::filesystem::path CachedSyntheticSequence(const std::string& name,
                                                      synthetic::SynthOptions options) {

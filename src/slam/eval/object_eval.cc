@@ -237,6 +237,64 @@ std::optional<UncertaintyEvaluation> EvaluateUncertainty(
 
 }  // namespace
 
+double EmbeddingCosine(const std::vector<float>& a, const std::vector<float>& b) {
+  double dot = 0.0;
+  double na = 0.0;
+  double nb = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    dot += static_cast<double>(a[i]) * b[i];
+    na += static_cast<double>(a[i]) * a[i];
+    nb += static_cast<double>(b[i]) * b[i];
+  }
+  return na > 0.0 && nb > 0.0 ? dot / std::sqrt(na * nb) : 0.0;
+}
+
+std::optional<EmbeddingEvaluation> EvaluateEmbeddings(
+    const ObjectEvaluation& result, const std::vector<GroundTruthObject>& gt,
+    const std::vector<EstimatedObject>& estimates) {
+  std::vector<double> cosines;
+  size_t own = 0;
+  size_t same_class = 0;
+  size_t candidates = 0;
+  for (const ObjectMatch& match : result.matches) {
+    const std::vector<float>& estimate = estimates[match.est_index].embedding;
+    const GroundTruthObject& truth = gt[match.gt_index];
+    if (estimate.empty() || estimate.size() != truth.embedding.size()) continue;
+    cosines.push_back(EmbeddingCosine(estimate, truth.embedding));
+    double best = -2.0;
+    size_t nearest = match.gt_index;
+    candidates = 0;
+    for (size_t i = 0; i < gt.size(); ++i) {
+      if (gt[i].embedding.size() != estimate.size()) continue;
+      ++candidates;
+      const double cosine = EmbeddingCosine(estimate, gt[i].embedding);
+      if (cosine > best) {
+        best = cosine;
+        nearest = i;
+      }
+    }
+    own += nearest == match.gt_index ? 1 : 0;
+    same_class += gt[nearest].class_name == truth.class_name ? 1 : 0;
+  }
+  if (cosines.empty()) return std::nullopt;
+  EmbeddingEvaluation evaluation;
+  evaluation.matched_objects = cosines.size();
+  evaluation.nearest_is_own = static_cast<double>(own) / static_cast<double>(cosines.size());
+  evaluation.nearest_has_class =
+      static_cast<double>(same_class) / static_cast<double>(cosines.size());
+  evaluation.gt_with_embedding = candidates;
+  evaluation.cosine = ComputeRatioStats(std::move(cosines));
+  return evaluation;
+}
+
+Json EmbeddingEvaluation::ToJson() const {
+  return {{"matched_objects", matched_objects},
+          {"cosine", cosine.ToJson()},
+          {"nearest_is_own", nearest_is_own},
+          {"nearest_has_class", nearest_has_class},
+          {"gt_with_embedding", gt_with_embedding}};
+}
+
 Json UncertaintyEvaluation::ToJson() const {
   return {{"rank_correlation", rank_correlation ? Json(*rank_correlation) : Json(nullptr)},
           {"ranked_objects", ranked_objects},
@@ -540,6 +598,7 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     }
   }
   result.uncertainty = EvaluateUncertainty(result, gt, estimates);
+  result.embeddings = EvaluateEmbeddings(result, gt, estimates);
   return result;
 }
 
@@ -587,6 +646,7 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
   json["classes"] = std::move(per_class);
   json["association"] = association ? association->ToJson() : Json(nullptr);
   json["uncertainty"] = uncertainty ? uncertainty->ToJson() : Json(nullptr);
+  json["embeddings"] = embeddings ? embeddings->ToJson() : Json(nullptr);
   Json match_list = Json::array();
   for (const ObjectMatch& m : matches) {
     match_list.push_back({{"gt_id", gt[m.gt_index].instance_id},
@@ -680,6 +740,8 @@ std::vector<GroundTruthObject> ParseObjectsGroundTruth(const std::string& json_t
   if (!list.is_array()) reader.Fail("objects", "expected an array");
   std::vector<GroundTruthObject> objects;
   std::set<int64_t> ids;
+  size_t embedding_dimension = 0;  // of the first object with an embedding
+  std::string first_embedding;
   for (size_t k = 0; k < list.size(); ++k) {
     const std::string path = "objects[" + std::to_string(k) + "]";
     const Json& entry = list[k];
@@ -714,6 +776,26 @@ std::vector<GroundTruthObject> ParseObjectsGroundTruth(const std::string& json_t
                                             FormatNumber(quaternion.norm()));
       }
       object.ellipsoid.rotation = quaternion.normalized();
+    }
+    const auto embedding = entry.find("embedding");
+    if (embedding != entry.end() && !embedding->is_null()) {
+      const std::string embedding_path = path + ".embedding";
+      if (!embedding->is_array() || embedding->empty() || embedding->size() > 65536) {
+        reader.Fail(embedding_path, "expected an array of 1 to 65536 numbers");
+      }
+      const Eigen::VectorXd values = reader.Numbers(*embedding, embedding->size(), embedding_path);
+      if (embedding_dimension == 0) {
+        embedding_dimension = static_cast<size_t>(values.size());
+        first_embedding = embedding_path;
+      } else if (embedding_dimension != static_cast<size_t>(values.size())) {
+        reader.Fail(embedding_path, std::to_string(values.size()) + " values where " +
+                                        first_embedding + " has " +
+                                        std::to_string(embedding_dimension));
+      }
+      object.embedding.reserve(static_cast<size_t>(values.size()));
+      for (Eigen::Index i = 0; i < values.size(); ++i) {
+        object.embedding.push_back(static_cast<float>(values(i)));
+      }
     }
     objects.push_back(std::move(object));
   }
@@ -799,6 +881,7 @@ std::vector<EstimatedObject> EstimatedObjectsFromGraph(const SceneGraph& graph,
                                   "semi-axis <= 0)");
     }
     object.ellipsoid.rotation.normalize();
+    object.embedding = node.embedding;
     if (node.metadata.is_object()) {
       const auto list = node.metadata.find("observations");
       if (list != node.metadata.end() && !list->is_null()) {

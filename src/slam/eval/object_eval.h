@@ -58,6 +58,8 @@ struct EstimatedObject {
   // The covariance (m^2, the estimate's frame) of the centre, when the map
   // has one (metadata.centre_covariance); only the uncertainty figures use it.
   std::optional<Eigen::Matrix3d> centre_covariance;
+  // The node's embedding (empty when none); only the embedding figures use it.
+  std::vector<float> embedding;
 };
 
 // A ground-truth object (objects_gt.json).
@@ -65,6 +67,10 @@ struct GroundTruthObject {
   int64_t instance_id = 0;  // the id detections carry in gt.instance_id
   std::string class_name;
   objects::Ellipsoid ellipsoid;
+  // Its true embedding, when the ground truth gives one (optional
+  // "embedding"; mcoo synth --detection-embeddings writes the instance
+  // embedding its detections' vectors are drawn around).
+  std::vector<float> embedding;
 };
 
 // One detection of the perception with its ground truth, when it has some.
@@ -215,6 +221,22 @@ struct UncertaintyEvaluation {
   nlohmann::json ToJson() const;
 };
 
+// How the matched estimates' embeddings compare with their ground-truth
+// objects' true ones (pairs where both have one of one dimension).
+struct EmbeddingEvaluation {
+  size_t matched_objects = 0;
+  RatioStats cosine;  // the estimate's embedding against its object's
+  // Share of those whose embedding's nearest true embedding (cosine, over
+  // every ground-truth object with one) is its own object's: the map's
+  // vector identifies the instance ...
+  double nearest_is_own = 0.0;
+  // ... and share whose nearest true embedding is of its object's class.
+  double nearest_has_class = 0.0;
+  size_t gt_with_embedding = 0;  // the candidates of that search
+
+  nlohmann::json ToJson() const;
+};
+
 // Everything EvaluateObjects computes.
 struct ObjectEvaluation {
   ObjectEvalOptions options;
@@ -243,6 +265,8 @@ struct ObjectEvaluation {
   std::vector<RangeBin> by_range;
   // When some matched estimate has a centre covariance.
   std::optional<UncertaintyEvaluation> uncertainty;
+  // When some matched pair both carry embeddings of one dimension.
+  std::optional<EmbeddingEvaluation> embeddings;
 
   // The JSON documented in docs/objects.md (without the input names, which
   // the caller adds). Ids come from the two lists.

@@ -1,6 +1,7 @@
 #include "slam/synthetic/synthetic_sequence.h"
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -181,17 +182,28 @@ void SynthOptions::Check() const {
   perception.Check();
 }
 
-std::string ObjectsGroundTruthJson(const SyntheticWorld& world) {
+std::string ObjectsGroundTruthJson(const SyntheticWorld& world,
+                                   const DetectionEmbeddingOptions& embeddings) {
   Json objects = Json::array();
   for (const WorldObject& object : world.objects()) {
     const Eigen::Quaterniond& q = object.rotation;
-    objects.push_back({{"id", object.id},
-                       {"class", object.class_name},
-                       {"center", Vec(object.center)},
-                       {"semi_axes", Vec(object.semi_axes)},
-                       {"rotation", {q.x(), q.y(), q.z(), q.w()}},
-                       {"road_segment", object.road_segment},
-                       {"on_road", object.on_road}});
+    Json entry = {{"id", object.id},
+                  {"class", object.class_name},
+                  {"center", Vec(object.center)},
+                  {"semi_axes", Vec(object.semi_axes)},
+                  {"rotation", {q.x(), q.y(), q.z(), q.w()}},
+                  {"road_segment", object.road_segment},
+                  {"on_road", object.on_road}};
+    if (embeddings.dimension > 0) {
+      Json vector = Json::array();
+      for (const float value :
+           SyntheticInstanceEmbedding(object.class_name, object.id, embeddings.world_seed,
+                                      embeddings.dimension, embeddings.instance_spread)) {
+        vector.push_back(std::round(static_cast<double>(value) * 1e5) / 1e5);
+      }
+      entry["embedding"] = std::move(vector);
+    }
+    objects.push_back(std::move(entry));
   }
   Json classes = Json::array();
   for (const ObjectClass& object_class : ObjectClasses()) classes.push_back(object_class.name);
@@ -271,7 +283,7 @@ SynthSummary WriteSyntheticSequence(const SynthOptions& requested, const SynthPr
   WriteText(out / "synth.json", MetadataJson(options, rig, world, false, nullptr));
   WriteRigYaml(rig, out / "rig.yaml");
   WriteText(out / "roads.json", RoadsJson(world.roads()));
-  WriteText(out / "objects_gt.json", ObjectsGroundTruthJson(world));
+  WriteText(out / "objects_gt.json", ObjectsGroundTruthJson(world, options.perception.embeddings));
   Trajectory ground_truth;
   ground_truth.source = "mcoo synth";
   for (const DriveFrame& frame : drive.frames()) {

@@ -67,8 +67,12 @@ SynthSummary WriteSyntheticSequence(const SynthOptions& options,
 
 // The ground-truth documents, also used by tests: objects_gt.json (each
 // object's bounding ellipsoid in the world frame) and roads.json (segments
-// as polylines with widths, intersections with their types).
-std::string ObjectsGroundTruthJson(const SyntheticWorld& world);
+// as polylines with widths, intersections with their types). With
+// `embeddings` of a dimension > 0, each object also carries its instance
+// embedding ("embedding", the vector its detections' embeddings are drawn
+// around; see DetectionEmbeddingOptions).
+std::string ObjectsGroundTruthJson(const SyntheticWorld& world,
+                                   const DetectionEmbeddingOptions& embeddings = {});
 std::string RoadsJson(const RoadNetwork& roads);
 
 }  // namespace mcoo::synthetic
