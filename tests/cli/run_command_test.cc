@@ -19,6 +19,8 @@
 namespace mcoo::cli {
 namespace {
 
+using ::mcoo::testing::Cosine;
+
 using ::mcoo::testing::TempDir;
 using ::mcoo::testing::WriteFile;
 
@@ -186,16 +188,6 @@ TEST(RunCommand, LiveReplayIsPacedAndReportsLatency) {
   EXPECT_GE(latency["median_ms"].get<double>(),
             summary["stages"]["live_queued"]["median_ms"].get<double>());
   EXPECT_TRUE(summary["lost_intervals"].empty());
-}
-
-double Cosine(const std::vector<float>& a, const std::vector<float>& b) {
-  double dot = 0.0, na = 0.0, nb = 0.0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    dot += static_cast<double>(a[i]) * b[i];
-    na += static_cast<double>(a[i]) * a[i];
-    nb += static_cast<double>(b[i]) * b[i];
-  }
-  return dot / std::sqrt(na * nb);
 }
 
 // Detections that carry embeddings give every object the embedding fused

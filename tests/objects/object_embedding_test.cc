@@ -8,20 +8,14 @@
 
 #include <gtest/gtest.h>
 
+#include "test_util.h"
+
 #include "graph/util/error.h"
 
 namespace mcoo::objects {
 namespace {
 
-double Cosine(const std::vector<float>& a, const std::vector<float>& b) {
-  double dot = 0.0, na = 0.0, nb = 0.0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    dot += static_cast<double>(a[i]) * b[i];
-    na += static_cast<double>(a[i]) * a[i];
-    nb += static_cast<double>(b[i]) * b[i];
-  }
-  return dot / std::sqrt(na * nb);
-}
+using ::mcoo::testing::Cosine;
 
 double Norm(const std::vector<float>& a) {
   double n = 0.0;

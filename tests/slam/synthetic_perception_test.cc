@@ -22,6 +22,8 @@
 namespace mcoo::synthetic {
 namespace {
 
+using ::mcoo::testing::Cosine;
+
 constexpr int kWidth = 160;
 constexpr int kHeight = 120;
 constexpr int kObjects = 30;
@@ -460,16 +462,6 @@ TEST(SyntheticPerceptionTest, TracksPersistWhileVisibleAndViewGroupsLinkCameras)
   for (int k = 1; k < 5; ++k) EXPECT_EQ(car_tracks[k], car_tracks[0]);
   EXPECT_NE(car_tracks[5], car_tracks[4]);  // a new track after the object was gone
   for (int k = 6; k < 9; ++k) EXPECT_EQ(car_tracks[k], car_tracks[5]);
-}
-
-double Cosine(const std::vector<float>& a, const std::vector<float>& b) {
-  double dot = 0.0, na = 0.0, nb = 0.0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    dot += static_cast<double>(a[i]) * b[i];
-    na += static_cast<double>(a[i]) * a[i];
-    nb += static_cast<double>(b[i]) * b[i];
-  }
-  return dot / std::sqrt(na * nb);
 }
 
 // Detection embeddings: the instance's ground-truth embedding (the one the

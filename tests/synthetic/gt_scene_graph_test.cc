@@ -27,24 +27,14 @@
 namespace mcoo::synthetic {
 namespace {
 
+using ::mcoo::testing::Cosine;
+
 using Json = nlohmann::json;
 
 constexpr int kFrames = 40;
 constexpr int kKeyframeEvery = 5;
 constexpr int kPointsPerKeyframe = 240;
 constexpr int kDimension = 128;
-
-double Cosine(const std::vector<float>& a, const std::vector<float>& b) {
-  double dot = 0.0;
-  double na = 0.0;
-  double nb = 0.0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    dot += static_cast<double>(a[i]) * b[i];
-    na += static_cast<double>(a[i]) * a[i];
-    nb += static_cast<double>(b[i]) * b[i];
-  }
-  return dot / std::sqrt(na * nb);
-}
 
 double Norm(const std::vector<float>& v) {
   double squared = 0.0;

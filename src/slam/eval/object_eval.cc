@@ -18,6 +18,7 @@
 #include "slam/objects/ellipsoid.h"
 #include "slam/objects/ellipsoid_estimation.h"
 #include "slam/objects/hungarian.h"
+#include "slam/objects/object_embedding.h"
 #include "slam/sequence/perception.h"
 #include "slam/sequence/sequence.h"
 
@@ -237,18 +238,6 @@ std::optional<UncertaintyEvaluation> EvaluateUncertainty(
 
 }  // namespace
 
-double EmbeddingCosine(const std::vector<float>& a, const std::vector<float>& b) {
-  double dot = 0.0;
-  double na = 0.0;
-  double nb = 0.0;
-  for (size_t i = 0; i < a.size(); ++i) {
-    dot += static_cast<double>(a[i]) * b[i];
-    na += static_cast<double>(a[i]) * a[i];
-    nb += static_cast<double>(b[i]) * b[i];
-  }
-  return na > 0.0 && nb > 0.0 ? dot / std::sqrt(na * nb) : 0.0;
-}
-
 std::optional<EmbeddingEvaluation> EvaluateEmbeddings(
     const ObjectEvaluation& result, const std::vector<GroundTruthObject>& gt,
     const std::vector<EstimatedObject>& estimates) {
@@ -260,14 +249,14 @@ std::optional<EmbeddingEvaluation> EvaluateEmbeddings(
     const std::vector<float>& estimate = estimates[match.est_index].embedding;
     const GroundTruthObject& truth = gt[match.gt_index];
     if (estimate.empty() || estimate.size() != truth.embedding.size()) continue;
-    cosines.push_back(EmbeddingCosine(estimate, truth.embedding));
+    cosines.push_back(objects::EmbeddingCosine(estimate, truth.embedding));
     double best = -2.0;
     size_t nearest = match.gt_index;
     candidates = 0;
     for (size_t i = 0; i < gt.size(); ++i) {
       if (gt[i].embedding.size() != estimate.size()) continue;
       ++candidates;
-      const double cosine = EmbeddingCosine(estimate, gt[i].embedding);
+      const double cosine = objects::EmbeddingCosine(estimate, gt[i].embedding);
       if (cosine > best) {
         best = cosine;
         nearest = i;

@@ -29,16 +29,6 @@ std::vector<float> Unit(const std::vector<double>& sum) {
   return unit;
 }
 
-double Cosine(const std::vector<float>& unit, const std::vector<float>& vector) {
-  double dot = 0.0;
-  double norm2 = 0.0;
-  for (size_t i = 0; i < vector.size(); ++i) {
-    dot += static_cast<double>(unit[i]) * vector[i];
-    norm2 += static_cast<double>(vector[i]) * vector[i];
-  }
-  return norm2 > 0.0 ? dot / std::sqrt(norm2) : -1.0;
-}
-
 double Median(std::vector<double> values) {
   const size_t mid = values.size() / 2;
   std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(mid), values.end());
@@ -51,6 +41,18 @@ double Median(std::vector<double> values) {
 }
 
 }  // namespace
+
+double EmbeddingCosine(const std::vector<float>& a, const std::vector<float>& b) {
+  double dot = 0.0;
+  double na = 0.0;
+  double nb = 0.0;
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i) {
+    dot += static_cast<double>(a[i]) * b[i];
+    na += static_cast<double>(a[i]) * a[i];
+    nb += static_cast<double>(b[i]) * b[i];
+  }
+  return na > 0.0 && nb > 0.0 ? dot / std::sqrt(na * nb) : 0.0;
+}
 
 void EmbeddingFusionOptions::Check() const {
   for (const auto& [name, weight] :
@@ -145,7 +147,7 @@ FusedEmbedding FuseEmbeddings(const std::vector<const std::vector<float>*>& vect
   for (int round = 0; round < options.iterations && !mean.empty() && members.size() > 2; ++round) {
     std::vector<double> cosines;
     cosines.reserve(members.size());
-    for (const size_t i : members) cosines.push_back(Cosine(mean, *vectors[i]));
+    for (const size_t i : members) cosines.push_back(EmbeddingCosine(mean, *vectors[i]));
     const double median = Median(cosines);
     std::vector<double> deviations;
     deviations.reserve(cosines.size());
@@ -170,7 +172,7 @@ FusedEmbedding FuseEmbeddings(const std::vector<const std::vector<float>*>& vect
   fused.used = static_cast<int>(inliers.size());
   fused.outliers += static_cast<int>(members.size() - inliers.size());
   double sum = 0.0;
-  for (const size_t i : inliers) sum += Cosine(fused.embedding, *vectors[i]);
+  for (const size_t i : inliers) sum += EmbeddingCosine(fused.embedding, *vectors[i]);
   fused.mean_cosine = sum / static_cast<double>(inliers.size());
   return fused;
 }

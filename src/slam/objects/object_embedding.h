@@ -41,6 +41,9 @@ struct EmbeddingFusionOptions {
 std::vector<float> DetectionEmbedding(const Detection& detection,
                                       const EmbeddingFusionOptions& options = {});
 
+// The cosine of two vectors of one length; 0 when either is zero.
+double EmbeddingCosine(const std::vector<float>& a, const std::vector<float>& b);
+
 struct FusedEmbedding {
   std::vector<float> embedding;  // unit length; empty when no vector was given
   int used = 0;                  // vectors fused (inliers)
