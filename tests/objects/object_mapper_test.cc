@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <random>
 #include <set>
 #include <string>
 #include <vector>
@@ -30,6 +31,7 @@ using testing::PixelOutline;
 using testing::Print;
 using testing::RunMapper;
 using testing::Stream;
+using testing::StreamKeyframe;
 using testing::StreamOptions;
 
 // The stream's outlines are exact ellipsoid outlines: the ellipse fit is
@@ -472,6 +474,110 @@ TEST_F(ObjectMapperStreamTest, PoseUpdatesMoveObjectsAndGraphExport) {
                                      &graph, strict),
             0u);
   EXPECT_EQ(graph.CountOfType(NodeType::kObject), 0u);
+}
+
+// Detections' embeddings: one per object fused from its own, written with
+// the map's model; a detection of another dimension keeps none; a map that
+// holds another model's vectors keeps them and the objects get none.
+TEST_F(ObjectMapperStreamTest, FusesDetectionEmbeddingsIntoTheObjects) {
+  constexpr int kDimension = 16;
+  // Each instance's own direction, with view noise; false positives random.
+  std::mt19937 random(11);
+  std::normal_distribution<float> normal(0.0f, 0.05f);
+  std::map<int64_t, std::vector<float>> truth;
+  Stream stream = *stream_;
+  size_t odd = 0;
+  for (StreamKeyframe& kf : stream.keyframes) {
+    for (CameraPerception& camera : kf.cameras) {
+      for (Detection& d : camera.detections) {
+        const int64_t id = d.gt && d.gt->instance_id ? *d.gt->instance_id : -1;
+        std::vector<float>& base = truth[id];
+        if (base.empty()) {
+          std::normal_distribution<float> unit(0.0f, 1.0f);
+          for (int i = 0; i < kDimension; ++i) base.push_back(unit(random));
+        }
+        d.embedding = base;
+        for (float& v : d.embedding) v += normal(random);
+        // Every 50th detection comes from a producer of another dimension.
+        if (++odd % 50 == 0) d.embedding.resize(kDimension - 3);
+      }
+    }
+  }
+  ObjectMapper mapper;
+  for (const StreamKeyframe& kf : stream.keyframes) {
+    mapper.AddKeyframe(kf.id, kf.timestamp_ns, kf.world_from_body, stream.rig, kf.cameras);
+  }
+  mapper.Optimize();
+  mapper.Prune(true);
+  EXPECT_EQ(mapper.embedding_dimension(), kDimension);
+  EXPECT_GT(mapper.embedding_mismatches(), 0);
+  size_t checked = 0;
+  for (const auto& [id, object] : mapper.objects()) {
+    for (const ObjectObservation& o : object.observations) {
+      if (o.embedding) {
+        EXPECT_EQ(o.embedding->size(), static_cast<size_t>(kDimension));
+        double norm2 = 0.0;
+        for (const float v : *o.embedding) norm2 += static_cast<double>(v) * v;
+        EXPECT_NEAR(norm2, 1.0, 1e-5);
+      }
+    }
+    const FusedEmbedding fused = mapper.ObjectEmbedding(object);
+    ASSERT_EQ(fused.embedding.size(), static_cast<size_t>(kDimension));
+    // The fused vector is one instance's, not a false positive's nor a blend.
+    ++checked;
+    double best = -2.0;
+    int64_t nearest = -2;
+    for (const auto& [instance, base] : truth) {
+      const double c = EmbeddingCosine(fused.embedding, base);
+      if (c > best) {
+        best = c;
+        nearest = instance;
+      }
+    }
+    EXPECT_GT(best, 0.98) << "object " << id;
+    EXPECT_GE(nearest, 1) << "object " << id << ": nearest to false positives";
+  }
+  EXPECT_GT(checked, 10u);
+
+  SceneGraph graph;
+  IdGenerator ids(7);
+  ObjectNodeIds nodes;
+  ObjectGraphOptions options;
+  options.embedding_model = "test-encoder";
+  ObjectWriteStats stats;
+  WriteObjectsToSceneGraph(mapper, {}, kInvalidNodeId, ids, &nodes, &graph, options, &stats);
+  EXPECT_GT(stats.objects, 10u);
+  EXPECT_EQ(stats.embeddings, stats.objects);
+  EXPECT_TRUE(stats.embedding_problem.empty());
+  ASSERT_TRUE(graph.embedding_model());
+  EXPECT_EQ(*graph.embedding_model(), (EmbeddingModel{"test-encoder", kDimension}));
+  for (const auto& [object_id, node_id] : nodes) {
+    const Node& node = graph.GetNode(node_id);
+    EXPECT_EQ(node.embedding.size(), static_cast<size_t>(kDimension));
+    const FusedEmbedding fused = mapper.ObjectEmbedding(*mapper.FindObject(object_id));
+    EXPECT_EQ(node.metadata["embedding_observations"], fused.used);
+    EXPECT_EQ(node.metadata["embedding_outliers"], fused.outliers);
+    EXPECT_NEAR(node.metadata["embedding_consistency"].get<double>(), fused.mean_cosine, 1e-12);
+  }
+  // Without a model name: no embeddings.
+  SceneGraph plain;
+  ObjectNodeIds plain_nodes;
+  WriteObjectsToSceneGraph(mapper, {}, kInvalidNodeId, ids, &plain_nodes, &plain, {}, &stats);
+  EXPECT_EQ(stats.embeddings, 0u);
+  EXPECT_FALSE(plain.embedding_model());
+  // A map holding another model's vectors keeps them; the objects get none.
+  SceneGraph other;
+  other.SetEmbeddingModel({"other-encoder", 4});
+  Node holder(other.NewNodeId(ids), ObjectAttributes{});
+  holder.embedding = {1.0f, 0.0f, 0.0f, 0.0f};
+  other.AddNode(holder);
+  ObjectNodeIds other_nodes;
+  WriteObjectsToSceneGraph(mapper, {}, kInvalidNodeId, ids, &other_nodes, &other, options, &stats);
+  EXPECT_GT(stats.objects, 10u);
+  EXPECT_EQ(stats.embeddings, 0u);
+  EXPECT_NE(stats.embedding_problem.find("other-encoder"), std::string::npos)
+      << stats.embedding_problem;
+  EXPECT_EQ(*other.embedding_model(), (EmbeddingModel{"other-encoder", 4}));
 }
 
 TEST_F(ObjectMapperStreamTest, ReportsStagesAndKeepsPoints) {
