@@ -101,6 +101,16 @@ export class Api {
   health() { return this.request('/health', { params: { version: undefined } }); }
   node(id) { return this.request(`/nodes/${encodeURIComponent(id)}`); }
   search(text, k) { return this.request('/search', { params: { q: text, k } }); }
+  // A node with its embedding vector (node.embedding).
+  nodeWithEmbedding(id) {
+    return this.request(`/nodes/${encodeURIComponent(id)}`, { params: { embedding: true } });
+  }
+  // Nearest nodes of the layer by cosine similarity to `embedding`.
+  searchEmbedding(embedding, k, layer = 'object') {
+    const body = { embedding, k, layer };
+    if (this.version !== null && this.version !== undefined) body.version = this.version;
+    return this.request('/search', { body, params: { version: undefined } });
+  }
 
   // Every node of a type with its attributes. The first page tells the
   // total; the remaining pages are fetched by offset, a few at a time.

@@ -558,8 +558,8 @@ function renderResults(answer, text) {
   const method = answer.method ? `, ${answer.method}` : '';
   const took = typeof answer.took_ms === 'number' ? `, ${answer.took_ms.toFixed(1)} ms` : '';
   $('search-info').textContent = answer.results.length === 0
-    ? `No match for “${text}”${method ? ` (${answer.method})` : ''}.`
-    : `${answer.results.length} result${answer.results.length === 1 ? '' : 's'} for “${text}” (${answer.layer || 'object'}${method}${took})`;
+    ? `No match for ${text}${method ? ` (${answer.method})` : ''}.`
+    : `${answer.results.length} result${answer.results.length === 1 ? '' : 's'} for ${text} (${answer.layer || 'object'}${method}${took})`;
   $('clear-search').hidden = false;
 }
 
@@ -572,30 +572,54 @@ async function runSearch(text) {
   $('search').value = text;
   setStatus(`Searching “${text}”…`);
   try {
-    const answer = await api.search(text, 100);
-    const ids = answer.results.map((result) => result.id);
-    viewer.lastSearch = { text, ids, method: answer.method, count: ids.length };
-    renderResults(answer, text);
-    clearGroup(highlights);
-    const box = new THREE.Box3();
-    for (const result of answer.results) {
-      const index = objects.indexById.get(result.id);
-      if (index !== undefined) {
-        markObject(highlights, objects.nodes[index], 0xffd23f);
-        objectBox(objects.nodes[index], box);
-      } else if (Array.isArray(result.position)) {
-        box.expandByPoint(new THREE.Vector3().fromArray(result.position));
-      }
-    }
-    dimObjects(ids.length > 0 ? new Set(ids) : null);
-    if (!box.isEmpty()) flyToBox(box);
-    setStatus(ids.length > 0
-      ? `${ids.length} result${ids.length === 1 ? '' : 's'} for “${text}” highlighted`
-      : `No object matches “${text}”`);
-    requestRender();
+    showSearch(await api.search(text, 100), `“${text}”`);
   } catch (error) {
     reportError(`search “${text}”`, error);
   }
+}
+
+// The objects whose embeddings are nearest a node's own (the node first,
+// at similarity 1).
+async function searchSimilar(id, label) {
+  const what = `objects like ${label ? `“${label}” ` : ''}#${id}`;
+  setStatus(`Searching ${what}…`);
+  try {
+    const details = await api.nodeWithEmbedding(id);
+    const embedding = details.node.embedding;
+    if (!Array.isArray(embedding) || embedding.length === 0) {
+      setStatus(`#${id} has no embedding`);
+      return;
+    }
+    const layer = details.node.layer === 'point' ? 'segment' : 'object';
+    $('search').value = '';
+    showSearch(await api.searchEmbedding(embedding, 20, layer), what);
+  } catch (error) {
+    reportError(`search ${what}`, error);
+  }
+}
+
+// Lists a search answer, highlights and frames its results.
+function showSearch(answer, what) {
+  const ids = answer.results.map((result) => result.id);
+  viewer.lastSearch = { text: what, ids, method: answer.method, count: ids.length };
+  renderResults(answer, what);
+  clearGroup(highlights);
+  const box = new THREE.Box3();
+  for (const result of answer.results) {
+    const index = objects.indexById.get(result.id);
+    if (index !== undefined) {
+      markObject(highlights, objects.nodes[index], 0xffd23f);
+      objectBox(objects.nodes[index], box);
+    } else if (Array.isArray(result.position)) {
+      box.expandByPoint(new THREE.Vector3().fromArray(result.position));
+    }
+  }
+  dimObjects(ids.length > 0 ? new Set(ids) : null);
+  if (!box.isEmpty()) flyToBox(box);
+  setStatus(ids.length > 0
+    ? `${ids.length} result${ids.length === 1 ? '' : 's'} for ${what} highlighted`
+    : `Nothing matches ${what}`);
+  requestRender();
 }
 
 function clearSearch() {
@@ -668,7 +692,11 @@ function attributeRows(node) {
         add(escapeHtml(name), escapeHtml(typeof value === 'object' ? JSON.stringify(value) : value));
       }
   }
-  if (node.has_embedding !== undefined) add('embedding', node.has_embedding ? 'yes' : 'no');
+  if (node.has_embedding !== undefined) {
+    add('embedding', node.has_embedding
+      ? `yes — <span class="link" id="similar" data-similar="${escapeHtml(node.id)}">find similar objects</span>`
+      : 'no');
+  }
   return rows;
 }
 
@@ -708,6 +736,12 @@ function renderPanel(details) {
 }
 
 $('panel-body').addEventListener('click', (event) => {
+  const similar = event.target.closest('[data-similar]');
+  if (similar) {
+    const node = viewer.selected?.node;
+    searchSimilar(Number(similar.dataset.similar), node?.label);
+    return;
+  }
   const link = event.target.closest('[data-node]');
   if (link) selectNode(Number(link.dataset.node), { fly: true });
 });
@@ -805,6 +839,7 @@ viewer.screenPositionOf = (id) => {
 };
 viewer.nodeAt = nodeAt;
 viewer.search = runSearch;
+viewer.searchSimilar = searchSimilar;
 viewer.select = selectNode;
 
 // ------------------------------------------------------- layers, legend --

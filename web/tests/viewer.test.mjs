@@ -10,6 +10,8 @@
 //     their highlight markers;
 //   - a click on a result, and a click on the object in the canvas, open the
 //     attribute panel of that node;
+//   - "find similar objects" lists the API's embedding search with the
+//     node's vector (the node first, the other fire hydrants next);
 //   - the version selector reloads the older version; a bad version and a
 //     missing token are reported visibly;
 // and saves screenshots as test artefacts (paths printed).
@@ -331,6 +333,37 @@ async function main() {
     const panelShot = path.join(artefacts, 'viewer.png');
     await page.screenshot({ path: panelShot });
     console.log(`  screenshot ${panelShot}`);
+
+    // --- "find similar objects": an embedding search with the node's vector ---
+    console.log('find objects similar to the first result');
+    check(lookup.node.has_embedding === true && panel.includes('find similar objects'),
+      'the panel offers the similarity search for a node with an embedding');
+    const withVector = await getJson(`${api}/nodes/${first}?embedding=true&version=2`, token);
+    const similar = await (await fetch(`${api}/search`, {
+      method: 'POST',
+      headers: { Authorization: `Bearer ${token}`, 'Content-Type': 'application/json' },
+      body: JSON.stringify({ embedding: withVector.node.embedding, k: 20, layer: 'object', version: 2 }),
+    })).json();
+    await page.click('#similar');
+    await page.waitForFunction((expected) => {
+      const items = [...document.querySelectorAll('#results li')];
+      return items.length === expected && window.mcooViewer.lastSearch &&
+        window.mcooViewer.lastSearch.method === 'embedding';
+    }, similar.results.length, { timeout: 30000 });
+    const similarListed = await page.$$eval('#results li', (items) => items.map((item) => Number(item.dataset.id)));
+    check(similar.method === 'embedding' && similar.results.length === 20, 'the API answers the embedding search',
+      `${similar.method}, ${similar.results.length} results`);
+    check(JSON.stringify(similarListed) === JSON.stringify(similar.results.map((r) => r.id)),
+      'the similar objects listed are the API answer, in order');
+    check(similarListed[0] === first, 'the node itself is the most similar', String(similarListed[0]));
+    const sameClass = similar.results.filter((r) => r.label === 'fire hydrant').length;
+    const hydrants = expectedIds.length;
+    check(similar.results.slice(0, hydrants).every((r) => r.label === 'fire hydrant'),
+      'the nearest embeddings are the other fire hydrants', `${sameClass} of ${hydrants} in the top 20`);
+    await page.waitForFunction(() => !window.mcooViewer.flying, null, { timeout: 30000 });
+    const similarShot = path.join(artefacts, 'viewer-similar.png');
+    await page.screenshot({ path: similarShot });
+    console.log(`  screenshot ${similarShot}`);
 
     // --- click the object itself on the canvas ---
     console.log('click the object in the 3D view');
