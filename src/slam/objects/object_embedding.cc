@@ -158,11 +158,11 @@ FusedEmbedding FuseEmbeddings(const std::vector<const std::vector<float>*>& vect
     for (size_t m = 0; m < members.size(); ++m) {
       if (cosines[m] >= median - margin) kept.push_back(members[m]);
     }
-    if (kept.empty()) break;
-    const bool same = kept == inliers;
+    if (kept.empty() || kept == inliers) break;
+    std::vector<float> kept_mean = mean_of(kept);
+    if (kept_mean.empty()) break;  // the inliers all weigh 0: keep the last mean
     inliers = std::move(kept);
-    mean = mean_of(inliers);
-    if (same) break;
+    mean = std::move(kept_mean);
   }
   if (mean.empty()) {
     fused.outliers += static_cast<int>(members.size());
