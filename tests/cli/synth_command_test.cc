@@ -109,6 +109,9 @@ TEST(SynthCommandTest, BadOptionsNameTheOption) {
   expect_error({"--errors", (dir / "nope.yaml").string()}, "--errors");
   WriteFile(dir / "e.yaml", "miss_rate: 0.1\n");
   expect_error({"--perfect", "--errors", (dir / "e.yaml").string()}, "--perfect");
+  expect_error({"--detection-embeddings", "--no-perception"}, "--detection-embeddings");
+  expect_error({"--detection-embeddings", "--no-images"}, "--detection-embeddings");
+  expect_error({"--detection-embeddings", "--embedding-dim", "0"}, "--embedding-dim");
 
   // Missing --out.
   const CliResult missing = RunCli({"synth", "--frames", "2"});
