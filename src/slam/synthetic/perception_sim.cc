@@ -253,8 +253,7 @@ std::vector<float> PerceptionSimulator::DetectionEmbedding(int64_t frame, size_t
   const double inverse = norm2 > 0.0 ? 1.0 / std::sqrt(norm2) : 0.0;
   std::vector<float> embedding(noisy.size());
   for (size_t i = 0; i < noisy.size(); ++i) {
-    // Four significant decimals keep the JSON small and lose nothing a
-    // cosine notices.
+    // Four decimals keep the JSON small and lose nothing a cosine notices.
     embedding[i] = static_cast<float>(std::round(noisy[i] * inverse * 1e4) / 1e4);
   }
   ++stats_.embeddings;
