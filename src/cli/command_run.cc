@@ -237,7 +237,9 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
   if (object_map) {
     summary["objects"] = {{"landmarks", object_map->objects().size()},
                           {"keyframes_with_detections", slam.keyframes_with_perception()},
-                          {"seconds", object_seconds}};
+                          {"seconds", object_seconds},
+                          {"embedding_dimension", object_map->embedding_dimension()},
+                          {"embedding_mismatches", object_map->embedding_mismatches()}};
   }
 
   // Accuracy against the sequence's ground truth, when it has one.

@@ -207,6 +207,8 @@ TEST(RunCommand, FusesDetectionEmbeddingsIntoObjectEmbeddings) {
   const size_t objects = summary["map"]["objects"].get<size_t>();
   ASSERT_GE(objects, 10u);
   EXPECT_EQ(summary["map"]["object_embeddings"].get<size_t>(), objects);
+  EXPECT_EQ(summary["objects"]["embedding_dimension"], kDimension);
+  EXPECT_EQ(summary["objects"]["embedding_mismatches"], 0);
 
   MapStoreOptions read_only;
   read_only.mode = MapOpenMode::kReadOnly;
