@@ -268,10 +268,12 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
   command->add_flag("--masks", options->perception.write_masks,
                     "Attach an RLE mask to every detection");
   command->add_flag("--no-perception", flags->no_perception, "Do not write perception/");
-  command->add_flag("--detection-embeddings", flags->detection_embeddings,
-                    "Give every detection an embedding in the synthetic model "
-                    "(mcoo-synthetic-class-v1, --embedding-dim; its object's ground-truth "
-                    "embedding plus view noise), which `mcoo run` fuses into object embeddings");
+  command
+      ->add_flag("--detection-embeddings", flags->detection_embeddings,
+                 "Give every detection an embedding in the synthetic model "
+                 "(mcoo-synthetic-class-v1, --embedding-dim; its object's ground-truth "
+                 "embedding plus view noise), which `mcoo run` fuses into object embeddings")
+      ->excludes("--no-perception");
   command
       ->add_flag("--no-images", flags->no_images,
                  "Render nothing: write only synth.json, rig.yaml and the ground truth (and the "
@@ -319,10 +321,6 @@ void RegisterSynthCommand(CLI::App& app, CommandContext& context) {
         !flags->detection_embeddings) {
       throw CLI::ValidationError("--embedding-dim",
                                  "requires --gt-map, --detection-embeddings or --class-embedding");
-    }
-    if (flags->detection_embeddings && flags->no_perception) {
-      throw CLI::ValidationError("--detection-embeddings",
-                                 "needs perception (not --no-perception)");
     }
     if (!flags->class_embedding.empty()) {
       WriteClassEmbedding(context, flags->class_embedding, gt_options->embedding_dimension,

@@ -236,15 +236,18 @@ std::optional<UncertaintyEvaluation> EvaluateUncertainty(
   return u;
 }
 
-}  // namespace
-
+// The embedding figures over the matched pairs whose both sides carry one
+// of one dimension (objects_gt.json gives every true embedding one).
 std::optional<EmbeddingEvaluation> EvaluateEmbeddings(
     const ObjectEvaluation& result, const std::vector<GroundTruthObject>& gt,
     const std::vector<EstimatedObject>& estimates) {
+  std::vector<size_t> candidates;  // ground-truth objects with an embedding
+  for (size_t i = 0; i < gt.size(); ++i) {
+    if (!gt[i].embedding.empty()) candidates.push_back(i);
+  }
   std::vector<double> cosines;
   size_t own = 0;
   size_t same_class = 0;
-  size_t candidates = 0;
   for (const ObjectMatch& match : result.matches) {
     const std::vector<float>& estimate = estimates[match.est_index].embedding;
     const GroundTruthObject& truth = gt[match.gt_index];
@@ -252,10 +255,7 @@ std::optional<EmbeddingEvaluation> EvaluateEmbeddings(
     cosines.push_back(objects::EmbeddingCosine(estimate, truth.embedding));
     double best = -2.0;
     size_t nearest = match.gt_index;
-    candidates = 0;
-    for (size_t i = 0; i < gt.size(); ++i) {
-      if (gt[i].embedding.size() != estimate.size()) continue;
-      ++candidates;
+    for (const size_t i : candidates) {
       const double cosine = objects::EmbeddingCosine(estimate, gt[i].embedding);
       if (cosine > best) {
         best = cosine;
@@ -271,10 +271,12 @@ std::optional<EmbeddingEvaluation> EvaluateEmbeddings(
   evaluation.nearest_is_own = static_cast<double>(own) / static_cast<double>(cosines.size());
   evaluation.nearest_has_class =
       static_cast<double>(same_class) / static_cast<double>(cosines.size());
-  evaluation.gt_with_embedding = candidates;
+  evaluation.gt_with_embedding = candidates.size();
   evaluation.cosine = ComputeRatioStats(std::move(cosines));
   return evaluation;
 }
+
+}  // namespace
 
 Json EmbeddingEvaluation::ToJson() const {
   return {{"matched_objects", matched_objects},

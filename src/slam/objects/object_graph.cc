@@ -24,12 +24,15 @@ size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
                                 const std::map<int64_t, NodeId>& keyframe_nodes, NodeId session,
                                 IdGenerator& ids, ObjectNodeIds* object_nodes, SceneGraph* graph,
                                 const ObjectGraphOptions& options, ObjectWriteStats* stats) {
+  const auto written_out = [&](const ObjectLandmark& object) {
+    return object.initialized && object.observation_count() >= options.min_observations;
+  };
   ObjectWriteStats counts;
   // The fused embeddings, and whether the map can take them.
   std::map<ObjectId, FusedEmbedding> embeddings;
   if (!options.embedding_model.empty() && mapper.embedding_dimension() > 0) {
     for (const auto& [id, object] : mapper.objects()) {
-      if (!object.initialized || object.observation_count() < options.min_observations) continue;
+      if (!written_out(object)) continue;
       FusedEmbedding fused = mapper.ObjectEmbedding(object);
       if (!fused.embedding.empty()) embeddings.emplace(id, std::move(fused));
     }
@@ -45,7 +48,7 @@ size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
   }
   std::set<ObjectId> written;
   for (const auto& [id, object] : mapper.objects()) {
-    if (!object.initialized || object.observation_count() < options.min_observations) continue;
+    if (!written_out(object)) continue;
     NodeId node_id = kInvalidNodeId;
     const auto known = object_nodes->find(id);
     if (known != object_nodes->end() && graph->HasNode(known->second)) {

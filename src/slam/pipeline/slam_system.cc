@@ -794,20 +794,18 @@ void SlamSystem::SetKeyframePerception(KeyframeId id, FramePerception perception
 std::string SlamSystem::PerceptionEmbeddingModel() const {
   std::lock_guard<std::mutex> lock(source_mutex_);
   std::string model;
+  const FramePerception* first_other = nullptr;
   size_t others = 0;
   for (const auto& [id, perception] : keyframe_perception_) {
     if (perception.embedding_model.empty()) continue;
-    if (model.empty()) {
-      model = perception.embedding_model;
-    } else if (perception.embedding_model != model) {
-      if (others++ == 0) {
-        spdlog::warn("perception of frame {} names embedding model '{}', earlier frames '{}'",
-                     perception.frame, perception.embedding_model, model);
-      }
-    }
+    if (model.empty()) model = perception.embedding_model;
+    if (perception.embedding_model == model) continue;
+    if (others++ == 0) first_other = &perception;
   }
-  if (others > 1)
-    spdlog::warn("{} keyframes name another embedding model than '{}'", others, model);
+  if (first_other != nullptr) {
+    spdlog::warn("{} keyframe(s) name another embedding model than '{}' (first: frame {}, '{}')",
+                 others, model, first_other->frame, first_other->embedding_model);
+  }
   return model;
 }
 

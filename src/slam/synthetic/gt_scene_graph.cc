@@ -260,10 +260,14 @@ std::vector<float> SyntheticClassEmbedding(std::string_view class_name, int dime
 
 std::vector<float> SyntheticInstanceEmbedding(std::string_view class_name, int64_t instance_id,
                                               uint64_t seed, int dimension, double spread) {
-  const std::vector<float> prototype = SyntheticClassEmbedding(class_name, dimension);
   Random random(Mix64(Mix64(seed, 0x696e7374ULL), static_cast<uint64_t>(instance_id)));  // "inst"
-  const double scale = spread / std::sqrt(static_cast<double>(dimension));
-  std::vector<double> vector(prototype.begin(), prototype.end());
+  return PerturbedEmbedding(SyntheticClassEmbedding(class_name, dimension), spread, random);
+}
+
+std::vector<float> PerturbedEmbedding(const std::vector<float>& base, double spread,
+                                      Random& random) {
+  const double scale = spread / std::sqrt(static_cast<double>(std::max<size_t>(base.size(), 1)));
+  std::vector<double> vector(base.begin(), base.end());
   for (double& value : vector) value += scale * random.Normal();
   return Normalized(vector);
 }

@@ -15,6 +15,7 @@
 #include "graph/store/map_store.h"
 #include "slam/rig/rig.h"
 #include "slam/synthetic/drive.h"
+#include "slam/synthetic/synthetic_math.h"
 #include "slam/synthetic/world.h"
 
 namespace mcoo::synthetic {
@@ -43,6 +44,12 @@ std::vector<float> SyntheticClassEmbedding(std::string_view class_name, int dime
 // prototype ~ 1 / sqrt(1 + spread^2)). Seeded by `seed` and `instance_id`.
 std::vector<float> SyntheticInstanceEmbedding(std::string_view class_name, int64_t instance_id,
                                               uint64_t seed, int dimension, double spread);
+
+// `base` plus isotropic Gaussian noise of total norm ~`spread` drawn from
+// `random`, L2-normalized: what an instance is to its prototype, and a
+// detection's view to its instance (the perception simulator).
+std::vector<float> PerturbedEmbedding(const std::vector<float>& base, double spread,
+                                      Random& random);
 
 // The semantic label of a world surface at a ray hit: the object class for
 // object parts, "building" for facades and roofs, "sidewalk" for the kerb

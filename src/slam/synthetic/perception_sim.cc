@@ -224,38 +224,25 @@ std::vector<float> PerceptionSimulator::DetectionEmbedding(int64_t frame, size_t
   Random rng(
       Mix64(Mix64(Mix64(Mix64(options_.seed, 0x656d62ULL), static_cast<uint64_t>(frame)), camera),
             static_cast<uint64_t>(id != 0 ? id : -1 - k)));
-  std::vector<float> base;
-  if (id != 0) {
-    auto found = instance_embeddings_.find(id);
-    if (found == instance_embeddings_.end()) {
-      found = instance_embeddings_
-                  .emplace(id, SyntheticInstanceEmbedding(labels_[static_cast<size_t>(id - 1)], id,
-                                                          options.world_seed, options.dimension,
-                                                          options.instance_spread))
-                  .first;
-    }
-    base = found->second;
-  } else {
+  // A true detection shows its instance (computed once per instance); a
+  // false positive, a background crop.
+  std::vector<float> background;
+  if (id == 0) {
     static const char* const kBackground[] = {"building", "road", "sidewalk", "grass"};
-    const char* background = kBackground[rng.Index(4)];
-    base =
-        SyntheticInstanceEmbedding(background, static_cast<int64_t>(rng.Next() >> 2),
-                                   options.world_seed, options.dimension, options.instance_spread);
+    const char* name = kBackground[rng.Index(4)];
+    background =
+        SyntheticInstanceEmbedding(name, static_cast<int64_t>(rng.Next() >> 2), options.world_seed,
+                                   options.dimension, options.instance_spread);
+  } else if (instance_embeddings_.count(id) == 0) {
+    instance_embeddings_[id] =
+        SyntheticInstanceEmbedding(labels_[static_cast<size_t>(id - 1)], id, options.world_seed,
+                                   options.dimension, options.instance_spread);
   }
+  const std::vector<float>& base = id == 0 ? background : instance_embeddings_.at(id);
   const double spread = options.view_spread * (1.0 + 1.5 * (1.0 - std::clamp(area_term, 0.0, 1.0)));
-  const double scale = spread / std::sqrt(static_cast<double>(options.dimension));
-  std::vector<double> noisy(base.begin(), base.end());
-  double norm2 = 0.0;
-  for (double& value : noisy) {
-    value += scale * rng.Normal();
-    norm2 += value * value;
-  }
-  const double inverse = norm2 > 0.0 ? 1.0 / std::sqrt(norm2) : 0.0;
-  std::vector<float> embedding(noisy.size());
-  for (size_t i = 0; i < noisy.size(); ++i) {
-    // Four decimals keep the JSON small and lose nothing a cosine notices.
-    embedding[i] = static_cast<float>(std::round(noisy[i] * inverse * 1e4) / 1e4);
-  }
+  std::vector<float> embedding = PerturbedEmbedding(base, spread, rng);
+  // Four decimals keep the JSON small and lose nothing a cosine notices.
+  for (float& value : embedding) value = static_cast<float>(std::round(value * 1e4) / 1e4);
   ++stats_.embeddings;
   return embedding;
 }
