@@ -334,6 +334,68 @@ TEST(ObjectMapperSwapTest, ALoneSwappedTrackNeedsAssignScore) {
   EXPECT_NE(report.detections[1].object, object_of[0]);
 }
 
+TEST(ObjectMapperTest, ARevisitedPieceMergesWithTheObjectExplainingItBest) {
+  // Two trash bins 0.7 m apart, closer than merge_centre_factor times
+  // their smallest semi-axis, seen side by side on two visits with fresh
+  // track ids each time; assign_score 1 keeps the second visit's tracks
+  // off the first visit's objects, so four pieces reach the merging, and
+  // each of the second visit's pieces nests in both bins of the first. The
+  // second visit lists the right bin first, so its piece has the lower id
+  // of the two: taking pairs in id order would join it with the left bin.
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  const Rig rig = MakeRigPreset(preset);
+  const Rigid3d& body_from_cam = rig.camera(0).body_from_cam;
+  std::vector<Ellipsoid> bins;
+  for (const double x : {-0.35, 0.35}) {
+    Ellipsoid bin;
+    bin.center = body_from_cam * Eigen::Vector3d(x, 0.4, 8.0);
+    bin.semi_axes = Eigen::Vector3d(0.3, 0.3, 0.5);
+    bins.push_back(bin);
+  }
+  ObjectMapperOptions options = ExactOutlineOptions();
+  options.association.assign_score = 1.0;
+  ObjectMapper mapper(options);
+  std::map<std::pair<int, int64_t>, int> bin_of_track;  // (camera, track id) -> bin
+  for (int k = 0; k < 12; ++k) {
+    const bool second_visit = k >= 6;
+    // The first visit passes from x = 0 to 2 m, the second (20 s later)
+    // from -2.5 to -0.5 m.
+    Rigid3d pose = Rigid3d::Identity();
+    const double x = second_visit ? -2.5 + 0.4 * (k - 6) : 0.4 * k;
+    pose.translation = body_from_cam.rotation * Eigen::Vector3d(x, 0.0, 0.0);
+    std::vector<CameraPerception> cameras(1);
+    cameras[0].camera_index = 0;
+    const std::vector<int> order = second_visit ? std::vector<int>{1, 0} : std::vector<int>{0, 1};
+    for (const int bin : order) {
+      Detection d = OutlineDetection(bins[static_cast<size_t>(bin)], *rig.camera(0).model,
+                                     pose * body_from_cam, "trash bin");
+      d.track_id = (second_visit ? 3 : 1) + bin;
+      bin_of_track[{0, *d.track_id}] = bin;
+      cameras[0].detections.push_back(std::move(d));
+    }
+    const int64_t time_ns = k * 100'000'000LL + (second_visit ? 20'000'000'000LL : 0);
+    mapper.AddKeyframe(k, time_ns, pose, rig, cameras);
+  }
+  ASSERT_EQ(mapper.objects().size(), 4u);
+  mapper.Optimize();
+  ASSERT_EQ(mapper.objects().size(), 2u);
+  std::set<int> seen;
+  for (const auto& [id, object] : mapper.objects()) {
+    std::set<int> held;
+    for (const ObjectObservation& o : object.observations) {
+      ASSERT_TRUE(o.track_id.has_value());
+      held.insert(bin_of_track.at({o.camera, *o.track_id}));
+    }
+    ASSERT_EQ(held.size(), 1u) << "object " << id << " holds both bins";
+    seen.insert(*held.begin());
+    EXPECT_EQ(object.observation_count(), 12);
+    EXPECT_LT((object.ellipsoid.center - bins[static_cast<size_t>(*held.begin())].center).norm(),
+              0.1);
+  }
+  EXPECT_EQ(seen.size(), 2u);
+}
+
 TEST(ObjectMapperTest, AFewUnexplainedOutlinesDoNotRemoveAWellFittedObject) {
   // A pole 10 m ahead, seen whole from 12 keyframes and then, under the
   // same track id, only its top (the rest hidden, no side marked cut) from

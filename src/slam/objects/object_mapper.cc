@@ -1281,109 +1281,140 @@ double ObjectMapper::ExplainScore(const ObjectLandmark& explainer, const ObjectL
   return sum / static_cast<double>(subset.size());
 }
 
+std::optional<ObjectMapper::MergeCandidate> ObjectMapper::FindMergeCandidate(
+    const ObjectLandmark& a, const ObjectLandmark& b,
+    const std::set<std::pair<int64_t, int>>& a_views) const {
+  // Seen together in one image: two objects, however close.
+  for (const ObjectObservation& o : b.observations) {
+    if (a_views.count({o.keyframe_id, o.camera}) != 0) return std::nullopt;
+  }
+  const double threshold = options_.merge_score;
+  const double a_explains_b = ExplainScore(a, b, threshold);
+  const double b_explains_a = ExplainScore(b, a, threshold);
+  MergeCandidate candidate;
+  candidate.merit = std::max(a_explains_b, b_explains_a);
+  // Either the ellipsoids overlap, or one's centre lies well inside the
+  // other (a piece of a split object often overlaps little with the whole,
+  // but sits in it): the one with more observations is kept.
+  const Ellipsoid& ea = a.ellipsoid;
+  const Ellipsoid& eb = b.ellipsoid;
+  const double distance = (ea.center - eb.center).norm();
+  if (distance < options_.merge_centre_factor *
+                     std::max(ea.semi_axes.minCoeff(), eb.semi_axes.minCoeff()) ||
+      EllipsoidIoU(ea, eb, 4000) >= options_.merge_iou) {
+    candidate.rule = MergeCandidate::Rule::kOverlap;
+    candidate.a_keeps = a.observation_count() >= b.observation_count();
+    return candidate;
+  }
+  // ... or a small piece's outlines look at the other object
+  // (merge_ray_max_observations): the other is kept.
+  const bool a_bigger = a.observation_count() >= b.observation_count();
+  const ObjectLandmark& big = a_bigger ? a : b;
+  const ObjectLandmark& small = a_bigger ? b : a;
+  if (options_.merge_ray_max_observations > 0 &&
+      small.observation_count() <= options_.merge_ray_max_observations &&
+      small.observation_count() * 3 <= big.observation_count() && RaysPointAt(small, big)) {
+    candidate.rule = MergeCandidate::Rule::kRays;
+    candidate.a_keeps = a_bigger;
+    return candidate;
+  }
+  // ... or one explains the other's outlines: the explainer is kept (the
+  // better placed one).
+  if (threshold <= 0.0 || candidate.merit < threshold) return std::nullopt;
+  candidate.rule = MergeCandidate::Rule::kExplain;
+  candidate.a_keeps = a_explains_b >= b_explains_a;
+  return candidate;
+}
+
 std::vector<std::pair<ObjectId, ObjectId>> ObjectMapper::MergeDuplicates() {
   std::vector<std::pair<ObjectId, ObjectId>> merges;
-  // Pairs already found distinct, with both objects' observation counts
-  // then: re-tested only once either has changed. The explain scores of the
-  // pairs still open are kept the same way.
+  // Every pair that one of the rules (overlap or nesting, rays, explained
+  // outlines) would merge is a candidate; the best-explained candidate
+  // merges first, one at a time, so a piece that two neighbours could take
+  // (a tree between two trees, a revisited object beside a look-alike)
+  // joins the one explaining it better. A pair is tested again only once
+  // either object has changed (the key holds both observation counts).
   using PairKey = std::tuple<ObjectId, ObjectId, int64_t, int64_t>;
   std::set<PairKey> distinct;
-  std::map<PairKey, std::pair<double, double>> explain;
-  while (true) {
-    // Overlapping or nested pairs merge at once; among pairs merged only by
-    // the explain test the best-explained goes first (a piece whose
-    // outlines two neighbours explain joins the one explaining it best).
-    ObjectLandmark* kept = nullptr;  // an overlapping pair
-    ObjectLandmark* merged = nullptr;
-    ObjectLandmark* explainer = nullptr;  // the best-explained pair
-    ObjectLandmark* explained = nullptr;
-    double best_explain = -1.0;
-    for (auto a = objects_.begin(); a != objects_.end() && merged == nullptr; ++a) {
-      if (!a->second.initialized) continue;
-      std::set<std::pair<int64_t, int>> views;
-      for (const ObjectObservation& o : a->second.observations) {
-        views.insert({o.keyframe_id, o.camera});
-      }
-      for (auto b = std::next(a); b != objects_.end(); ++b) {
-        if (!b->second.initialized || a->second.label != b->second.label) continue;
-        const PairKey key(a->first, b->first, a->second.observation_count(),
-                          b->second.observation_count());
-        if (distinct.count(key) != 0) continue;
-        auto cached = explain.find(key);
-        if (cached == explain.end()) {
-          // Seen together in one image: two objects, however close.
-          bool together = false;
-          for (const ObjectObservation& o : b->second.observations) {
-            if (views.count({o.keyframe_id, o.camera}) != 0) {
-              together = true;
-              break;
-            }
-          }
-          if (together) {
-            distinct.insert(key);
-            continue;
-          }
-          // Either the ellipsoids overlap, or one's centre lies well inside
-          // the other (a piece of a split object often overlaps little with
-          // the whole, but sits in it).
-          const Ellipsoid& ea = a->second.ellipsoid;
-          const Ellipsoid& eb = b->second.ellipsoid;
-          const double distance = (ea.center - eb.center).norm();
-          if (distance < options_.merge_centre_factor *
-                             std::max(ea.semi_axes.minCoeff(), eb.semi_axes.minCoeff()) ||
-              EllipsoidIoU(ea, eb, 4000) >= options_.merge_iou) {
-            kept = &a->second;
-            merged = &b->second;
-            if (merged->observation_count() > kept->observation_count()) std::swap(kept, merged);
-            break;
-          }
-          // ... or a small piece's outlines look at the other object
-          // (merge_ray_max_observations).
-          {
-            ObjectLandmark* big = &a->second;
-            ObjectLandmark* small = &b->second;
-            if (small->observation_count() > big->observation_count()) std::swap(big, small);
-            if (options_.merge_ray_max_observations > 0 &&
-                small->observation_count() <= options_.merge_ray_max_observations &&
-                small->observation_count() * 3 <= big->observation_count() &&
-                RaysPointAt(*small, *big)) {
-              kept = big;
-              merged = small;
-              break;
-            }
-          }
-          // ... or one explains the other's outlines.
-          const double threshold = options_.merge_score;
-          if (threshold <= 0.0) {
-            distinct.insert(key);
-            continue;
-          }
-          const std::pair<double, double> scores(ExplainScore(a->second, b->second, threshold),
-                                                 ExplainScore(b->second, a->second, threshold));
-          if (std::max(scores.first, scores.second) < threshold) {
-            distinct.insert(key);
-            continue;
-          }
-          cached = explain.emplace(key, scores).first;
-        }
-        const auto [a_explains_b, b_explains_a] = cached->second;
-        if (std::max(a_explains_b, b_explains_a) > best_explain) {
-          best_explain = std::max(a_explains_b, b_explains_a);
-          // The explaining ellipsoid is the better placed one: keep it.
-          explainer = a_explains_b >= b_explains_a ? &a->second : &b->second;
-          explained = explainer == &a->second ? &b->second : &a->second;
-        }
+  std::map<PairKey, MergeCandidate> candidates;
+  // Each object's (keyframe, camera) views, until it changes.
+  std::map<ObjectId, std::set<std::pair<int64_t, int>>> object_views;
+  const auto views_of = [&](const ObjectLandmark& object) -> const auto& {
+    auto [found, added] = object_views.try_emplace(object.id);
+    if (added) {
+      for (const ObjectObservation& o : object.observations) {
+        found->second.insert({o.keyframe_id, o.camera});
       }
     }
-    if (merged == nullptr) {
-      kept = explainer;
-      merged = explained;
+    return found->second;
+  };
+  const auto key_of = [](const ObjectLandmark& a, const ObjectLandmark& b) {
+    return PairKey(a.id, b.id, a.observation_count(), b.observation_count());
+  };
+  while (true) {
+    // The pairs not tested in their current state, tested in parallel
+    // (each reads both objects and the shared state only).
+    struct Open {
+      const ObjectLandmark* a;
+      const ObjectLandmark* b;
+      const std::set<std::pair<int64_t, int>>* a_views;
+      std::optional<MergeCandidate> candidate;
+    };
+    std::vector<Open> open;
+    for (auto a = objects_.begin(); a != objects_.end(); ++a) {
+      if (!a->second.initialized) continue;
+      for (auto b = std::next(a); b != objects_.end(); ++b) {
+        if (!b->second.initialized || a->second.label != b->second.label) continue;
+        const PairKey key = key_of(a->second, b->second);
+        if (distinct.count(key) != 0 || candidates.count(key) != 0) continue;
+        open.push_back({&a->second, &b->second, &views_of(a->second), std::nullopt});
+      }
+    }
+    ParallelFor(open.size(), static_cast<size_t>(WorkerCount(options_.threads)), [&](size_t i) {
+      open[i].candidate = FindMergeCandidate(*open[i].a, *open[i].b, *open[i].a_views);
+    });
+    for (const Open& pair : open) {
+      const PairKey key = key_of(*pair.a, *pair.b);
+      if (pair.candidate) {
+        candidates.emplace(key, *pair.candidate);
+      } else {
+        distinct.insert(key);
+      }
+    }
+    // The best candidate whose objects are as they were when it was
+    // tested (in key order: the first of equal merits); the others are stale.
+    ObjectLandmark* kept = nullptr;
+    ObjectLandmark* merged = nullptr;
+    MergeCandidate best;
+    best.merit = -1.0;
+    for (auto it = candidates.begin(); it != candidates.end();) {
+      const auto& [a_id, b_id, a_count, b_count] = it->first;
+      const auto a = objects_.find(a_id);
+      const auto b = objects_.find(b_id);
+      if (a == objects_.end() || b == objects_.end() || a->second.observation_count() != a_count ||
+          b->second.observation_count() != b_count) {
+        it = candidates.erase(it);
+        continue;
+      }
+      if (it->second.merit > best.merit) {
+        best = it->second;
+        kept = best.a_keeps ? &a->second : &b->second;
+        merged = best.a_keeps ? &b->second : &a->second;
+      }
+      ++it;
     }
     if (merged == nullptr) break;
     const ObjectId merged_id = merged->id;
+    spdlog::debug("objects: {} merged into {} ({}, explain score {:.3f})", merged_id, kept->id,
+                  best.rule == MergeCandidate::Rule::kOverlap ? "overlap"
+                  : best.rule == MergeCandidate::Rule::kRays  ? "rays"
+                                                              : "explained",
+                  best.merit);
     MergeInto(kept, merged);
-    Estimate(kept, true);
+    Estimate(kept, /*force=*/true);
     merges.emplace_back(kept->id, merged_id);
+    object_views.erase(kept->id);
+    object_views.erase(merged_id);
     objects_.erase(merged_id);
   }
   return merges;

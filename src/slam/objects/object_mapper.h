@@ -381,9 +381,10 @@ class ObjectMapper {
   std::vector<ObjectId> Prune(bool final = false);
 
   // Merges same-label objects never seen in one image whose ellipsoids
-  // overlap (merge_iou), nest (merge_centre_factor) or when one explains the
-  // other's observations (merge_score); returns
-  // (kept, merged-away) pairs.
+  // overlap (merge_iou), nest (merge_centre_factor), when a small piece's
+  // rays point at the other (merge_ray_max_observations) or when one
+  // explains the other's observations (merge_score), the best-explained
+  // pair first; returns (kept, merged-away) pairs.
   std::vector<std::pair<ObjectId, ObjectId>> MergeDuplicates();
 
   const std::map<ObjectId, ObjectLandmark>& objects() const { return objects_; }
@@ -468,6 +469,18 @@ class ObjectMapper {
   // below `threshold`.
   double ExplainScore(const ObjectLandmark& explainer, const ObjectLandmark& explained,
                       double threshold) const;
+  // A pair MergeDuplicates may merge: by which rule, how well either
+  // explains the other, and which one is kept.
+  struct MergeCandidate {
+    enum class Rule { kOverlap, kRays, kExplain };
+    Rule rule = Rule::kExplain;
+    double merit = 0.0;   // the better of the two explain scores
+    bool a_keeps = true;  // the first of the pair is kept
+  };
+  // Whether same-label `a` and `b` (a's views: `a_views`) are to merge.
+  std::optional<MergeCandidate> FindMergeCandidate(
+      const ObjectLandmark& a, const ObjectLandmark& b,
+      const std::set<std::pair<int64_t, int>>& a_views) const;
 
   ObjectMapperOptions options_;
   std::map<ObjectId, ObjectLandmark> objects_;
