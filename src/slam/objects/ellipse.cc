@@ -138,18 +138,36 @@ Eigen::Matrix2d Ellipse2d::ShapeMatrix() const {
   return r * semi_axes.cwiseAbs2().asDiagonal() * r.transpose();
 }
 
+namespace {
+
+// (cos, sin) of the vertex angles 2 pi k / count of a regular count-gon.
+std::vector<Eigen::Vector2d> UnitCircleVertices(int count) {
+  std::vector<Eigen::Vector2d> unit(static_cast<size_t>(count));
+  for (int k = 0; k < count; ++k) {
+    const double t = 2.0 * kPi * k / count;
+    unit[static_cast<size_t>(k)] = Eigen::Vector2d(std::cos(t), std::sin(t));
+  }
+  return unit;
+}
+
+}  // namespace
+
 std::vector<Eigen::Vector2d> Ellipse2d::Polygon(int count) const {
   count = std::max(count, 3);
   // An inscribed regular n-gon covers (n/2) sin(2 pi/n) of the unit disc's pi.
   const double area_scale =
       std::sqrt(kPi / (0.5 * count * std::sin(2.0 * kPi / static_cast<double>(count))));
   const Eigen::Matrix2d r = Rotation2(angle);
+  // The IoU's polygons (kIoUVertices) take their angles from one table.
+  static const std::vector<Eigen::Vector2d> kDefaultUnit = UnitCircleVertices(kIoUVertices);
+  const std::vector<Eigen::Vector2d> other =
+      count == kIoUVertices ? std::vector<Eigen::Vector2d>() : UnitCircleVertices(count);
+  const std::vector<Eigen::Vector2d>& unit = count == kIoUVertices ? kDefaultUnit : other;
   std::vector<Eigen::Vector2d> polygon;
   polygon.reserve(static_cast<size_t>(count));
-  for (int k = 0; k < count; ++k) {
-    const double t = 2.0 * kPi * k / count;
-    const Eigen::Vector2d local(area_scale * semi_axes.x() * std::cos(t),
-                                area_scale * semi_axes.y() * std::sin(t));
+  for (const Eigen::Vector2d& u : unit) {
+    const Eigen::Vector2d local(area_scale * semi_axes.x() * u.x(),
+                                area_scale * semi_axes.y() * u.y());
     polygon.push_back(center + r * local);
   }
   return polygon;
@@ -260,22 +278,30 @@ std::vector<Eigen::Vector2d> ClipPolygon(const std::vector<Eigen::Vector2d>& sub
                                          const std::vector<Eigen::Vector2d>& convex_clip) {
   std::vector<Eigen::Vector2d> output = subject;
   std::vector<Eigen::Vector2d> input;
+  std::vector<double> sides;
   const size_t m = convex_clip.size();
   for (size_t e = 0; e < m && !output.empty(); ++e) {
     const Eigen::Vector2d& a = convex_clip[e];
-    const Eigen::Vector2d& b = convex_clip[(e + 1) % m];
+    const Eigen::Vector2d& b = convex_clip[e + 1 == m ? 0 : e + 1];
     const Eigen::Vector2d edge = b - a;
     // Inside = left of the edge (counter-clockwise clip polygon).
-    auto side = [&](const Eigen::Vector2d& p) {
-      return edge.x() * (p.y() - a.y()) - edge.y() * (p.x() - a.x());
-    };
+    const size_t n = output.size();
+    sides.resize(n);
+    bool all_inside = true;
+    for (size_t i = 0; i < n; ++i) {
+      const Eigen::Vector2d& p = output[i];
+      sides[i] = edge.x() * (p.y() - a.y()) - edge.y() * (p.x() - a.x());
+      all_inside = all_inside && sides[i] >= 0.0;
+    }
+    if (all_inside) continue;  // the polygon stays as it is
     input.swap(output);
     output.clear();
-    for (size_t i = 0, n = input.size(); i < n; ++i) {
+    for (size_t i = 0; i < n; ++i) {
+      const size_t before = i == 0 ? n - 1 : i - 1;
       const Eigen::Vector2d& current = input[i];
-      const Eigen::Vector2d& previous = input[(i + n - 1) % n];
-      const double s_current = side(current);
-      const double s_previous = side(previous);
+      const Eigen::Vector2d& previous = input[before];
+      const double s_current = sides[i];
+      const double s_previous = sides[before];
       if (s_current >= 0.0) {
         if (s_previous < 0.0) {
           const double t = s_previous / (s_previous - s_current);
