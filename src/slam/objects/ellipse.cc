@@ -158,11 +158,10 @@ std::vector<Eigen::Vector2d> Ellipse2d::Polygon(int count) const {
   const double area_scale =
       std::sqrt(kPi / (0.5 * count * std::sin(2.0 * kPi / static_cast<double>(count))));
   const Eigen::Matrix2d r = Rotation2(angle);
-  // The IoU's polygons (kIoUVertices) take their angles from one table.
-  static const std::vector<Eigen::Vector2d> kDefaultUnit = UnitCircleVertices(kIoUVertices);
-  const std::vector<Eigen::Vector2d> other =
-      count == kIoUVertices ? std::vector<Eigen::Vector2d>() : UnitCircleVertices(count);
-  const std::vector<Eigen::Vector2d>& unit = count == kIoUVertices ? kDefaultUnit : other;
+  // The vertex angles of the last count this thread asked for: the IoUs of
+  // a run all use one count.
+  thread_local std::vector<Eigen::Vector2d> unit;
+  if (unit.size() != static_cast<size_t>(count)) unit = UnitCircleVertices(count);
   std::vector<Eigen::Vector2d> polygon;
   polygon.reserve(static_cast<size_t>(count));
   for (const Eigen::Vector2d& u : unit) {

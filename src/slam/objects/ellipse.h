@@ -63,13 +63,10 @@ double Wasserstein2Squared(const Gaussian2d& first, const Gaussian2d& second);
 // sum of squares, which is what a least-squares solver needs.
 double Wasserstein2SquaredFrobenius(const Gaussian2d& first, const Gaussian2d& second);
 
-// The default vertex count of EllipseIoU's polygons.
-constexpr int kIoUVertices = 256;
-
 // Area of intersection over area of union, from polygon clipping of the two
 // ellipses' area-preserving `vertices`-gons (relative error below 1e-4 at
 // the default 256).
-double EllipseIoU(const Ellipse2d& first, const Ellipse2d& second, int vertices = kIoUVertices);
+double EllipseIoU(const Ellipse2d& first, const Ellipse2d& second, int vertices = 256);
 
 // The association score IoU(e1, e2) * exp(-sqrt(W2(e1, e2)) / scale), in [0, 1].
 // `scale` is in the plane's units (> 0).
