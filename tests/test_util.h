@@ -51,19 +51,6 @@ class TempDir {
   std::filesystem::path path_;
 };
 
-// The cosine of two vectors of one length (for embeddings).
-inline double Cosine(const std::vector<float>& a, const std::vector<float>& b) {
-  double dot = 0.0;
-  double na = 0.0;
-  double nb = 0.0;
-  for (size_t i = 0; i < a.size() && i < b.size(); ++i) {
-    dot += static_cast<double>(a[i]) * b[i];
-    na += static_cast<double>(a[i]) * a[i];
-    nb += static_cast<double>(b[i]) * b[i];
-  }
-  return dot / std::sqrt(na * nb);
-}
-
 inline void WriteFile(const std::filesystem::path& path, const std::string& contents) {
   std::filesystem::create_directories(path.parent_path());
   std::ofstream file(path, std::ios::binary);

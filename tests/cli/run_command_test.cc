@@ -12,6 +12,7 @@
 #include "graph/store/map_store.h"
 #include "graph/trajectory/trajectory_io.h"
 #include "pipeline/pipeline_test_util.h"
+#include "slam/objects/object_embedding.h"
 #include "slam/synthetic/gt_scene_graph.h"
 #include "slam/synthetic/object_catalog.h"
 #include "test_util.h"
@@ -19,7 +20,7 @@
 namespace mcoo::cli {
 namespace {
 
-using ::mcoo::testing::Cosine;
+using ::mcoo::objects::EmbeddingCosine;
 
 using ::mcoo::testing::TempDir;
 using ::mcoo::testing::WriteFile;
@@ -238,14 +239,14 @@ TEST(RunCommand, FusesDetectionEmbeddingsIntoObjectEmbeddings) {
     EXPECT_GE(node.metadata["embedding_observations"].get<int>(), 1);
     EXPECT_GT(node.metadata["embedding_consistency"].get<double>(), 0.7);
     const std::string truth = match["class"].get<std::string>();
-    cosines.push_back(
-        Cosine(node.embedding, synthetic::SyntheticInstanceEmbedding(
-                                   truth, match["gt_id"].get<int64_t>(), 1, kDimension, 0.35)));
+    cosines.push_back(EmbeddingCosine(
+        node.embedding, synthetic::SyntheticInstanceEmbedding(truth, match["gt_id"].get<int64_t>(),
+                                                              1, kDimension, 0.35)));
     std::string nearest;
     double best = -2.0;
     for (const synthetic::ObjectClass& object_class : synthetic::ObjectClasses()) {
-      const double c =
-          Cosine(node.embedding, synthetic::SyntheticClassEmbedding(object_class.name, kDimension));
+      const double c = EmbeddingCosine(
+          node.embedding, synthetic::SyntheticClassEmbedding(object_class.name, kDimension));
       if (c > best) {
         best = c;
         nearest = object_class.name;

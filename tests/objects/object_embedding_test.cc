@@ -15,8 +15,6 @@
 namespace mcoo::objects {
 namespace {
 
-using ::mcoo::testing::Cosine;
-
 double Norm(const std::vector<float>& a) {
   double n = 0.0;
   for (const float v : a) n += static_cast<double>(v) * v;
@@ -41,6 +39,15 @@ std::vector<const std::vector<float>*> Pointers(const std::vector<std::vector<fl
   std::vector<const std::vector<float>*> pointers;
   for (const auto& v : vectors) pointers.push_back(&v);
   return pointers;
+}
+
+TEST(EmbeddingCosine, AnalyticCases) {
+  // 60 degrees apart, one of them scaled: 0.5; scale does not matter.
+  EXPECT_NEAR(EmbeddingCosine({1.0f, 0.0f, 0.0f}, {0.5f, 0.5f * std::sqrt(3.0f), 0.0f}), 0.5, 1e-6);
+  EXPECT_NEAR(EmbeddingCosine({3.0f, 4.0f}, {-6.0f, -8.0f}), -1.0, 1e-12);
+  EXPECT_NEAR(EmbeddingCosine({1.0f, 2.0f, 3.0f}, {-3.0f, 0.0f, 1.0f}), 0.0, 1e-12);
+  // A zero vector has no direction: 0, not NaN.
+  EXPECT_EQ(EmbeddingCosine({0.0f, 0.0f}, {1.0f, 0.0f}), 0.0);
 }
 
 TEST(DetectionEmbedding, NormalizesTheFusedVectorElseCombinesTheCrops) {
@@ -103,15 +110,15 @@ TEST(FuseEmbeddings, LeavesOutViewsOfSomethingElse) {
   const FusedEmbedding fused = FuseEmbeddings(Pointers(vectors), weights);
   EXPECT_EQ(fused.used, 12);
   EXPECT_EQ(fused.outliers, 4);
-  EXPECT_GT(Cosine(fused.embedding, object), 0.99);
+  EXPECT_GT(EmbeddingCosine(fused.embedding, object), 0.99);
   EXPECT_GT(fused.mean_cosine, 0.9);
   // The plain mean is pulled towards the other object.
   EmbeddingFusionOptions plain;
   plain.iterations = 0;
   const FusedEmbedding mean = FuseEmbeddings(Pointers(vectors), weights, plain);
   EXPECT_EQ(mean.outliers, 0);
-  EXPECT_LT(Cosine(mean.embedding, object), 0.97);
-  EXPECT_GT(Cosine(mean.embedding, other), 0.25);
+  EXPECT_LT(EmbeddingCosine(mean.embedding, object), 0.97);
+  EXPECT_GT(EmbeddingCosine(mean.embedding, other), 0.25);
 }
 
 TEST(FuseEmbeddings, KeepsAllOfConsistentViews) {
@@ -123,7 +130,7 @@ TEST(FuseEmbeddings, KeepsAllOfConsistentViews) {
   const FusedEmbedding fused = FuseEmbeddings(Pointers(vectors), {});
   EXPECT_EQ(fused.used, 10);
   EXPECT_EQ(fused.outliers, 0);
-  EXPECT_GT(Cosine(fused.embedding, object), 0.999);
+  EXPECT_GT(EmbeddingCosine(fused.embedding, object), 0.999);
 }
 
 TEST(FuseEmbeddings, SkipsEmptyAndOtherDimensions) {

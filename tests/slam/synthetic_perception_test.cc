@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "graph/util/error.h"
+#include "slam/objects/object_embedding.h"
 #include "slam/rig/rig_presets.h"
 #include "slam/sequence/perception.h"
 #include "slam/synthetic/gt_scene_graph.h"
@@ -22,7 +23,7 @@
 namespace mcoo::synthetic {
 namespace {
 
-using ::mcoo::testing::Cosine;
+using ::mcoo::objects::EmbeddingCosine;
 
 constexpr int kWidth = 160;
 constexpr int kHeight = 120;
@@ -497,7 +498,7 @@ TEST(SyntheticPerceptionTest, DetectionEmbeddingsFollowTheInstanceAndChangeNothi
         EXPECT_EQ(a[k].view_group, b[k].view_group);
         EXPECT_TRUE(b[k].embedding.empty());
         ASSERT_EQ(a[k].embedding.size(), 48u);
-        EXPECT_NEAR(Cosine(a[k].embedding, a[k].embedding), 1.0, 1e-6);
+        EXPECT_NEAR(EmbeddingCosine(a[k].embedding, a[k].embedding), 1.0, 1e-6);
         double norm2 = 0.0;
         for (const float v : a[k].embedding) norm2 += static_cast<double>(v) * v;
         EXPECT_NEAR(norm2, 1.0, 1e-3);
@@ -505,12 +506,14 @@ TEST(SyntheticPerceptionTest, DetectionEmbeddingsFollowTheInstanceAndChangeNothi
           const std::string& truth = labels[static_cast<size_t>(*id - 1)];
           const std::vector<float> instance =
               SyntheticInstanceEmbedding(truth, *id, 5, 48, options.embeddings.instance_spread);
-          true_cosines.push_back(Cosine(a[k].embedding, instance));
+          true_cosines.push_back(EmbeddingCosine(a[k].embedding, instance));
         } else {
           ++false_positives;
           // A background crop: unrelated to every object class.
           for (const ObjectClass& object_class : ObjectClasses()) {
-            EXPECT_LT(Cosine(a[k].embedding, SyntheticClassEmbedding(object_class.name, 48)), 0.6)
+            EXPECT_LT(
+                EmbeddingCosine(a[k].embedding, SyntheticClassEmbedding(object_class.name, 48)),
+                0.6)
                 << object_class.name;
           }
         }

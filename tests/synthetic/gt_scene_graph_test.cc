@@ -20,6 +20,7 @@
 #include "graph/scene/node_json.h"
 #include "graph/trajectory/trajectory_io.h"
 #include "graph/util/error.h"
+#include "slam/objects/object_embedding.h"
 #include "slam/rig/rig_presets.h"
 #include "slam/synthetic/synthetic_sequence.h"
 #include "test_util.h"
@@ -27,7 +28,7 @@
 namespace mcoo::synthetic {
 namespace {
 
-using ::mcoo::testing::Cosine;
+using ::mcoo::objects::EmbeddingCosine;
 
 using Json = nlohmann::json;
 
@@ -526,18 +527,18 @@ TEST(GtSceneGraphEmbeddingTest, PrototypesAreUnitStableAndGrouped) {
   EXPECT_NEAR(Norm(car), 1.0, 1e-6);
   EXPECT_EQ(car, SyntheticClassEmbedding("car", 512));
   // Similar classes share a direction; others are nearly orthogonal.
-  EXPECT_NEAR(Cosine(car, SyntheticClassEmbedding("truck", 512)), 0.5, 0.12);
-  EXPECT_NEAR(Cosine(car, SyntheticClassEmbedding("bicycle", 512)), 0.0, 0.15);
-  EXPECT_NEAR(Cosine(car, SyntheticClassEmbedding("tree", 512)), 0.0, 0.15);
-  EXPECT_NEAR(
-      Cosine(SyntheticClassEmbedding("bench", 512), SyntheticClassEmbedding("mailbox", 512)), 0.5,
-      0.12);
+  EXPECT_NEAR(EmbeddingCosine(car, SyntheticClassEmbedding("truck", 512)), 0.5, 0.12);
+  EXPECT_NEAR(EmbeddingCosine(car, SyntheticClassEmbedding("bicycle", 512)), 0.0, 0.15);
+  EXPECT_NEAR(EmbeddingCosine(car, SyntheticClassEmbedding("tree", 512)), 0.0, 0.15);
+  EXPECT_NEAR(EmbeddingCosine(SyntheticClassEmbedding("bench", 512),
+                              SyntheticClassEmbedding("mailbox", 512)),
+              0.5, 0.12);
   EXPECT_NEAR(Norm(SyntheticClassEmbedding("zebra crossing", 64)), 1.0, 1e-6);
   EXPECT_THROW(SyntheticClassEmbedding("car", 0), InputError);
   // The instance noise gives cosine ~ 1 / sqrt(1 + spread^2) to the prototype.
   const std::vector<float> instance = SyntheticInstanceEmbedding("car", 12, 3, 512, 0.35);
   EXPECT_NEAR(Norm(instance), 1.0, 1e-6);
-  EXPECT_NEAR(Cosine(instance, car), 1.0 / std::sqrt(1.0 + 0.35 * 0.35), 0.03);
+  EXPECT_NEAR(EmbeddingCosine(instance, car), 1.0 / std::sqrt(1.0 + 0.35 * 0.35), 0.03);
   EXPECT_NE(instance, SyntheticInstanceEmbedding("car", 13, 3, 512, 0.35));
   EXPECT_NE(instance, SyntheticInstanceEmbedding("car", 12, 4, 512, 0.35));
   EXPECT_EQ(instance, SyntheticInstanceEmbedding("car", 12, 3, 512, 0.35));
@@ -558,10 +559,11 @@ TEST_F(GtSceneGraphTest, ObjectEmbeddingsSeparateClasses) {
     EXPECT_NEAR(Norm(objects[a]->embedding), 1.0, 1e-5);
     // Prototypes do not depend on the world seed: the query vector of the
     // class finds the instances.
-    EXPECT_GT(Cosine(objects[a]->embedding, SyntheticClassEmbedding(la, kDimension)), 0.85);
+    EXPECT_GT(EmbeddingCosine(objects[a]->embedding, SyntheticClassEmbedding(la, kDimension)),
+              0.85);
     for (size_t b = a + 1; b < objects.size(); ++b) {
       const auto& lb = objects[b]->As<ObjectAttributes>().label;
-      const double cosine = Cosine(objects[a]->embedding, objects[b]->embedding);
+      const double cosine = EmbeddingCosine(objects[a]->embedding, objects[b]->embedding);
       if (la == lb) {
         min_same = std::min(min_same, cosine);
         same_sum += cosine;

@@ -227,20 +227,24 @@ std::vector<float> PerceptionSimulator::DetectionEmbedding(int64_t frame, size_t
   // A true detection shows its instance (computed once per instance); a
   // false positive, a background crop.
   std::vector<float> background;
+  const std::vector<float>* base = &background;
   if (id == 0) {
     static const char* const kBackground[] = {"building", "road", "sidewalk", "grass"};
     const char* name = kBackground[rng.Index(4)];
     background =
         SyntheticInstanceEmbedding(name, static_cast<int64_t>(rng.Next() >> 2), options.world_seed,
                                    options.dimension, options.instance_spread);
-  } else if (instance_embeddings_.count(id) == 0) {
-    instance_embeddings_[id] =
-        SyntheticInstanceEmbedding(labels_[static_cast<size_t>(id - 1)], id, options.world_seed,
-                                   options.dimension, options.instance_spread);
+  } else {
+    auto [instance, added] = instance_embeddings_.try_emplace(id);
+    if (added) {
+      instance->second =
+          SyntheticInstanceEmbedding(labels_[static_cast<size_t>(id - 1)], id, options.world_seed,
+                                     options.dimension, options.instance_spread);
+    }
+    base = &instance->second;
   }
-  const std::vector<float>& base = id == 0 ? background : instance_embeddings_.at(id);
   const double spread = options.view_spread * (1.0 + 1.5 * (1.0 - std::clamp(area_term, 0.0, 1.0)));
-  std::vector<float> embedding = PerturbedEmbedding(base, spread, rng);
+  std::vector<float> embedding = PerturbedEmbedding(*base, spread, rng);
   // Four decimals keep the JSON small and lose nothing a cosine notices.
   for (float& value : embedding) value = static_cast<float>(std::round(value * 1e4) / 1e4);
   ++stats_.embeddings;
