@@ -159,6 +159,30 @@ TEST(WassersteinResidualTest, JacobianMatchesNumericDifferentiation) {
   }
 }
 
+// The closed-form Jacobian's rotation part goes through the left Jacobian
+// of SO(3), whose small-angle series and large-angle terms meet at
+// |w|^2 = 1e-8: check at no rotation, on both sides of the switch and near
+// a half turn, for an ellipsoid with three distinct axes.
+TEST(WassersteinResidualTest, JacobianMatchesNumericDifferentiationAtSmallAndLargeAngles) {
+  std::mt19937_64 rng(12);
+  const Ellipsoid truth = Truth();
+  const ObjectObservation o = Observe(truth, Eigen::Vector3d(2.0, -3.0, 1.6), 0.02, rng);
+  const Eigen::Vector3d axis = Eigen::Vector3d(0.3, -0.5, 0.8).normalized();
+  for (const double angle : {0.0, 5e-5, 2e-4, 1e-2, 3.0}) {
+    std::vector<double> params(9);
+    for (int k = 0; k < 3; ++k) {
+      params[k] = truth.center[k] + 0.1 * (k + 1);
+      params[3 + k] = angle * axis[k];
+      params[6 + k] = std::log(truth.semi_axes[k]);
+    }
+    ExpectJacobianMatchesNumeric(
+        [&](const double* x, double* residual, double* jacobian) {
+          return EvaluateWassersteinResidual(o, 0.01, x, x + 3, x + 6, residual, jacobian);
+        },
+        params, 5, 1e-4, "angle " + std::to_string(angle));
+  }
+}
+
 TEST(EllipsoidInitTest, LinearDualQuadricFromThreeViews) {
   const Ellipsoid truth = Truth();
   std::mt19937_64 rng(3);

@@ -7,10 +7,12 @@
 
 #include <ceres/autodiff_cost_function.h>
 #include <ceres/crs_matrix.h>
+#include <ceres/jet.h>
 #include <ceres/loss_function.h>
 #include <ceres/manifold.h>
 #include <ceres/problem.h>
 #include <ceres/rotation.h>
+#include <ceres/sized_cost_function.h>
 #include <ceres/solver.h>
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
@@ -23,51 +25,153 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kSqrt2 = 1.41421356237309504880;
 
-// The Wasserstein residual of one observation, templated for Ceres' Jets.
-// Working in the plane frame, P = [I|0] and C* = S_p - c_p c_p^T.
-struct WassersteinCost {
-  Eigen::Matrix3d plane_from_world_rotation;
-  Eigen::Vector3d plane_from_world_translation;
+// The Wasserstein residual of one observation from the ellipsoid's centre
+// c and shape A = R diag(a^2) R^T in the plane frame (A's upper triangle
+// a = [A00 A01 A02 A11 A12 A22]), templated for Ceres' Jets. In the plane
+// frame P = [I|0] and the dual conic is C* = A - c c^T.
+struct PlaneMoments {
   Eigen::Vector2d observed_mean;
   Eigen::Matrix2d observed_sqrt;
   double inverse_sigma = 1.0;
 
   template <typename T>
-  bool operator()(const T* center, const T* angle_axis, const T* log_axes, T* residual) const {
-    using Matrix3 = Eigen::Matrix<T, 3, 3>;
-    using Vector3 = Eigen::Matrix<T, 3, 1>;
-    using Matrix2 = Eigen::Matrix<T, 2, 2>;
-    using Vector2 = Eigen::Matrix<T, 2, 1>;
-    T rotation_data[9];
-    ceres::AngleAxisToRotationMatrix(angle_axis, rotation_data);  // column-major
-    const Eigen::Map<const Matrix3> world_from_object(rotation_data);
-    const Matrix3 plane_from_object = plane_from_world_rotation.cast<T>() * world_from_object;
-    Vector3 squared_axes;
-    for (int k = 0; k < 3; ++k) squared_axes[k] = exp(T(2.0) * log_axes[k]);
-    const Matrix3 shape =
-        plane_from_object * squared_axes.asDiagonal() * plane_from_object.transpose();
-    const Vector3 c = plane_from_world_rotation.cast<T>() * Eigen::Map<const Vector3>(center) +
-                      plane_from_world_translation.cast<T>();
-    Matrix3 dual = shape - c * c.transpose();
-    const T denominator = -dual(2, 2);
+  bool operator()(const T* c, const T* a, T* residual) const {
+    const T d00 = a[0] - c[0] * c[0];
+    const T d01 = a[1] - c[0] * c[1];
+    const T d02 = a[2] - c[0] * c[2];
+    const T d11 = a[3] - c[1] * c[1];
+    const T d12 = a[4] - c[1] * c[2];
+    const T denominator = c[2] * c[2] - a[5];  // -C*_22
     if (!(denominator > T(0.0)) || !(c[2] > T(0.0))) return false;
-    dual /= denominator;
-    const Vector2 mean(-dual(0, 2), -dual(1, 2));
-    const Matrix2 covariance = dual.template topLeftCorner<2, 2>() + mean * mean.transpose();
-    const T det = covariance(0, 0) * covariance(1, 1) - covariance(0, 1) * covariance(1, 0);
+    const T inverse = T(1.0) / denominator;
+    const T m0 = -d02 * inverse;
+    const T m1 = -d12 * inverse;
+    const T k00 = d00 * inverse + m0 * m0;
+    const T k01 = d01 * inverse + m0 * m1;
+    const T k11 = d11 * inverse + m1 * m1;
+    const T det = k00 * k11 - k01 * k01;
     if (!(det > T(0.0))) return false;
+    // The square root of the 2x2 covariance K: (K + s I) / t with s =
+    // sqrt(det K), t = sqrt(trace K + 2 s).
     const T s = sqrt(det);
-    const T t = sqrt(covariance(0, 0) + covariance(1, 1) + T(2.0) * s);
-    const Matrix2 root = (covariance + s * Matrix2::Identity()) / t;
+    const T scale = T(inverse_sigma) / sqrt(k00 + k11 + T(2.0) * s);
     const T inv_sigma(inverse_sigma);
-    residual[0] = (mean[0] - T(observed_mean[0])) * inv_sigma;
-    residual[1] = (mean[1] - T(observed_mean[1])) * inv_sigma;
-    residual[2] = (root(0, 0) - T(observed_sqrt(0, 0))) * inv_sigma;
-    residual[3] = (root(1, 1) - T(observed_sqrt(1, 1))) * inv_sigma;
-    residual[4] =
-        T(kSqrt2) * (T(0.5) * (root(0, 1) + root(1, 0)) - T(observed_sqrt(0, 1))) * inv_sigma;
+    residual[0] = (m0 - T(observed_mean[0])) * inv_sigma;
+    residual[1] = (m1 - T(observed_mean[1])) * inv_sigma;
+    residual[2] = (k00 + s) * scale - T(observed_sqrt(0, 0) * inverse_sigma);
+    residual[3] = (k11 + s) * scale - T(observed_sqrt(1, 1) * inverse_sigma);
+    residual[4] = T(kSqrt2) * (k01 * scale - T(observed_sqrt(0, 1) * inverse_sigma));
     return true;
   }
+};
+
+// [v]x, the cross product with v.
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
+  return m;
+}
+
+// The left Jacobian of SO(3) at angle-axis w: Exp(w + dw) = Exp(J dw) Exp(w)
+// to first order.
+Eigen::Matrix3d LeftJacobianSo3(const Eigen::Vector3d& w) {
+  const double theta2 = w.squaredNorm();
+  const Eigen::Matrix3d skew = Skew(w);
+  double first;   // (1 - cos t) / t^2
+  double second;  // (t - sin t) / t^3
+  if (theta2 < 1e-8) {
+    first = 0.5 - theta2 / 24.0;
+    second = 1.0 / 6.0 - theta2 / 120.0;
+  } else {
+    const double theta = std::sqrt(theta2);
+    first = (1.0 - std::cos(theta)) / theta2;
+    second = (theta - std::sin(theta)) / (theta2 * theta);
+  }
+  return Eigen::Matrix3d::Identity() + first * skew + second * skew * skew;
+}
+
+// The Wasserstein residual of one observation (EvaluateWassersteinResidual)
+// with its Jacobian in closed form up to the plane-frame moments: with
+// M = R_p R, dA/dl_k = 2 a_k^2 m_k m_k^T; a rotation step dw turns the
+// ellipsoid by u = R_p J_l(w) dw in the plane frame, dA = [u]x A - A [u]x;
+// dc/dcentre = R_p. The moments' own derivatives (PlaneMoments) come from
+// 9-D Jets over (c, A), a few dozen operations, instead of Jets through
+// the whole chain (the rotation and the matrix products dominated the
+// object stage's time).
+class WassersteinCostFunction final : public ceres::SizedCostFunction<5, 3, 3, 3> {
+ public:
+  WassersteinCostFunction(const ObjectObservation& observation, double sigma)
+      : plane_rotation_(observation.plane.plane_from_world.rotation.toRotationMatrix()),
+        plane_translation_(observation.plane.plane_from_world.translation) {
+    moments_.observed_mean = observation.gaussian.mean;
+    moments_.observed_sqrt = SqrtSpd2(observation.gaussian.covariance);
+    moments_.inverse_sigma = 1.0 / sigma;
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const double* center = parameters[0];
+    const double* angle_axis = parameters[1];
+    const double* log_axes = parameters[2];
+    double rotation_data[9];
+    ceres::AngleAxisToRotationMatrix(angle_axis, rotation_data);  // column-major
+    const Eigen::Map<const Eigen::Matrix3d> world_from_object(rotation_data);
+    const Eigen::Matrix3d plane_from_object = plane_rotation_ * world_from_object;
+    const Eigen::Vector3d squared_axes(std::exp(2.0 * log_axes[0]), std::exp(2.0 * log_axes[1]),
+                                       std::exp(2.0 * log_axes[2]));
+    const Eigen::Matrix3d shape =
+        plane_from_object * squared_axes.asDiagonal() * plane_from_object.transpose();
+    const Eigen::Vector3d c =
+        plane_rotation_ * Eigen::Map<const Eigen::Vector3d>(center) + plane_translation_;
+    const double a[6] = {shape(0, 0), shape(0, 1), shape(0, 2),
+                         shape(1, 1), shape(1, 2), shape(2, 2)};
+    if (jacobians == nullptr) return moments_(c.data(), a, residuals);
+
+    using Jet = ceres::Jet<double, 9>;
+    Jet c_jet[3];
+    Jet a_jet[6];
+    for (int k = 0; k < 3; ++k) c_jet[k] = Jet(c[k], k);
+    for (int k = 0; k < 6; ++k) a_jet[k] = Jet(a[k], 3 + k);
+    Jet residual_jet[5];
+    if (!moments_(c_jet, a_jet, residual_jet)) return false;
+    Eigen::Matrix<double, 5, 3> by_c;
+    Eigen::Matrix<double, 5, 6> by_a;
+    for (int r = 0; r < 5; ++r) {
+      residuals[r] = residual_jet[r].a;
+      by_c.row(r) = residual_jet[r].v.head<3>().transpose();
+      by_a.row(r) = residual_jet[r].v.tail<6>().transpose();
+    }
+    const auto upper = [](const Eigen::Matrix3d& m) {
+      Eigen::Matrix<double, 6, 1> v;
+      v << m(0, 0), m(0, 1), m(0, 2), m(1, 1), m(1, 2), m(2, 2);
+      return v;
+    };
+    using Block = Eigen::Map<Eigen::Matrix<double, 5, 3, Eigen::RowMajor>>;
+    if (jacobians[0] != nullptr) Block{jacobians[0]} = by_c * plane_rotation_;
+    if (jacobians[1] != nullptr) {
+      const Eigen::Matrix3d turns =
+          plane_rotation_ * LeftJacobianSo3(Eigen::Map<const Eigen::Vector3d>(angle_axis));
+      Block block(jacobians[1]);
+      for (int k = 0; k < 3; ++k) {
+        // [u]x A; dA = that plus its transpose.
+        const Eigen::Matrix3d turned = Skew(turns.col(k)) * shape;
+        block.col(k) = by_a * upper(turned + turned.transpose());
+      }
+    }
+    if (jacobians[2] != nullptr) {
+      Block block(jacobians[2]);
+      for (int k = 0; k < 3; ++k) {
+        const Eigen::Vector3d m = plane_from_object.col(k);
+        block.col(k) = by_a * upper(2.0 * squared_axes[k] * m * m.transpose());
+      }
+    }
+    return true;
+  }
+
+ private:
+  Eigen::Matrix3d plane_rotation_;
+  Eigen::Vector3d plane_translation_;
+  PlaneMoments moments_;
 };
 
 struct CentreCost {
@@ -155,18 +259,6 @@ struct GroundCost {
     return true;
   }
 };
-
-using WassersteinAutoDiff = ceres::AutoDiffCostFunction<WassersteinCost, 5, 3, 3, 3>;
-
-WassersteinCost MakeCost(const ObjectObservation& observation, double sigma) {
-  WassersteinCost cost;
-  cost.plane_from_world_rotation = observation.plane.plane_from_world.rotation.toRotationMatrix();
-  cost.plane_from_world_translation = observation.plane.plane_from_world.translation;
-  cost.observed_mean = observation.gaussian.mean;
-  cost.observed_sqrt = SqrtSpd2(observation.gaussian.covariance);
-  cost.inverse_sigma = 1.0 / sigma;
-  return cost;
-}
 
 Ellipsoid FromShape(const Eigen::Vector3d& center, const Eigen::Matrix3d& shape, double min_axis,
                     double max_axis) {
@@ -481,7 +573,7 @@ std::optional<Ellipsoid> InitializeEllipsoidFromPoints(const std::vector<Eigen::
 bool EvaluateWassersteinResidual(const ObjectObservation& observation, double sigma,
                                  const double* center, const double* angle_axis,
                                  const double* log_axes, double* residual, double* jacobian) {
-  WassersteinAutoDiff cost(new WassersteinCost(MakeCost(observation, sigma)));
+  const WassersteinCostFunction cost(observation, sigma);
   const double* parameters[3] = {center, angle_axis, log_axes};
   double blocks[3][15];
   double* jacobians[3] = {blocks[0], blocks[1], blocks[2]};
@@ -632,8 +724,7 @@ std::vector<const ObjectObservation*> BuildRefineProblem(
   std::vector<const ObjectObservation*> used;
   for (const ObjectObservation* o : observations) {
     if (o->truncated) continue;
-    auto* cost =
-        new WassersteinAutoDiff(new WassersteinCost(MakeCost(*o, ObservationSigma(*o, options))));
+    auto* cost = new WassersteinCostFunction(*o, ObservationSigma(*o, options));
     double residual[5];
     const double* parameters[3] = {center, angle_axis, log_axes};
     // Residuals that fail at the start (ellipsoid behind the plane) would

@@ -158,7 +158,7 @@ struct EllipsoidRefineSummary {
 // sqrt(2) xy)]. Parameters: centre (3), angle-axis world_from_object (3),
 // log semi-axes (3). False when the ellipsoid is not in front of the plane.
 // `jacobian` (5x9 row-major, nullable) is d(residual)/d(centre, angle-axis,
-// log axes), by automatic differentiation, as the optimizer uses it.
+// log axes), in closed form, as the optimizer uses it.
 bool EvaluateWassersteinResidual(const ObjectObservation& observation, double sigma,
                                  const double* center, const double* angle_axis,
                                  const double* log_axes, double* residual, double* jacobian);
