@@ -187,7 +187,13 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
         slam.SetKeyframePerception(keyframe, std::move(*perception));
       }
     }
-    if (slam.keyframes_with_perception() > 0) object_map = slam.MapObjects(options.objects);
+    live_timer.Record(
+        "objects_read",
+        1e3 *
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - object_start).count());
+    if (slam.keyframes_with_perception() > 0) {
+      object_map = slam.MapObjects(options.objects, &live_timer);
+    }
     object_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - object_start).count();
   }

@@ -115,6 +115,21 @@ TEST(RunCommand, MapsObjectsFromTheKeyframesDetections) {
   EXPECT_EQ(summary["objects"]["keyframes_with_detections"], summary["keyframes"]);
   const size_t landmarks = summary["objects"]["landmarks"].get<size_t>();
   EXPECT_GE(landmarks, 10u);
+  // The stage's parts are timed: one association per keyframe, one final
+  // optimization, their sum within the stage's own time.
+  const nlohmann::json& stages = summary["stages"];
+  for (const char* stage : {"objects_read", "objects_ground", "objects_points", "objects_keyframe",
+                            "objects_optimize"}) {
+    ASSERT_TRUE(stages.contains(stage)) << stage;
+  }
+  EXPECT_EQ(stages["objects_keyframe"]["count"], summary["keyframes"]);
+  EXPECT_EQ(stages["objects_optimize"]["count"], 1);
+  const double parts_ms = stages["objects_ground"]["total_ms"].get<double>() +
+                          stages["objects_points"]["total_ms"].get<double>() +
+                          stages["objects_keyframe"]["total_ms"].get<double>() +
+                          stages["objects_optimize"]["total_ms"].get<double>();
+  EXPECT_GT(stages["objects_keyframe"]["total_ms"].get<double>(), 0.0);
+  EXPECT_LE(parts_ms, 1e3 * summary["objects"]["seconds"].get<double>() + 1.0);
   MapStoreOptions options;
   options.mode = MapOpenMode::kReadOnly;
   const SceneGraph graph = MapStore::Open(map, options)->LoadLatest();

@@ -160,15 +160,16 @@ TEST(WassersteinResidualTest, JacobianMatchesNumericDifferentiation) {
 }
 
 // The closed-form Jacobian's rotation part goes through the left Jacobian
-// of SO(3), whose small-angle series and large-angle terms meet at
-// |w|^2 = 1e-8: check at no rotation, on both sides of the switch and near
-// a half turn, for an ellipsoid with three distinct axes.
+// of SO(3), whose small-angle series and closed form meet at |w| = 0.01:
+// check at no rotation, just below and above the switch (where the terms
+// beyond the first order are below this tolerance) and near a half turn,
+// for an ellipsoid with three distinct axes.
 TEST(WassersteinResidualTest, JacobianMatchesNumericDifferentiationAtSmallAndLargeAngles) {
   std::mt19937_64 rng(12);
   const Ellipsoid truth = Truth();
   const ObjectObservation o = Observe(truth, Eigen::Vector3d(2.0, -3.0, 1.6), 0.02, rng);
   const Eigen::Vector3d axis = Eigen::Vector3d(0.3, -0.5, 0.8).normalized();
-  for (const double angle : {0.0, 5e-5, 2e-4, 1e-2, 3.0}) {
+  for (const double angle : {0.0, 1e-6, 5e-3, 2e-2, 0.5, 3.0}) {
     std::vector<double> params(9);
     for (int k = 0; k < 3; ++k) {
       params[k] = truth.center[k] + 0.1 * (k + 1);

@@ -865,7 +865,8 @@ objects::ObjectMapperOptions ObjectOptionsForRig(const objects::ObjectMapperOpti
   return resolved;
 }
 
-objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions& options) const {
+objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions& options,
+                                             StageTimer* timer) const {
   using Clock = std::chrono::steady_clock;
   const auto seconds_since = [](Clock::time_point start) {
     return std::chrono::duration<double>(Clock::now() - start).count();
@@ -933,15 +934,25 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
         points[c].push_back(std::move(inside));
       }
     }
-    points_s += seconds_since(keyframe_start);
+    const double keyframe_points_s = seconds_since(keyframe_start);
+    points_s += keyframe_points_s;
     const Clock::time_point add_start = Clock::now();
     mapper.AddKeyframe(static_cast<int64_t>(keyframe->id), keyframe->timestamp_ns,
                        keyframe->world_from_body, rig_, cameras, &points);
-    keyframes_s += seconds_since(add_start);
+    const double add_s = seconds_since(add_start);
+    keyframes_s += add_s;
+    if (timer != nullptr) {
+      timer->Record("objects_points", 1e3 * keyframe_points_s);
+      timer->Record("objects_keyframe", 1e3 * add_s);
+    }
   }
   const Clock::time_point optimize_start = Clock::now();
   mapper.Optimize();
   mapper.Prune(/*final=*/true);
+  if (timer != nullptr) {
+    timer->Record("objects_ground", 1e3 * ground_s);
+    timer->Record("objects_optimize", 1e3 * seconds_since(optimize_start));
+  }
   spdlog::debug(
       "objects: ground {:.2f} s, points in detections {:.2f} s, association and incremental "
       "estimation {:.2f} s ({} keyframes), final optimization {:.2f} s",

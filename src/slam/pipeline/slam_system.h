@@ -142,8 +142,12 @@ class SlamSystem {
   // points whose keypoints fall inside each detection's outline (else box), through the
   // three-stage association of ObjectMapper; then a final optimization and
   // pruning. Call after Finish(). The objects' body up is the options', else
-  // the rig's (ObjectOptionsForRig).
-  objects::ObjectMapper MapObjects(const objects::ObjectMapperOptions& options = {}) const;
+  // the rig's (ObjectOptionsForRig). With a `timer`, records the stage's
+  // parts: objects_points and objects_keyframe (association and incremental
+  // estimation) per keyframe, objects_ground and objects_optimize (the final
+  // optimization, merging and pruning) once.
+  objects::ObjectMapper MapObjects(const objects::ObjectMapperOptions& options = {},
+                                   StageTimer* timer = nullptr) const;
   // The embedding model the keyframes' perception names (the earliest
   // keyframe's that names one; "" when none does). Keyframes naming another
   // are logged.
