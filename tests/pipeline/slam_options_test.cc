@@ -59,12 +59,18 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   ParseSlamConfig(
       "objects: {ground_labels: [car, street lamp], body_height_m: 1.2,"
       " observation: {min_box_coverage: 0.5}, merge_ray_max_observations: 6, threads: 1,"
-      " body_up: [0, -1, 0]}\n",
+      " body_up: [0, -1, 0], refine_always_below: 4, refine_interval: 3,"
+      " max_refine_observations: 36, incremental_iterations: 8, refine: {max_iterations: 20}}\n",
       "ground.yaml", &options);
   EXPECT_EQ(options.objects.body_up, Eigen::Vector3d(0.0, -1.0, 0.0));
   EXPECT_DOUBLE_EQ(options.objects.observation.min_box_coverage, 0.5);
   EXPECT_EQ(options.objects.merge_ray_max_observations, 6);
   EXPECT_EQ(options.objects.threads, 1);
+  EXPECT_EQ(options.objects.refine_always_below, 4);
+  EXPECT_EQ(options.objects.refine_interval, 3);
+  EXPECT_EQ(options.objects.max_refine_observations, 36);
+  EXPECT_EQ(options.objects.incremental_iterations, 8);
+  EXPECT_EQ(options.objects.refine.max_iterations, 20);
   EXPECT_EQ(options.objects.ground_labels, (std::set<std::string>{"car", "street lamp"}));
   EXPECT_DOUBLE_EQ(options.objects.body_height_m, 1.2);
   EXPECT_EQ(options.features.max_features, 640);  // kept from the first file
@@ -172,6 +178,10 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {observation: {min_box_coverage: 2}}", "min_box_coverage");
   ExpectConfigError("objects: {threads: -2}", "threads");
   ExpectConfigError("objects: {merge_ray_max_size_ratio: 0}", "merge_ray_max_size_ratio");
+  ExpectConfigError("objects: {max_refine_observations: 2}", "max_refine_observations");
+  ExpectConfigError("objects: {incremental_iterations: 0}", "incremental_iterations");
+  ExpectConfigError("objects: {refine_interval: 0}", "refine_interval");
+  ExpectConfigError("objects: {refine: {max_iterations: -1}}", "refine.max_iterations");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {
