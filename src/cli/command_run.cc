@@ -187,15 +187,14 @@ void RunSlam(CommandContext& context, const RunFlags& flags) {
         slam.SetKeyframePerception(keyframe, std::move(*perception));
       }
     }
-    live_timer.Record(
-        "objects_read",
-        1e3 *
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - object_start).count());
+    const auto seconds_since_start = [&] {
+      return std::chrono::duration<double>(std::chrono::steady_clock::now() - object_start).count();
+    };
+    live_timer.Record("objects_read", 1e3 * seconds_since_start());
     if (slam.keyframes_with_perception() > 0) {
       object_map = slam.MapObjects(options.objects, &live_timer);
     }
-    object_seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - object_start).count();
+    object_seconds = seconds_since_start();
   }
   for (const SequenceIssue& issue : reader->issues()) {
     spdlog::warn("{}", issue.ToString());

@@ -56,6 +56,25 @@ double RotationAngle(const Eigen::Quaterniond& rotation) {
   return 2.0 * std::atan2(q.vec().norm(), w);
 }
 
+Eigen::Matrix3d LeftJacobianSo3(const Eigen::Vector3d& w) {
+  const double theta2 = w.squaredNorm();
+  const Eigen::Matrix3d skew = Skew(w);
+  double first;   // (1 - cos t) / t^2
+  double second;  // (t - sin t) / t^3
+  if (theta2 < 1e-4) {
+    // Series to t^4 (the next terms are below 1e-16 here), where the
+    // closed forms lose digits to cancellation.
+    first = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0;
+    second = 1.0 / 6.0 - theta2 / 120.0 + theta2 * theta2 / 5040.0;
+  } else {
+    const double theta = std::sqrt(theta2);
+    const double half_sinc = std::sin(0.5 * theta) / (0.5 * theta);
+    first = 0.5 * half_sinc * half_sinc;  // = (1 - cos t) / t^2, without the cancellation
+    second = (theta - std::sin(theta)) / (theta2 * theta);
+  }
+  return Eigen::Matrix3d::Identity() + first * skew + second * skew * skew;
+}
+
 Sim3d Sim3d::Inverse() const {
   Sim3d inverse;
   inverse.scale = 1.0 / scale;

@@ -54,6 +54,17 @@ std::optional<Rigid3d> Rigid3dFromMatrix(const Eigen::MatrixXd& matrix, std::str
 // Rotation angle of a transform in radians, in [0, pi].
 double RotationAngle(const Eigen::Quaterniond& rotation);
 
+// [v]x, the matrix of the cross product with v.
+inline Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
+  return m;
+}
+
+// The left Jacobian of SO(3) at angle-axis w: Exp(w + dw) = Exp(J dw) Exp(w)
+// to first order, J = I + (1 - cos t)/t^2 [w]x + (t - sin t)/t^3 [w]x^2.
+Eigen::Matrix3d LeftJacobianSo3(const Eigen::Vector3d& w);
+
 // A similarity transform b_from_a: x_b = scale * rotation * x_a + translation.
 struct Sim3d {
   double scale = 1.0;

@@ -11,12 +11,6 @@ namespace geometry_internal {
 
 namespace {
 
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d skew;
-  skew << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
-  return skew;
-}
-
 // The autodiff functor behind CreatePoseGraphCost.
 class PoseGraphResidual {
  public:

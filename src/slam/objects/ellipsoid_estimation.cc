@@ -17,6 +17,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 
+#include "graph/geometry/rigid3.h"
 #include "graph/util/error.h"
 
 namespace mcoo::objects {
@@ -26,9 +27,10 @@ constexpr double kPi = 3.14159265358979323846;
 constexpr double kSqrt2 = 1.41421356237309504880;
 
 // The Wasserstein residual of one observation from the ellipsoid's centre
-// c and shape A = R diag(a^2) R^T in the plane frame (A's upper triangle
-// a = [A00 A01 A02 A11 A12 A22]), templated for Ceres' Jets. In the plane
-// frame P = [I|0] and the dual conic is C* = A - c c^T.
+// c and shape A = M diag(axes^2) M^T in the plane frame (M: plane from
+// object), given as A's upper triangle [A00 A01 A02 A11 A12 A22];
+// templated for Ceres' Jets. In the plane frame P = [I|0] and the dual
+// conic is C* = A - c c^T.
 struct PlaneMoments {
   Eigen::Vector2d observed_mean;
   Eigen::Matrix2d observed_sqrt;
@@ -64,34 +66,6 @@ struct PlaneMoments {
     return true;
   }
 };
-
-// [v]x, the cross product with v.
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
-  return m;
-}
-
-// The left Jacobian of SO(3) at angle-axis w: Exp(w + dw) = Exp(J dw) Exp(w)
-// to first order.
-Eigen::Matrix3d LeftJacobianSo3(const Eigen::Vector3d& w) {
-  const double theta2 = w.squaredNorm();
-  const Eigen::Matrix3d skew = Skew(w);
-  double first;   // (1 - cos t) / t^2
-  double second;  // (t - sin t) / t^3
-  if (theta2 < 1e-4) {
-    // Series to t^4 (the next terms are below 1e-16 here), where the
-    // closed forms lose digits to cancellation.
-    first = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0;
-    second = 1.0 / 6.0 - theta2 / 120.0 + theta2 * theta2 / 5040.0;
-  } else {
-    const double theta = std::sqrt(theta2);
-    const double half_sinc = std::sin(0.5 * theta) / (0.5 * theta);
-    first = 0.5 * half_sinc * half_sinc;  // = (1 - cos t) / t^2, without the cancellation
-    second = (theta - std::sin(theta)) / (theta2 * theta);
-  }
-  return Eigen::Matrix3d::Identity() + first * skew + second * skew * skew;
-}
 
 // The Wasserstein residual of one observation (EvaluateWassersteinResidual)
 // with its Jacobian in closed form up to the plane-frame moments: with
