@@ -27,6 +27,15 @@ Ellipsoid MakeEllipsoid(const Eigen::Vector3d& center, const Eigen::Vector3d& ax
   return e;
 }
 
+// One camera with a 220-degree unified (Mei) lens.
+Rig WideFisheyeRig() {
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  preset.model = "mei";
+  preset.horizontal_fov_deg = 220.0;
+  return MakeRigPreset(preset);
+}
+
 Eigen::Quaterniond RandomRotation(std::mt19937_64& rng) {
   std::normal_distribution<double> n(0.0, 1.0);
   return Eigen::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized();
@@ -148,11 +157,7 @@ TEST(EllipsoidTest, IoUOfEllipsoids) {
 // pixels, back-projected and fitted, gives the ellipse the dual quadric
 // predicts on the detection's local plane.
 TEST(EllipsoidTest, FisheyeDetectionBeyondNinetyDegreesOffAxis) {
-  RigPresetOptions preset;
-  preset.preset = "mono";
-  preset.model = "mei";
-  preset.horizontal_fov_deg = 220.0;
-  const Rig rig = MakeRigPreset(preset);
+  const Rig rig = WideFisheyeRig();
   const CameraModel& camera = *rig.camera(0).model;
   ASSERT_GT(camera.MaxIncidenceAngle(), 100.0 * kPi / 180.0);
   for (const double off_axis_deg : {100.0, 60.0, 0.0}) {
@@ -190,6 +195,86 @@ TEST(EllipsoidTest, FisheyeDetectionBeyondNinetyDegreesOffAxis) {
         observation->plane.plane_from_world.rotation.conjugate() * Eigen::Vector3d::UnitZ();
     EXPECT_LT(std::acos(axis_in_cam.dot(direction)), 3.0 * kPi / 180.0);
   }
+}
+
+TEST(EllipsoidTest, PlaneFromCamRotationAlignsItsYAxisWithDown) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> n(0.0, 1.0);
+  const Eigen::Vector3d down = Eigen::Vector3d(0.1, 1.0, -0.2).normalized();
+  for (int trial = 0; trial < 200; ++trial) {
+    const Eigen::Vector3d axis = Eigen::Vector3d(n(rng), n(rng), n(rng)).normalized();
+    const Eigen::Quaterniond plane_from_cam = PlaneFromCamRotation(axis, down);
+    EXPECT_NEAR((plane_from_cam * axis - Eigen::Vector3d::UnitZ()).norm(), 0.0, 1e-12);
+    const Eigen::Vector3d down_in_plane = plane_from_cam * down;
+    if (std::abs(axis.dot(down)) < 0.99) {
+      // Down lies in the plane's y-z plane, on the +y side: a vertical line
+      // through the axis runs along y.
+      EXPECT_NEAR(down_in_plane.x(), 0.0, 1e-12) << trial;
+      EXPECT_GT(down_in_plane.y(), 0.0) << trial;
+    }
+  }
+  // Within 6 degrees of the vertical the camera's x is kept, as without down.
+  const Eigen::Vector3d overhead =
+      (Eigen::AngleAxisd(3.0 * kPi / 180.0, Eigen::Vector3d::UnitX()) * -down).normalized();
+  EXPECT_TRUE(PlaneFromCamRotation(overhead, down).isApprox(PlaneFromCamRotation(overhead), 1e-12));
+  // Down along the camera's y and an axis level with it: the image's own
+  // orientation either way.
+  const Eigen::Vector3d level(std::sin(0.7), 0.0, std::cos(0.7));
+  EXPECT_TRUE(PlaneFromCamRotation(level, Eigen::Vector3d::UnitY())
+                  .isApprox(PlaneFromCamRotation(level), 1e-12));
+}
+
+TEST(EllipsoidTest, UprightPlaneTakesAPolesExtentAlongItsHeight) {
+  // A 6 m pole 60 degrees to the side of a fisheye camera and 25 degrees
+  // above its horizon. On the plane oriented by the camera's x the pole
+  // runs diagonally across the plane, and its axis-aligned extent (the
+  // default ellipse model) holds it in a box two thirds as wide as tall
+  // (the ellipse overlaps the pole's by 0.08); on the upright plane the
+  // extent follows the pole (0.99).
+  const Rig rig = WideFisheyeRig();
+  const CameraModel& camera = *rig.camera(0).model;
+  const double side = 60.0 * kPi / 180.0;
+  const double up = 25.0 * kPi / 180.0;
+  // Camera frame: x right, y down, z ahead; the body's up is -y.
+  const Eigen::Vector3d direction(std::cos(up) * std::sin(side), -std::sin(up),
+                                  std::cos(up) * std::cos(side));
+  const Ellipsoid pole = MakeEllipsoid(7.0 * direction, Eigen::Vector3d(0.12, 3.0, 0.12),
+                                       Eigen::Quaterniond::Identity());
+  const std::optional<std::vector<Eigen::Vector2d>> pixels =
+      testing::PixelOutline(pole, camera, Rigid3d::Identity(), 96);
+  ASSERT_TRUE(pixels);
+  Detection detection;
+  detection.label = "pole";
+  detection.score = 0.9;
+  detection.contour = *pixels;
+  ObservationOptions options;
+  options.outline_offset_px = 0.0;
+  const Eigen::Vector3d body_up = -Eigen::Vector3d::UnitY();
+  const auto fit_of = [&](bool upright) {
+    ObservationOptions o = options;
+    o.upright_plane = upright;
+    const std::optional<ObjectObservation> observation =
+        MakeObservation(detection, camera, Rigid3d::Identity(), Rigid3d::Identity(), o, body_up);
+    EXPECT_TRUE(observation);
+    const std::optional<Ellipse2d> predicted = ProjectEllipsoid(pole, observation->plane);
+    EXPECT_TRUE(predicted);
+    const Eigen::Vector2d axes = observation->ellipse.semi_axes;
+    return std::make_pair(axes.minCoeff() / axes.maxCoeff(),
+                          EllipseIoU(*predicted, observation->ellipse));
+  };
+  const auto [upright_aspect, upright_iou] = fit_of(true);
+  const auto [tilted_aspect, tilted_iou] = fit_of(false);
+  // The pole's own aspect on the plane is about 0.12 / 3 = 0.04.
+  EXPECT_LT(upright_aspect, 0.06);
+  EXPECT_GT(upright_iou, 0.95);
+  EXPECT_GT(tilted_aspect, 0.4);
+  EXPECT_LT(tilted_iou, 0.3);
+  // Without the body's up the plane keeps the image's orientation.
+  const std::optional<ObjectObservation> plain =
+      MakeObservation(detection, camera, Rigid3d::Identity(), Rigid3d::Identity(), options);
+  ASSERT_TRUE(plain);
+  const Eigen::Vector2d plain_axes = plain->ellipse.semi_axes;
+  EXPECT_NEAR(plain_axes.minCoeff() / plain_axes.maxCoeff(), tilted_aspect, 1e-9);
 }
 
 TEST(EllipsoidTest, ObservationDropsImageBorderPoints) {

@@ -396,6 +396,61 @@ TEST(ObjectMapperTest, ARevisitedPieceMergesWithTheObjectExplainingItBest) {
   EXPECT_EQ(seen.size(), 2u);
 }
 
+TEST(ObjectMapperTest, AFewOutlinesOfAFarObjectDoNotTakeTheNearOneTheyExplain) {
+  // A tree 15 m ahead, seen in 12 keyframes while the camera moves 2.2 m to
+  // the side, and a tree three times its size 60 m ahead behind it (hidden
+  // by it then), seen in 4 keyframes from 6 m further on, where the near
+  // tree is out of sight. The far tree's ellipsoid, predicted onto the
+  // near tree's first views, covers much of its outlines (it explains
+  // them); the near tree's, on the far tree's views, lies 16 degrees away
+  // (it explains none of them). Merging would give the near tree's outlines
+  // to the far tree's estimate; merge_min_reverse_score keeps them apart.
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  const Rig rig = MakeRigPreset(preset);
+  const Rigid3d& body_from_cam = rig.camera(0).body_from_cam;
+  Ellipsoid near_tree;
+  near_tree.center = body_from_cam * Eigen::Vector3d(0.0, 0.0, 15.0);
+  near_tree.semi_axes = Eigen::Vector3d(1.5, 1.5, 1.5);
+  Ellipsoid far_tree;
+  far_tree.center = body_from_cam * Eigen::Vector3d(0.0, 0.0, 60.0);
+  far_tree.semi_axes = Eigen::Vector3d(5.0, 5.0, 5.0);
+  const auto map_with = [&](double min_reverse_score) {
+    ObjectMapperOptions options = ExactOutlineOptions();
+    options.merge_min_reverse_score = min_reverse_score;
+    ObjectMapper mapper(options);
+    for (int k = 0; k < 16; ++k) {
+      const bool far = k >= 12;
+      Rigid3d pose = Rigid3d::Identity();
+      const double x = far ? 6.0 + 0.2 * (k - 12) : 0.2 * k;
+      pose.translation = body_from_cam.rotation * Eigen::Vector3d(x, 0.0, 0.0);
+      std::vector<CameraPerception> cameras(1);
+      cameras[0].camera_index = 0;
+      Detection d = OutlineDetection(far ? far_tree : near_tree, *rig.camera(0).model,
+                                     pose * body_from_cam, "tree");
+      d.track_id = far ? 2 : 1;
+      cameras[0].detections.push_back(std::move(d));
+      mapper.AddKeyframe(k, k * 100'000'000LL, pose, rig, cameras);
+    }
+    EXPECT_EQ(mapper.objects().size(), 2u);
+    mapper.Optimize();
+    return mapper;
+  };
+  const ObjectMapper kept_apart = map_with(0.001);
+  ASSERT_EQ(kept_apart.objects().size(), 2u);
+  for (const auto& [id, object] : kept_apart.objects()) {
+    const bool near = object.observation_count() == 12;
+    EXPECT_EQ(object.observation_count(), near ? 12 : 4);
+    if (near) {
+      EXPECT_LT((object.ellipsoid.center - near_tree.center).norm(), 0.2);
+    }
+  }
+  // Without the check the far tree takes the near one's outlines.
+  const ObjectMapper merged = map_with(0.0);
+  ASSERT_EQ(merged.objects().size(), 1u);
+  EXPECT_EQ(merged.objects().begin()->second.observation_count(), 16);
+}
+
 TEST(ObjectMapperTest, AFewUnexplainedOutlinesDoNotRemoveAWellFittedObject) {
   // A pole 10 m ahead, seen whole from 12 keyframes and then, under the
   // same track id, only its top (the rest hidden, no side marked cut) from

@@ -92,8 +92,8 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   const testing::Evaluation with = testing::Evaluate(stream, mapper);
   testing::Print("ground", with);
   // Ground support moves objects to the right place (median centre error
-  // 0.47 -> 0.40 m); since the class aspect priors the extents are right
-  // without it too (median IoU 0.36 -> 0.37; before them 0.32 -> 0.36).
+  // 0.46 -> 0.27 m, median IoU 0.37 -> 0.43; before the upright local
+  // planes 0.47 -> 0.39 m and 0.36 -> 0.39).
   EXPECT_GE(with.median_iou, without.median_iou - 0.01);
   EXPECT_LT(with.median_centre_error_m, without.median_centre_error_m - 0.03);
   EXPECT_GE(with.object_recall, without.object_recall - 0.02);
@@ -123,10 +123,24 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   const testing::Evaluation full = testing::Evaluate(stream, widened);
   testing::Print("ground+cuts", full);
   EXPECT_GT(full.median_iou, with.median_iou + 0.05);
-  // (The centre moves less than the extent: within 2 cm here.)
-  EXPECT_LE(full.median_centre_error_m, with.median_centre_error_m + 0.02);
+  // (The centre moves less than the extent: 0.27 -> 0.31 m while the IoU
+  // goes 0.43 -> 0.55; before the upright planes 0.39 -> 0.38 m.)
+  EXPECT_LE(full.median_centre_error_m, with.median_centre_error_m + 0.07);
   EXPECT_GE(full.object_recall, with.object_recall - 0.02);
   EXPECT_GE(full.pair_f1, with.pair_f1 - 0.01);
+
+  // The same with the local planes oriented by the cameras' x instead of
+  // the body's down: upright objects off the image centre get extents
+  // wider than they are (median centre error 0.38 m, IoU 0.44).
+  ObjectMapperOptions camera_planes;
+  camera_planes.observation.upright_plane = false;
+  const testing::Evaluation tilted =
+      testing::Evaluate(stream, testing::RunMapper(stream, camera_planes, setup));
+  testing::Print("camera x", tilted);
+  EXPECT_GT(full.median_iou, tilted.median_iou + 0.05);
+  EXPECT_LT(full.median_centre_error_m, tilted.median_centre_error_m - 0.03);
+  EXPECT_GE(full.object_recall, tilted.object_recall - 0.02);
+  EXPECT_GE(full.pair_f1, tilted.pair_f1 - 0.01);
 }
 
 }  // namespace

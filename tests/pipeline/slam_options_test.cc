@@ -58,9 +58,10 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_EQ(options.objects.association.score, objects::AssociationScore::kWasserstein);
   ParseSlamConfig(
       "objects: {ground_labels: [car, street lamp], body_height_m: 1.2,"
-      " observation: {min_box_coverage: 0.5}, merge_ray_max_observations: 6, threads: 1,"
-      " body_up: [0, -1, 0], refine_always_below: 4, refine_interval: 3,"
-      " max_refine_observations: 36, incremental_iterations: 8, refine: {max_iterations: 20}}\n",
+      " observation: {min_box_coverage: 0.5, upright_plane: false}, merge_ray_max_observations: 6,"
+      " threads: 1, body_up: [0, -1, 0], refine_always_below: 4, refine_interval: 3,"
+      " max_refine_observations: 36, incremental_iterations: 8, merge_min_reverse_score: 0.01,"
+      " refine: {max_iterations: 20, sigma: 0.02, relative_sigma: 0.2}}\n",
       "ground.yaml", &options);
   EXPECT_EQ(options.objects.body_up, Eigen::Vector3d(0.0, -1.0, 0.0));
   EXPECT_DOUBLE_EQ(options.objects.observation.min_box_coverage, 0.5);
@@ -71,6 +72,10 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_EQ(options.objects.max_refine_observations, 36);
   EXPECT_EQ(options.objects.incremental_iterations, 8);
   EXPECT_EQ(options.objects.refine.max_iterations, 20);
+  EXPECT_FALSE(options.objects.observation.upright_plane);
+  EXPECT_DOUBLE_EQ(options.objects.merge_min_reverse_score, 0.01);
+  EXPECT_DOUBLE_EQ(options.objects.refine.sigma, 0.02);
+  EXPECT_DOUBLE_EQ(options.objects.refine.relative_sigma, 0.2);
   EXPECT_EQ(options.objects.ground_labels, (std::set<std::string>{"car", "street lamp"}));
   EXPECT_DOUBLE_EQ(options.objects.body_height_m, 1.2);
   EXPECT_EQ(options.features.max_features, 640);  // kept from the first file
@@ -182,6 +187,9 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {incremental_iterations: 0}", "incremental_iterations");
   ExpectConfigError("objects: {refine_interval: 0}", "refine_interval");
   ExpectConfigError("objects: {refine: {max_iterations: -1}}", "refine.max_iterations");
+  ExpectConfigError("objects: {refine: {sigma: 0}}", "refine.sigma");
+  ExpectConfigError("objects: {refine: {relative_sigma: -0.1}}", "refine.relative_sigma");
+  ExpectConfigError("objects: {merge_min_reverse_score: 1.5}", "merge_min_reverse_score");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {

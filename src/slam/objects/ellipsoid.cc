@@ -102,14 +102,24 @@ std::optional<Eigen::Vector2d> LocalPlane::Project(const Eigen::Vector3d& point_
   return Eigen::Vector2d(p.x() / p.z(), p.y() / p.z());
 }
 
-Eigen::Quaterniond PlaneFromCamRotation(const Eigen::Vector3d& axis_in_cam) {
+Eigen::Quaterniond PlaneFromCamRotation(const Eigen::Vector3d& axis_in_cam,
+                                        const std::optional<Eigen::Vector3d>& down_in_cam) {
   const Eigen::Vector3d z = axis_in_cam.normalized();
+  Eigen::Matrix3d cam_from_plane;
+  if (down_in_cam) {
+    // y: down made orthogonal to z (0.1: sin of about 6 degrees).
+    const Eigen::Vector3d down = down_in_cam->normalized();
+    const Eigen::Vector3d y = down - down.dot(z) * z;
+    if (y.norm() > 0.1) {
+      cam_from_plane << y.normalized().cross(z), y.normalized(), z;
+      return Eigen::Quaterniond(cam_from_plane.transpose()).normalized();
+    }
+  }
   // x: the camera's x made orthogonal to z; the camera's y when x is parallel.
   Eigen::Vector3d x = Eigen::Vector3d::UnitX() - z.x() * z;
   if (x.norm() < 1e-6) x = Eigen::Vector3d::UnitY() - z.y() * z;
   x.normalize();
   const Eigen::Vector3d y = z.cross(x);
-  Eigen::Matrix3d cam_from_plane;
   cam_from_plane << x, y, z;
   return Eigen::Quaterniond(cam_from_plane.transpose()).normalized();
 }

@@ -45,9 +45,18 @@ struct LocalPlane {
 };
 
 // The rotation plane_from_cam whose z axis is `axis_in_cam` (normalized
-// inside); the x axis is kept as close as possible to the camera's x so that
-// plane coordinates keep the image's orientation.
-Eigen::Quaterniond PlaneFromCamRotation(const Eigen::Vector3d& axis_in_cam);
+// inside). Without `down_in_cam` the x axis is kept as close as possible to
+// the camera's x, so that plane coordinates keep the image's orientation.
+// With it (the body's down in the camera frame), the y axis is that down
+// direction made orthogonal to z: a vertical line through the axis lies
+// along the plane's y, however far off the optical axis and above or below
+// the horizon the detection is (with the camera's x orthogonalized against
+// a bearing 60 degrees to the side and 25 up, a pole runs diagonally across
+// the plane, and an axis-aligned extent holds it in a box two thirds as wide
+// as tall). When the axis is within 6 degrees of the vertical the camera's x
+// is kept.
+Eigen::Quaterniond PlaneFromCamRotation(const Eigen::Vector3d& axis_in_cam,
+                                        const std::optional<Eigen::Vector3d>& down_in_cam = {});
 
 // The local plane of a camera at world_from_cam looking along `axis_in_cam`.
 LocalPlane MakeLocalPlane(const Rigid3d& world_from_cam, const Eigen::Vector3d& axis_in_cam);

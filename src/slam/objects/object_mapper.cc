@@ -134,6 +134,9 @@ void ObjectMapperOptions::Check() const {
     ThrowInputError("merge_ray_max_observations", "must be >= 0 (0: off)");
   }
   if (!(merge_ray_max_size_ratio > 0.0)) ThrowInputError("merge_ray_max_size_ratio", "must be > 0");
+  if (!(merge_min_reverse_score >= 0.0 && merge_min_reverse_score <= 1.0)) {
+    ThrowInputError("merge_min_reverse_score", "must be in [0, 1]");
+  }
   if (!(local_ground_margin_m >= 0.0) || !std::isfinite(local_ground_margin_m)) {
     ThrowInputError("local_ground_margin_m", "must be finite and >= 0");
   }
@@ -708,7 +711,7 @@ KeyframeObjectsReport ObjectMapper::AddKeyframe(
       if (detection.score < association.min_detection_score) continue;
       std::optional<ObjectObservation> observation =
           MakeObservation(detection, *rig_camera.model, world_from_body, rig_camera.body_from_cam,
-                          options_.observation);
+                          options_.observation, options_.BodyUp());
       if (!observation) continue;
       if (upright && options_.occlusion_passes > 0) {
         observation->cut_sides =
@@ -1323,6 +1326,17 @@ std::optional<ObjectMapper::MergeCandidate> ObjectMapper::FindMergeCandidate(
   if (threshold <= 0.0 || candidate.merit < threshold) return std::nullopt;
   candidate.rule = MergeCandidate::Rule::kExplain;
   candidate.a_keeps = a_explains_b >= b_explains_a;
+  // An explainer seen at most a third as often as the object it explains,
+  // which in turn explains none of its outlines, is another object along
+  // the same rays (a far one whose depth ran off explains any outline in
+  // its direction), not a piece of it: the whole explains a piece's
+  // outlines.
+  const ObjectLandmark& keeper = candidate.a_keeps ? a : b;
+  const ObjectLandmark& other = candidate.a_keeps ? b : a;
+  if (3 * keeper.observation_count() <= other.observation_count() &&
+      (candidate.a_keeps ? b_explains_a : a_explains_b) < options_.merge_min_reverse_score) {
+    return std::nullopt;
+  }
   return candidate;
 }
 

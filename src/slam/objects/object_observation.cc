@@ -183,7 +183,8 @@ std::optional<ObjectObservation> MakeObservation(const Detection& detection,
                                                  const CameraModel& camera,
                                                  const Rigid3d& world_from_body,
                                                  const Rigid3d& body_from_cam,
-                                                 const ObservationOptions& options) {
+                                                 const ObservationOptions& options,
+                                                 const std::optional<Eigen::Vector3d>& body_up) {
   Polygon2d outline;
   if (detection.mask) {
     outline = MaskToContour(DecodeRleMask(*detection.mask));
@@ -231,7 +232,10 @@ std::optional<ObjectObservation> MakeObservation(const Detection& detection,
   if (axis.norm() < 1e-9) return std::nullopt;
   axis.normalize();
 
-  const Eigen::Quaterniond plane_from_cam = PlaneFromCamRotation(axis);
+  std::optional<Eigen::Vector3d> down_in_cam;
+  if (body_up && options.upright_plane)
+    down_in_cam = -(body_from_cam.rotation.conjugate() * *body_up);
+  const Eigen::Quaterniond plane_from_cam = PlaneFromCamRotation(axis, down_in_cam);
   std::vector<Eigen::Vector2d> plane_points;
   std::vector<Eigen::Vector2d> plane_pixels;
   plane_points.reserve(bearings.size());

@@ -71,6 +71,11 @@ enum class EllipseModel {
 
 struct ObservationOptions {
   EllipseModel ellipse_model = EllipseModel::kExtent;
+  // Given the body's up (MakeObservation's body_up), orient each local
+  // plane so that its y axis is the body's down there (PlaneFromCamRotation):
+  // the extent of an upright object is then taken along its own height and
+  // width rather than along the image's tilted rows and columns.
+  bool upright_plane = true;
   int contour_samples = 72;  // outline points after uniform resampling along the polygon
   // Outline points move this far outward (along the outline's normal)
   // before back-projection: contours traced on a mask (cv::findContours,
@@ -107,12 +112,13 @@ struct ObservationOptions {
 // direction (well-conditioned at any angle off the optical axis, beyond 90
 // degrees included) and fits an ellipse robustly. nullopt when too little of
 // the outline unprojects or no ellipse fits. `body_from_cam` defines the
-// fixed part of the plane (see ObjectObservation::plane_from_body).
-std::optional<ObjectObservation> MakeObservation(const Detection& detection,
-                                                 const CameraModel& camera,
-                                                 const Rigid3d& world_from_body,
-                                                 const Rigid3d& body_from_cam,
-                                                 const ObservationOptions& options = {});
+// fixed part of the plane (see ObjectObservation::plane_from_body);
+// `body_up` (the body frame's up) orients it when options.upright_plane
+// (PlaneFromCamRotation), else the plane keeps the camera's x.
+std::optional<ObjectObservation> MakeObservation(
+    const Detection& detection, const CameraModel& camera, const Rigid3d& world_from_body,
+    const Rigid3d& body_from_cam, const ObservationOptions& options = {},
+    const std::optional<Eigen::Vector3d>& body_up = {});
 
 // The camera centre of the plane's (camera, keyframe), in the world.
 Eigen::Vector3d CameraCentre(const LocalPlane& plane);
