@@ -451,6 +451,53 @@ TEST(ObjectMapperTest, AFewOutlinesOfAFarObjectDoNotTakeTheNearOneTheyExplain) {
   EXPECT_EQ(merged.objects().begin()->second.observation_count(), 16);
 }
 
+TEST(ObjectMapperTest, TheFinalPruneRemovesObjectsBeyondTheRange) {
+  // Two trees 50 and 100 m ahead, each seen in 8 keyframes while the camera
+  // moves 7 m to the side: exact outlines place both. The final prune keeps
+  // the one within max_range_m (80 m) of a keyframe.
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  const Rig rig = MakeRigPreset(preset);
+  const Rigid3d& body_from_cam = rig.camera(0).body_from_cam;
+  std::vector<Ellipsoid> trees(2);
+  trees[0].center = body_from_cam * Eigen::Vector3d(-4.0, 0.0, 50.0);
+  trees[1].center = body_from_cam * Eigen::Vector3d(4.0, 0.0, 100.0);
+  for (Ellipsoid& tree : trees) tree.semi_axes = Eigen::Vector3d(3.0, 3.0, 3.0);
+  const auto map_with = [&](double max_range_m) {
+    ObjectMapperOptions options = ExactOutlineOptions();
+    options.max_range_m = max_range_m;
+    ObjectMapper mapper(options);
+    for (int k = 0; k < 8; ++k) {
+      Rigid3d pose = Rigid3d::Identity();
+      pose.translation = body_from_cam.rotation * Eigen::Vector3d(1.0 * k, 0.0, 0.0);
+      std::vector<CameraPerception> cameras(1);
+      cameras[0].camera_index = 0;
+      for (int t = 0; t < 2; ++t) {
+        Detection d = OutlineDetection(trees[static_cast<size_t>(t)], *rig.camera(0).model,
+                                       pose * body_from_cam, "tree");
+        d.track_id = t;
+        cameras[0].detections.push_back(std::move(d));
+      }
+      mapper.AddKeyframe(k, k * 100'000'000LL, pose, rig, cameras);
+    }
+    mapper.Optimize();
+    mapper.Prune(/*final=*/true);
+    std::vector<double> distances;  // from the world origin, nearest first
+    for (const auto& [id, object] : mapper.objects()) {
+      distances.push_back(object.ellipsoid.center.norm());
+    }
+    std::sort(distances.begin(), distances.end());
+    return distances;
+  };
+  const std::vector<double> kept = map_with(0.0);
+  ASSERT_EQ(kept.size(), 2u);
+  EXPECT_NEAR(kept[0], trees[0].center.norm(), 2.0);
+  EXPECT_NEAR(kept[1], trees[1].center.norm(), 4.0);
+  const std::vector<double> pruned = map_with(80.0);
+  ASSERT_EQ(pruned.size(), 1u);
+  EXPECT_NEAR(pruned[0], trees[0].center.norm(), 2.0);
+}
+
 TEST(ObjectMapperTest, AFewUnexplainedOutlinesDoNotRemoveAWellFittedObject) {
   // A pole 10 m ahead, seen whole from 12 keyframes and then, under the
   // same track id, only its top (the rest hidden, no side marked cut) from

@@ -190,6 +190,7 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {refine: {sigma: 0}}", "refine.sigma");
   ExpectConfigError("objects: {refine: {relative_sigma: -0.1}}", "refine.relative_sigma");
   ExpectConfigError("objects: {merge_min_reverse_score: 1.5}", "merge_min_reverse_score");
+  ExpectConfigError("objects: {max_range_m: -1}", "max_range_m");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {

@@ -113,6 +113,7 @@ void ObjectMapperOptions::Check() const {
   if (!(box_silhouette_weight >= 0.0 && box_silhouette_weight <= 1.0)) {
     ThrowInputError("box_silhouette_weight", "must be in [0, 1]");
   }
+  if (!(max_range_m >= 0.0)) ThrowInputError("max_range_m", "must be >= 0 (0: off)");
   if (!(min_parallax_span_deg >= 0.0 && min_parallax_span_deg < 180.0)) {
     ThrowInputError("min_parallax_span_deg", "must be in [0, 180)");
   }
@@ -1219,6 +1220,11 @@ std::vector<ObjectId> ObjectMapper::Prune(bool final, bool by_median) {
     if (!remove && final && options_.min_parallax_span_deg > 0.0 &&
         ParallaxSpanDeg(object) < options_.min_parallax_span_deg) {
       remove = true;
+    }
+    if (!remove && final && options_.max_range_m > 0.0) {
+      const Rigid3d* nearest = NearestKeyframe(object);
+      remove = nearest != nullptr &&
+               !((nearest->translation - object.ellipsoid.center).norm() <= options_.max_range_m);
     }
     if (remove) removed.push_back(id);
   }

@@ -147,6 +147,13 @@ struct ObjectMapperOptions {
   // off: on the full run 10 degrees trades 0.025 of the visible recall for
   // 0.033 of precision (docs/objects.md).
   double min_parallax_span_deg = 0.0;
+  // Prune(final) also removes objects whose centre lies farther than this
+  // from every keyframe (0 = off): the association looks no farther
+  // (association.max_candidate_distance_m, also 80 m), and such an
+  // estimate is a far object's few sightings whose depth ran off (on eleven
+  // default-option runs of seven sequences, 7 false objects and no matched
+  // one lay beyond 80 m; the farthest matched at 67 m).
+  double max_range_m = 80.0;
   // Map points count for an object (centre term, point initialization)
   // when seen from at least `point_min_views` of its observations and
   // inside the outline in this share of them.

@@ -97,6 +97,7 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.min_init_observations", &ob.min_init_observations},
       {"objects.min_observations", &ob.min_observations},
       {"objects.min_parallax_span_deg", &ob.min_parallax_span_deg},
+      {"objects.max_range_m", &ob.max_range_m},
       {"objects.refine_always_below", &ob.refine_always_below},
       {"objects.refine_interval", &ob.refine_interval},
       {"objects.max_refine_observations", &ob.max_refine_observations},
