@@ -260,10 +260,9 @@ struct ObjectMapperOptions {
   int merge_score_observations = 12;
   // The explained rule does not merge an explainer with at most a third of
   // the observations of the object it explains when that object scores
-  // below this on the
-  // explainer's outlines in turn (it explains none of them): the explainer
-  // is then another object along the same rays, often a far one whose
-  // depth ran off (0 = no such check).
+  // below this on the explainer's outlines in turn (it explains none of
+  // them): the explainer is then another object along the same rays, often
+  // a far one whose depth ran off (0 = no such check).
   double merge_min_reverse_score = 0.001;
   // ... or when an object of at most this many observations (and a third
   // of the other's at most), never seen in one image with the other, is a

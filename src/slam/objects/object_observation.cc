@@ -233,8 +233,9 @@ std::optional<ObjectObservation> MakeObservation(const Detection& detection,
   axis.normalize();
 
   std::optional<Eigen::Vector3d> down_in_cam;
-  if (body_up && options.upright_plane)
+  if (body_up && options.upright_plane) {
     down_in_cam = -(body_from_cam.rotation.conjugate() * *body_up);
+  }
   const Eigen::Quaterniond plane_from_cam = PlaneFromCamRotation(axis, down_in_cam);
   std::vector<Eigen::Vector2d> plane_points;
   std::vector<Eigen::Vector2d> plane_pixels;

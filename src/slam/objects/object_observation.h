@@ -74,7 +74,8 @@ struct ObservationOptions {
   // Given the body's up (MakeObservation's body_up), orient each local
   // plane so that its y axis is the body's down there (PlaneFromCamRotation):
   // the extent of an upright object is then taken along its own height and
-  // width rather than along the image's tilted rows and columns.
+  // width, not along the camera's x and y, which off the image centre of a
+  // fisheye run across it.
   bool upright_plane = true;
   int contour_samples = 72;  // outline points after uniform resampling along the polygon
   // Outline points move this far outward (along the outline's normal)
