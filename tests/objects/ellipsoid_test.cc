@@ -256,8 +256,10 @@ TEST(EllipsoidTest, UprightPlaneTakesAPolesExtentAlongItsHeight) {
     const std::optional<ObjectObservation> observation =
         MakeObservation(detection, camera, Rigid3d::Identity(), Rigid3d::Identity(), o, body_up);
     EXPECT_TRUE(observation);
+    if (!observation) return std::make_pair(1.0, 0.0);  // fails the checks below
     const std::optional<Ellipse2d> predicted = ProjectEllipsoid(pole, observation->plane);
     EXPECT_TRUE(predicted);
+    if (!predicted) return std::make_pair(1.0, 0.0);
     const Eigen::Vector2d axes = observation->ellipse.semi_axes;
     return std::make_pair(axes.minCoeff() / axes.maxCoeff(),
                           EllipseIoU(*predicted, observation->ellipse));
