@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <optional>
 #include <ostream>
@@ -333,6 +334,21 @@ void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
         << " misplaced";
     if (!off.empty()) out << " (median " << Fixed(ComputeErrorStats(off).median, 1) << " m off)";
     out << ", " << mislabelled << " mislabelled\n";
+    // The false positives by whose detections they hold.
+    std::map<FalseCause, size_t> false_causes;
+    std::vector<double> piece_off;
+    for (const FalseEstimate& f : result.false_positives) {
+      ++false_causes[f.cause];
+      if (f.cause == FalseCause::kPiece) piece_off.push_back(f.distance_m);
+    }
+    out << "              false positives " << result.false_positives.size() << ": "
+        << false_causes[FalseCause::kPiece] << " pieces of found objects";
+    if (!piece_off.empty()) {
+      out << " (median " << Fixed(ComputeErrorStats(piece_off).median, 1) << " m off)";
+    }
+    out << ", " << false_causes[FalseCause::kMisplaced] << " misplaced (missed objects' own), "
+        << false_causes[FalseCause::kMislabelled] << " mislabelled, "
+        << false_causes[FalseCause::kFalseDetections] << " of false detections only\n";
   }
   if (!result.by_range.empty()) {
     // matched / visible (or / all, without perception) per bin.

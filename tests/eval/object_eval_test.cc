@@ -516,6 +516,96 @@ TEST(ObjectEvalTest, SaysWhyEachVisibleObjectWasMissed) {
   EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["visible"].is_null());
 }
 
+// What each false positive holds, from the ground-truth object whose true
+// detections it holds most: a matched object's (a piece split off it), an
+// unmatched one's (its misplaced estimate), one of another class within
+// the gate (mislabelled), or none (false detections only). Duplicates are
+// counted apart and not listed.
+TEST(ObjectEvalTest, SaysWhatEachFalsePositiveHolds) {
+  const std::vector<DetectionTruth> detections = {
+      Det(1, 0, 0, 1),
+      Det(2, 0, 0, 1),
+      Det(3, 0, 0, 1),  // instance 1
+      Det(4, 0, 0, 1),
+      Det(5, 0, 0, 1),  // ... seen again
+      Det(1, 1, 0, 2),
+      Det(2, 1, 0, 2),  // instance 2
+      Det(1, 2, 0, 3),
+      Det(2, 2, 0, 3),  // instance 3
+      Det(1, 3, 0, std::nullopt),
+      Det(2, 3, 0, std::nullopt),
+      Det(3, 3, 0, 4)};  // two false detections and one of instance 4
+  const std::vector<GroundTruthObject> gt = {Gt(1, "car", {0, 0, 0}), Gt(2, "car", {20, 0, 0}),
+                                             Gt(3, "car", {40, 0, 0}), Gt(4, "car", {60, 0, 0})};
+  std::vector<EstimatedObject> est = {
+      Est(100, "car", {0.1, 0, 0}),     // instance 1: matched
+      Est(101, "car", {4, 0, 0}),       // more of instance 1, 4 m off: a piece
+      Est(102, "car", {25, 0, 0}),      // instance 2, 5 m off: misplaced
+      Est(103, "truck", {40.5, 0, 0}),  // instance 3 as a truck: mislabelled
+      Est(104, "car", {80, 0, 0}),      // two false detections only
+      Est(105, "car", {1.5, 0, 0})};    // within the gate of object 1: a duplicate
+  est[0].observations = {{1, 0, 0}, {2, 0, 0}};
+  est[1].observations = {{3, 0, 0}, {4, 0, 0}};
+  est[2].observations = {{1, 1, 0}, {2, 1, 0}};
+  est[3].observations = {{1, 2, 0}, {2, 2, 0}};
+  est[4].observations = {{1, 3, 0}, {2, 3, 0}};
+  est[5].observations = {{5, 0, 0}};
+  const ObjectEvaluation result = EvaluateObjects(gt, est, {}, &detections);
+  ASSERT_EQ(result.matches.size(), 1u);
+  ASSERT_EQ(result.duplicate_estimates, std::vector<size_t>({5}));
+  ASSERT_EQ(result.false_estimates.size(), 4u);
+  ASSERT_EQ(result.false_positives.size(), 4u);
+  std::map<int64_t, const FalseEstimate*> by_id;
+  for (const FalseEstimate& f : result.false_positives) by_id[est[f.est_index].id] = &f;
+  const FalseEstimate& piece = *by_id.at(101);
+  EXPECT_EQ(piece.cause, FalseCause::kPiece);
+  ASSERT_TRUE(piece.gt_index);
+  EXPECT_EQ(*piece.gt_index, 0u);
+  EXPECT_EQ(piece.held, 2u);
+  EXPECT_NEAR(piece.distance_m, 4.0, 1e-12);
+  EXPECT_EQ(piece.false_detections, 0u);
+  EXPECT_EQ(by_id.at(102)->cause, FalseCause::kMisplaced);
+  EXPECT_EQ(*by_id.at(102)->gt_index, 1u);
+  EXPECT_NEAR(by_id.at(102)->distance_m, 5.0, 1e-12);
+  EXPECT_EQ(by_id.at(103)->cause, FalseCause::kMislabelled);
+  EXPECT_EQ(*by_id.at(103)->gt_index, 2u);
+  const FalseEstimate& phantom = *by_id.at(104);
+  EXPECT_EQ(phantom.cause, FalseCause::kFalseDetections);
+  EXPECT_FALSE(phantom.gt_index);
+  EXPECT_EQ(phantom.held, 0u);
+  EXPECT_EQ(phantom.false_detections, 2u);
+
+  // One false detection next to a true one: the true one decides.
+  est[4].observations.push_back({3, 3, 0});
+  const ObjectEvaluation mixed = EvaluateObjects(gt, est, {}, &detections);
+  ASSERT_EQ(mixed.false_positives.size(), 4u);
+  const FalseEstimate& mixed_one = mixed.false_positives.back();
+  ASSERT_EQ(est[mixed_one.est_index].id, 104);
+  EXPECT_EQ(mixed_one.cause, FalseCause::kMisplaced);  // instance 4, 20 m off
+  EXPECT_EQ(mixed_one.held, 1u);
+  EXPECT_EQ(mixed_one.false_detections, 2u);
+
+  const nlohmann::json json = result.ToJson(gt, est);
+  EXPECT_EQ(json["false_positive_causes"],
+            nlohmann::json(
+                {{"piece", 1}, {"misplaced", 1}, {"mislabelled", 1}, {"false detections", 1}}));
+  ASSERT_EQ(json["false_positive_details"].size(), 4u);
+  const nlohmann::json& first = json["false_positive_details"][0];
+  EXPECT_EQ(first["object_id"], 101);
+  EXPECT_EQ(first["cause"], "piece");
+  EXPECT_EQ(first["gt_id"], 1);
+  EXPECT_EQ(first["held_detections"], 2);
+  EXPECT_EQ(first["observations"], 2);
+  const nlohmann::json& last = json["false_positive_details"][3];
+  EXPECT_EQ(last["object_id"], 104);
+  EXPECT_EQ(last["cause"], "false detections");
+  EXPECT_TRUE(last["gt_id"].is_null());
+  EXPECT_EQ(last["false_detections"], 2);
+  // Without detections nothing tells what they hold.
+  EXPECT_TRUE(EvaluateObjects(gt, est).false_positives.empty());
+  EXPECT_TRUE(EvaluateObjects(gt, est).ToJson(gt, est)["false_positive_causes"].is_null());
+}
+
 TEST(ObjectEvalTest, RecallByRangeUsesTheClosestApproach) {
   // The drive passes the origin and (100, 0, 0); the objects' closest
   // approaches are 5, 15, 15 (to the second position), 25 and 67 m.

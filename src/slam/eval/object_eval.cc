@@ -133,6 +133,20 @@ const char* MissCauseName(MissCause cause) {
   return "unmapped";
 }
 
+const char* FalseCauseName(FalseCause cause) {
+  switch (cause) {
+    case FalseCause::kPiece:
+      return "piece";
+    case FalseCause::kMisplaced:
+      return "misplaced";
+    case FalseCause::kMislabelled:
+      return "mislabelled";
+    case FalseCause::kFalseDetections:
+      return "false detections";
+  }
+  return "false detections";
+}
+
 Json RatioStats::ToJson() const {
   return {{"median", median}, {"mean", mean}, {"min", min}, {"max", max}, {"count", count}};
 }
@@ -428,8 +442,14 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     std::map<int64_t, double> per_instance;
     std::map<size_t, double> per_object;
     std::map<std::pair<size_t, int64_t>, double> per_both;
+    // Per estimate: the false detections it holds.
+    std::vector<size_t> false_held(estimates.size(), 0);
     for (const auto& [key, detection] : by_key) {
-      if (!detection->instance_id) continue;
+      if (!detection->instance_id) {
+        const auto held = owner.find(key);
+        if (held != owner.end()) ++false_held[held->second];
+        continue;
+      }
       const int64_t instance = *detection->instance_id;
       ++association.true_detections;
       ++per_instance[instance];
@@ -501,6 +521,29 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
                                                                         : MissCause::kMisplaced;
       }
       result.missed_visible.push_back(missed);
+    }
+    // The false positives, by whose detections they hold.
+    for (const size_t j : result.false_estimates) {
+      FalseEstimate entry;
+      entry.est_index = j;
+      entry.false_detections = false_held[j];
+      for (size_t i = 0; i < gt.size(); ++i) {
+        const auto held = holders[i].find(j);
+        if (held == holders[i].end()) continue;
+        if (held->second > entry.held ||
+            (held->second == entry.held && distance(i, j) < distance(*entry.gt_index, j))) {
+          entry.held = held->second;
+          entry.gt_index = i;
+        }
+      }
+      if (entry.gt_index) {
+        const size_t i = *entry.gt_index;
+        entry.distance_m = distance(i, j);
+        entry.cause = match_of_gt[i] >= 0                             ? FalseCause::kPiece
+                      : !compatible(i, j) && entry.distance_m <= gate ? FalseCause::kMislabelled
+                                                                      : FalseCause::kMisplaced;
+      }
+      result.false_positives.push_back(entry);
     }
     result.recall_visible = visible_count > 0 ? static_cast<double>(matched_visible) /
                                                     static_cast<double>(visible_count)
@@ -688,6 +731,36 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
     }
     json["visible"]["missed_causes"] = std::move(causes);
     json["visible"]["missed"] = std::move(list);
+    Json false_causes = {
+        {"piece", 0}, {"misplaced", 0}, {"mislabelled", 0}, {"false detections", 0}};
+    Json false_list = Json::array();
+    for (const FalseEstimate& f : false_positives) {
+      const char* name = FalseCauseName(f.cause);
+      false_causes[name] = false_causes[name].get<int>() + 1;
+      const EstimatedObject& estimate = estimates[f.est_index];
+      Json entry = {{"object_id", estimate.id},
+                    {"label", estimate.label},
+                    {"observations", estimate.observations.size()},
+                    {"false_detections", f.false_detections},
+                    {"cause", name}};
+      if (f.gt_index) {
+        entry["gt_id"] = gt[*f.gt_index].instance_id;
+        entry["class"] = gt[*f.gt_index].class_name;
+        entry["held_detections"] = f.held;
+        entry["distance_m"] = f.distance_m;
+      } else {
+        entry["gt_id"] = nullptr;
+        entry["class"] = nullptr;
+        entry["held_detections"] = 0;
+        entry["distance_m"] = nullptr;
+      }
+      false_list.push_back(std::move(entry));
+    }
+    json["false_positive_causes"] = std::move(false_causes);
+    json["false_positive_details"] = std::move(false_list);
+  } else {
+    json["false_positive_causes"] = nullptr;
+    json["false_positive_details"] = nullptr;
   }
   if (by_range.empty()) {
     json["by_range"] = nullptr;

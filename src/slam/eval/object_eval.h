@@ -190,6 +190,28 @@ struct MissedObject {
   std::optional<double> closest_approach_m;
 };
 
+// What a false positive (an unmatched estimate outside the gate of every
+// matched object) holds, judged by the ground-truth object whose true
+// detections it holds most (the nearest of those on ties):
+enum class FalseCause {
+  kPiece,            // that object is matched to another estimate: a piece split off it
+  kMisplaced,        // that object has no match: its estimate, outside the gate (a miss too)
+  kMislabelled,      // that object is of another class, within the gate
+  kFalseDetections,  // it holds no true detection
+};
+// "piece", "misplaced", "mislabelled", "false detections".
+const char* FalseCauseName(FalseCause cause);
+
+// A false positive, and why (with detections).
+struct FalseEstimate {
+  size_t est_index = 0;
+  FalseCause cause = FalseCause::kFalseDetections;
+  std::optional<size_t> gt_index;  // the object whose true detections it holds most
+  size_t held = 0;                 // ... how many of them
+  double distance_m = 0.0;         // ... its centre's distance from the estimate's
+  size_t false_detections = 0;     // its observations that are false detections
+};
+
 // The recall of one distance bin (ObjectEvalOptions::range_bins_m).
 struct RangeBin {
   double from_m = 0.0;
@@ -259,6 +281,9 @@ struct ObjectEvaluation {
   // With detections: the visible ground-truth objects without a match, by
   // ground-truth index.
   std::vector<MissedObject> missed_visible;
+  // With detections: every false positive (false_estimates, in order) and
+  // why.
+  std::vector<FalseEstimate> false_positives;
   std::vector<ClassEvaluation> classes;  // by name
   std::optional<AssociationEvaluation> association;
   // With drive positions: the recall by the objects' closest approach.
