@@ -275,9 +275,11 @@ struct ObjectMapperOptions {
   // start of a loop) that form an object of their own, placed metres off,
   // which the outline-based explain test misses, or the sightings of a
   // truck passed at 3 m at the end of a loop, truncated in most images,
-  // that the association split off (0 = off). 15 since the aspect priors:
-  // that truck's piece has 12.
-  int merge_ray_max_observations = 15;
+  // that the association split off (0 = off). 15 since the aspect priors
+  // (that truck's piece has 12); 40 since the 1000-frame drive showed
+  // revisited trees split into pieces of 25-37 observations (two of its
+  // five false objects; the seven test sequences do not change).
+  int merge_ray_max_observations = 40;
   double merge_ray_max_size_ratio = 2.0;
 
   // Throws InputError naming the field that is out of range.
