@@ -417,6 +417,36 @@ TEST(ObjectAccuracyTest, MergesAPieceWhoseRaysPointAtTheWhole) {
   EXPECT_THROW(bad.Check(), InputError);
 }
 
+// A revisited object's piece can hold more sightings than a fleeting part
+// does (pieces of trees passed on each loop of a long drive held 25-37):
+// the default limit (40) merges a piece of 20 that the former limit (15)
+// left apart.
+TEST(ObjectAccuracyTest, MergesALargerPieceUpToTheDefaultLimit) {
+  const Drive drive = StraightDrive(80, 0.15);
+  const Eigen::Vector3d forward = Forward(drive.rig);
+  const Eigen::Vector3d centre = 20.0 * forward + Eigen::Vector3d(0.0, 3.0, 0.0);
+  Ellipsoid part = Box(centre + Eigen::Vector3d(0.0, 0.0, 0.1));
+  part.semi_axes *= 0.5;
+  const ObjectMapperOptions defaults = SplitOptions(0.0);
+  ASSERT_EQ(defaults.merge_ray_max_observations, 40);
+  ObjectMapperOptions former = defaults;
+  former.merge_ray_max_observations = 15;
+  for (const bool larger_limit : {false, true}) {
+    ObjectMapper mapper(larger_limit ? defaults : former);
+    Feed(drive, {{Box(centre), 1, 0, 59}, {part, 2, 60, 79}}, &mapper);
+    ASSERT_EQ(mapper.objects().size(), 2u) << "the part is an object of its own";
+    mapper.Optimize();
+    mapper.Prune(true);
+    ASSERT_EQ(mapper.objects().size(), larger_limit ? 1u : 2u);
+    if (larger_limit) {
+      const ObjectLandmark& object = mapper.objects().begin()->second;
+      EXPECT_EQ(object.observation_count(), 80);
+      // 0.33 m off: the part's outlines pull it, as in the test above.
+      EXPECT_LT((object.ellipsoid.center - centre).norm(), 0.45);
+    }
+  }
+}
+
 TEST(ObjectAccuracyTest, FinalPruneNeedsParallax) {
   // Driving 8.8 m past an object 3 m to the side and 14 m ahead: the rays
   // to it turn by atan(3/5.2) - atan(3/14) = 18 degrees.
