@@ -374,35 +374,46 @@ TEST(ObjectAccuracyTest, TheClassAspectGivesACarSeenFromBehindItsLength) {
   }
 }
 
+// Feeds a box 20 m ahead and 3 m to the side, sighted as track 1 over
+// keyframes 0..whole_last, then a part of it (half its size) as track 2
+// over the rest of the drive. The part forms an object of its own; with
+// `merging` it merges into the whole (one object of every sighting, within
+// `max_off_m` of the box's centre), with `apart` the two stay.
+void ExpectThePartMerges(const Drive& drive, int whole_last, const ObjectMapperOptions& merging,
+                         const ObjectMapperOptions& apart, double max_off_m) {
+  const Eigen::Vector3d centre = 20.0 * Forward(drive.rig) + Eigen::Vector3d(0.0, 3.0, 0.0);
+  Ellipsoid part = Box(centre + Eigen::Vector3d(0.0, 0.0, 0.1));
+  part.semi_axes *= 0.5;
+  const int last = static_cast<int>(drive.world_from_body.size()) - 1;
+  for (const bool merge : {false, true}) {
+    ObjectMapper mapper(merge ? merging : apart);
+    Feed(drive, {{Box(centre), 1, 0, whole_last}, {part, 2, whole_last + 1, last}}, &mapper);
+    ASSERT_EQ(mapper.objects().size(), 2u) << "the part is an object of its own";
+    mapper.Optimize();
+    mapper.Prune(true);
+    ASSERT_EQ(mapper.objects().size(), merge ? 1u : 2u);
+    if (merge) {
+      const ObjectLandmark& object = mapper.objects().begin()->second;
+      EXPECT_EQ(object.observation_count(), last + 1);
+      EXPECT_LT((object.ellipsoid.center - centre).norm(), max_off_m);
+    }
+  }
+}
+
 // A part of an object sighted under its own track id (a car's rear seen
 // over the last keyframes) forms a small object of its own; its outline
 // rays pass through the whole, so it merges into it. A separate object,
 // off to the side, does not.
 TEST(ObjectAccuracyTest, MergesAPieceWhoseRaysPointAtTheWhole) {
   const Drive drive = StraightDrive(16, 0.8);
-  const Eigen::Vector3d forward = Forward(drive.rig);
-  const Eigen::Vector3d centre = 20.0 * forward + Eigen::Vector3d(0.0, 3.0, 0.0);
-  Ellipsoid part = Box(centre + Eigen::Vector3d(0.0, 0.0, 0.1));
-  part.semi_axes *= 0.5;
   ObjectMapperOptions options = SplitOptions(0.0);  // only the ray test may merge
   ObjectMapperOptions off = options;
   off.merge_ray_max_observations = 0;
-  for (const bool ray_test : {false, true}) {
-    ObjectMapper mapper(ray_test ? options : off);
-    Feed(drive, {{Box(centre), 1, 0, 11}, {part, 2, 12, 15}}, &mapper);
-    ASSERT_EQ(mapper.objects().size(), 2u) << "the part is an object of its own";
-    mapper.Optimize();
-    mapper.Prune(true);
-    ASSERT_EQ(mapper.objects().size(), ray_test ? 1u : 2u);
-    if (ray_test) {
-      const ObjectLandmark& object = mapper.objects().begin()->second;
-      EXPECT_EQ(object.observation_count(), 16);
-      // 0.30 m off (the part's outlines pull it): within 0.35 m, so that
-      // rounding-level changes to the optimizer's path do not decide it.
-      EXPECT_LT((object.ellipsoid.center - centre).norm(), 0.35);
-    }
-  }
+  // 0.30 m off (the part's outlines pull it): within 0.35 m, so that
+  // rounding-level changes to the optimizer's path do not decide it.
+  ExpectThePartMerges(drive, 11, options, off, 0.35);
   // Four sightings of another car 5 m to the side: their rays miss the first.
+  const Eigen::Vector3d centre = 20.0 * Forward(drive.rig) + Eigen::Vector3d(0.0, 3.0, 0.0);
   Ellipsoid other = Box(centre + Eigen::Vector3d(0.0, -5.0, 0.0));
   ObjectMapper mapper(options);
   Feed(drive, {{Box(centre), 1, 0, 11}, {other, 2, 12, 15}}, &mapper);
@@ -422,29 +433,12 @@ TEST(ObjectAccuracyTest, MergesAPieceWhoseRaysPointAtTheWhole) {
 // the default limit (40) merges a piece of 20 that the former limit (15)
 // left apart.
 TEST(ObjectAccuracyTest, MergesALargerPieceUpToTheDefaultLimit) {
-  const Drive drive = StraightDrive(80, 0.15);
-  const Eigen::Vector3d forward = Forward(drive.rig);
-  const Eigen::Vector3d centre = 20.0 * forward + Eigen::Vector3d(0.0, 3.0, 0.0);
-  Ellipsoid part = Box(centre + Eigen::Vector3d(0.0, 0.0, 0.1));
-  part.semi_axes *= 0.5;
   const ObjectMapperOptions defaults = SplitOptions(0.0);
   ASSERT_EQ(defaults.merge_ray_max_observations, 40);
   ObjectMapperOptions former = defaults;
   former.merge_ray_max_observations = 15;
-  for (const bool larger_limit : {false, true}) {
-    ObjectMapper mapper(larger_limit ? defaults : former);
-    Feed(drive, {{Box(centre), 1, 0, 59}, {part, 2, 60, 79}}, &mapper);
-    ASSERT_EQ(mapper.objects().size(), 2u) << "the part is an object of its own";
-    mapper.Optimize();
-    mapper.Prune(true);
-    ASSERT_EQ(mapper.objects().size(), larger_limit ? 1u : 2u);
-    if (larger_limit) {
-      const ObjectLandmark& object = mapper.objects().begin()->second;
-      EXPECT_EQ(object.observation_count(), 80);
-      // 0.33 m off: the part's outlines pull it, as in the test above.
-      EXPECT_LT((object.ellipsoid.center - centre).norm(), 0.45);
-    }
-  }
+  // 0.33 m off: the part's outlines pull it, as in the test above.
+  ExpectThePartMerges(StraightDrive(80, 0.15), 59, defaults, former, 0.45);
 }
 
 TEST(ObjectAccuracyTest, FinalPruneNeedsParallax) {

@@ -423,6 +423,21 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     // Per ground-truth object: its true detections, and which estimates hold them.
     std::vector<size_t> detections_of_gt(gt.size(), 0);
     std::vector<std::map<size_t, size_t>> holders(gt.size());  // estimate -> detections held
+    // Per estimate: ground-truth object -> its detections held.
+    std::vector<std::map<size_t, size_t>> held_of_estimate(estimates.size());
+    // The index in `counts` holding the most detections, the nearest (by
+    // `distance_to`) on ties; none when `counts` is empty.
+    const auto most_held = [](const std::map<size_t, size_t>& counts, const auto& distance_to) {
+      std::optional<size_t> best;
+      size_t most = 0;
+      for (const auto& [index, count] : counts) {
+        if (count > most || (count == most && distance_to(index) < distance_to(*best))) {
+          most = count;
+          best = index;
+        }
+      }
+      return std::make_pair(best, most);
+    };
     AssociationEvaluation association;
     association.frames = observed.size();
     association.detections = by_key.size();
@@ -461,7 +476,10 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       }
       const auto held = owner.find(key);
       if (held == owner.end()) continue;  // a singleton: no pairs
-      if (known) ++holders[found->second][held->second];
+      if (known) {
+        ++holders[found->second][held->second];
+        ++held_of_estimate[held->second][found->second];
+      }
       ++association.assigned_detections;
       ++per_object[held->second];
       ++per_both[{held->second, instance}];
@@ -498,24 +516,15 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       missed.gt_index = i;
       missed.frames = frames_of_gt[i].size();
       missed.detections = detections_of_gt[i];
-      for (const auto& [j, count] : holders[i]) {
-        // The most detections; the nearest estimate on ties.
-        if (count > missed.held ||
-            (count == missed.held && distance(i, j) < distance(i, *missed.est_index))) {
-          missed.held = count;
-          missed.est_index = j;
-        }
-      }
+      std::tie(missed.est_index, missed.held) =
+          most_held(holders[i], [&](size_t j) { return distance(i, j); });
       if (missed.est_index) {
         const size_t j = *missed.est_index;
         missed.distance_m = distance(i, j);
         // Another object's: matched to one, or holding at least as many of
         // one's detections.
         bool others = match_of_est[j] >= 0;
-        for (size_t k = 0; k < gt.size() && !others; ++k) {
-          const auto other = holders[k].find(j);
-          others = k != i && other != holders[k].end() && other->second >= missed.held;
-        }
+        for (const auto& [k, count] : held_of_estimate[j]) others |= k != i && count >= missed.held;
         missed.cause = others                                           ? MissCause::kMerged
                        : !compatible(i, j) && missed.distance_m <= gate ? MissCause::kMislabelled
                                                                         : MissCause::kMisplaced;
@@ -527,15 +536,8 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
       FalseEstimate entry;
       entry.est_index = j;
       entry.false_detections = false_held[j];
-      for (size_t i = 0; i < gt.size(); ++i) {
-        const auto held = holders[i].find(j);
-        if (held == holders[i].end()) continue;
-        if (held->second > entry.held ||
-            (held->second == entry.held && distance(i, j) < distance(*entry.gt_index, j))) {
-          entry.held = held->second;
-          entry.gt_index = i;
-        }
-      }
+      std::tie(entry.gt_index, entry.held) =
+          most_held(held_of_estimate[j], [&](size_t i) { return distance(i, j); });
       if (entry.gt_index) {
         const size_t i = *entry.gt_index;
         entry.distance_m = distance(i, j);
