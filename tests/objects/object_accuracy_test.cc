@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <iterator>
 #include <optional>
+#include <set>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -464,6 +465,58 @@ TEST(ObjectAccuracyTest, FinalPruneNeedsParallax) {
   EXPECT_THROW(bad.Check(), InputError);
   bad = ObjectMapperOptions{};
   bad.merge_score = 1.5;
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
+// An object seen through a gap in three of its fourteen keyframes: there the
+// outline is a thin slab at its left end, off the whole's centre (a far
+// bus passing behind a tree). Optimize() sets those three outlines aside,
+// keeps them in the object, and the estimate returns to the whole.
+TEST(ObjectAccuracyTest, SetsAsideTheOutlinesOfAPartSeenThroughAGap) {
+  const Drive drive = StraightDrive(14, 0.8);
+  const Eigen::Vector3d centre = 14.0 * Forward(drive.rig) + Eigen::Vector3d(0.0, 3.0, 0.0);
+  const Ellipsoid whole = Box(centre);
+  Ellipsoid part = whole;
+  part.center.y() += 0.3;
+  part.semi_axes = Eigen::Vector3d(0.6, 0.1, 0.5);
+  const std::set<int64_t> gaps = {2, 6, 10};
+  std::vector<Sighting> sightings;
+  for (int k = 0; k < 14; ++k) sightings.push_back({gaps.count(k) ? part : whole, 1, k, k});
+  std::optional<double> error_without;
+  for (const double factor : {0.0, 3.0}) {
+    ObjectMapperOptions options = SplitOptions(0.0);
+    options.outlier_factor = factor;
+    ObjectMapper mapper(options);
+    Feed(drive, sightings, &mapper);
+    mapper.Optimize();
+    ASSERT_EQ(mapper.objects().size(), 1u) << factor;
+    const ObjectLandmark& object = mapper.objects().begin()->second;
+    EXPECT_EQ(object.observation_count(), 14) << factor;
+    std::set<int64_t> outliers;
+    for (const ObjectObservation& o : object.observations) {
+      if (o.outlier) outliers.insert(o.keyframe_id);
+    }
+    const double error = (object.ellipsoid.center - centre).norm();
+    if (factor == 0.0) {
+      EXPECT_TRUE(outliers.empty());
+      error_without = error;
+      continue;
+    }
+    EXPECT_EQ(outliers, gaps);
+    EXPECT_LT(error, 0.05);
+    ASSERT_TRUE(error_without);
+    EXPECT_LT(error, 0.5 * *error_without) << *error_without;
+  }
+  ObjectMapperOptions bad;
+  bad.outlier_factor = -1.0;
+  EXPECT_THROW(bad.Check(), InputError);
+  bad.outlier_factor = std::nan("");
+  EXPECT_THROW(bad.Check(), InputError);
+  bad = ObjectMapperOptions{};
+  bad.outlier_min_error = -0.1;
+  EXPECT_THROW(bad.Check(), InputError);
+  bad = ObjectMapperOptions{};
+  bad.outlier_min_observations = 0;
   EXPECT_THROW(bad.Check(), InputError);
 }
 

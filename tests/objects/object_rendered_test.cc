@@ -80,13 +80,16 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
     m->SetBodyHeight(*height);
     m->SetGroundPoints(points);
   };
-  ObjectMapperOptions off;
+  // Each step alone: the outlier pass (below) off until the last.
+  ObjectMapperOptions defaults;
+  defaults.outlier_factor = 0.0;
+  ObjectMapperOptions off = defaults;
   off.ground_support = false;
   off.occlusion_passes = 0;
   const testing::Evaluation without =
       testing::Evaluate(stream, testing::RunMapper(stream, off, setup));
   testing::Print("no ground", without);
-  ObjectMapperOptions ground_only;
+  ObjectMapperOptions ground_only = defaults;
   ground_only.occlusion_passes = 0;
   const ObjectMapper mapper = testing::RunMapper(stream, ground_only, setup);
   const testing::Evaluation with = testing::Evaluate(stream, mapper);
@@ -114,7 +117,7 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   // objects). Widening their cut sides to the prediction in the last
   // refinement (the default) places objects better and, since it runs after
   // the merging, keeps the association.
-  const ObjectMapper widened = testing::RunMapper(stream, ObjectMapperOptions{}, setup);
+  const ObjectMapper widened = testing::RunMapper(stream, defaults, setup);
   int cut = 0;
   for (const auto& [id, object] : widened.objects()) {
     for (const ObjectObservation& o : object.observations) cut += o.cut_sides != 0;
@@ -132,7 +135,7 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   // The same with the local planes oriented by the cameras' x instead of
   // the body's down: upright objects off the image centre get extents
   // wider than they are (median centre error 0.38 m, IoU 0.44).
-  ObjectMapperOptions camera_planes;
+  ObjectMapperOptions camera_planes = defaults;
   camera_planes.observation.upright_plane = false;
   const testing::Evaluation tilted =
       testing::Evaluate(stream, testing::RunMapper(stream, camera_planes, setup));
@@ -141,6 +144,22 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   EXPECT_LT(full.median_centre_error_m, tilted.median_centre_error_m - 0.03);
   EXPECT_GE(full.object_recall, tilted.object_recall - 0.02);
   EXPECT_GE(full.pair_f1, tilted.pair_f1 - 0.01);
+
+  // The outlier pass on top (the default): outlines the final estimates
+  // explain far worse than their objects' others set aside (median centre
+  // error 0.31 -> 0.25 m, IoU 0.55 -> 0.57).
+  const ObjectMapper trimmed = testing::RunMapper(stream, ObjectMapperOptions{}, setup);
+  int outliers = 0;
+  for (const auto& [id, object] : trimmed.objects()) {
+    for (const ObjectObservation& o : object.observations) outliers += o.outlier;
+  }
+  EXPECT_GT(outliers, 0);
+  const testing::Evaluation all = testing::Evaluate(stream, trimmed);
+  testing::Print("+outliers", all);
+  EXPECT_GT(all.median_iou, full.median_iou + 0.01);
+  EXPECT_LT(all.median_centre_error_m, full.median_centre_error_m - 0.03);
+  EXPECT_GE(all.object_recall, full.object_recall - 0.02);
+  EXPECT_GE(all.pair_f1, full.pair_f1 - 0.01);
 }
 
 }  // namespace

@@ -609,6 +609,17 @@ double ObservationSigma(const ObjectObservation& observation,
   return std::sqrt(options.sigma * options.sigma + std::pow(options.relative_sigma * size, 2));
 }
 
+double RelativeWasserstein2(const ObjectObservation& observation, const Ellipsoid& ellipsoid,
+                            double failure_cost) {
+  const std::optional<Eigen::Matrix3d> dual =
+      ProjectEllipsoidDualConic(ellipsoid, observation.plane);
+  const std::optional<Gaussian2d> predicted =
+      dual ? DualConicToGaussian(*dual) : std::optional<Gaussian2d>();
+  return predicted ? Wasserstein2SquaredFrobenius(*predicted, observation.gaussian) /
+                         observation.ellipse.semi_axes.prod()
+                   : failure_cost;
+}
+
 RelativeWassersteinFit RelativeWassersteinErrors(
     const std::vector<const ObjectObservation*>& observations, const Ellipsoid& ellipsoid,
     double failure_cost) {
@@ -617,12 +628,7 @@ RelativeWassersteinFit RelativeWassersteinErrors(
   std::vector<double> relative;  // W2 / size^2 per observation
   relative.reserve(observations.size());
   for (const ObjectObservation* o : observations) {
-    const std::optional<Eigen::Matrix3d> dual = ProjectEllipsoidDualConic(ellipsoid, o->plane);
-    const std::optional<Gaussian2d> predicted =
-        dual ? DualConicToGaussian(*dual) : std::optional<Gaussian2d>();
-    const double size2 = o->ellipse.semi_axes.prod();
-    relative.push_back(predicted ? Wasserstein2SquaredFrobenius(*predicted, o->gaussian) / size2
-                                 : failure_cost);
+    relative.push_back(RelativeWasserstein2(*o, ellipsoid, failure_cost));
   }
   double total = 0.0;
   for (const double r : relative) total += r;

@@ -224,6 +224,10 @@ struct RelativeWassersteinFit {
 RelativeWassersteinFit RelativeWassersteinErrors(
     const std::vector<const ObjectObservation*>& observations, const Ellipsoid& ellipsoid,
     double failure_cost = 1.0);
+// One observation's W2 / size^2 (its square root is the relative error);
+// `failure_cost` when the ellipsoid does not project onto its plane.
+double RelativeWasserstein2(const ObjectObservation& observation, const Ellipsoid& ellipsoid,
+                            double failure_cost = 1.0);
 
 // The residual noise of one observation: sqrt(sigma^2 + (relative_sigma size)^2).
 double ObservationSigma(const ObjectObservation& observation,

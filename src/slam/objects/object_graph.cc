@@ -76,10 +76,10 @@ size_t WriteObjectsToSceneGraph(const ObjectMapper& mapper,
     if (options.write_observations) {
       nlohmann::json list = nlohmann::json::array();
       for (const ObjectObservation& o : object.observations) {
-        nlohmann::json entry = {
-            {"keyframe", o.keyframe_id}, {"camera", o.camera},   {"detection", o.detection},
-            {"timestamp_ns", o.timestamp_ns}, {"label", o.label}, {"score", o.score},
-            {"truncated", o.truncated}};
+        nlohmann::json entry = {{"keyframe", o.keyframe_id}, {"camera", o.camera},
+                                {"detection", o.detection},  {"timestamp_ns", o.timestamp_ns},
+                                {"label", o.label},          {"score", o.score},
+                                {"truncated", o.truncated},  {"outlier", o.outlier}};
         if (o.track_id) entry["track_id"] = *o.track_id;
         list.push_back(std::move(entry));
       }

@@ -148,6 +148,15 @@ void ObjectMapperOptions::Check() const {
   if (merge_score_observations < 1) {
     ThrowInputError("merge_score_observations", "must be at least 1");
   }
+  if (!(outlier_factor >= 0.0) || !std::isfinite(outlier_factor)) {
+    ThrowInputError("outlier_factor", "must be finite and >= 0 (0: off)");
+  }
+  if (!(outlier_min_error >= 0.0) || !std::isfinite(outlier_min_error)) {
+    ThrowInputError("outlier_min_error", "must be finite and >= 0");
+  }
+  if (outlier_min_observations < 1) {
+    ThrowInputError("outlier_min_observations", "must be at least 1");
+  }
 }
 
 std::string AssociationScoreName(AssociationScore score) {
@@ -968,7 +977,7 @@ void ObjectMapper::Estimate(ObjectLandmark* object, bool force, bool widen_cut_s
   std::set<std::pair<int64_t, int>> views;
   std::set<int64_t> keyframes;
   for (const ObjectObservation& o : object->observations) {
-    if (o.truncated) continue;
+    if (o.truncated || o.outlier) continue;
     usable.push_back(&o);
     keyframes.insert(o.keyframe_id);
     views.insert({o.keyframe_id, o.camera});
@@ -1109,6 +1118,20 @@ void ObjectMapper::Optimize() {
     }
     EstimateAll(cut, /*force=*/true, /*widen_cut_sides=*/true);
   }
+  // The outlines the final estimates explain far worse than their objects'
+  // others set aside, and those objects estimated again.
+  if (options_.outlier_factor > 0.0) {
+    std::vector<ObjectLandmark*> all_objects;
+    for (auto& [id, object] : objects_) all_objects.push_back(&object);
+    std::vector<char> changed(all_objects.size(), 0);
+    ParallelFor(all_objects.size(), static_cast<size_t>(WorkerCount(options_.threads)),
+                [&](size_t i) { changed[i] = MarkOutliers(all_objects[i]) ? 1 : 0; });
+    std::vector<ObjectLandmark*> marked;
+    for (size_t i = 0; i < all_objects.size(); ++i) {
+      if (changed[i] != 0) marked.push_back(all_objects[i]);
+    }
+    EstimateAll(marked, /*force=*/true, /*widen_cut_sides=*/options_.occlusion_passes > 0);
+  }
   Prune(/*final=*/false, /*by_median=*/true);
   // Each object's centre covariance at its final estimate (each reads the
   // shared state and writes only its own object).
@@ -1129,7 +1152,7 @@ std::vector<Eigen::Vector3d> ObjectMapper::ConsistentPositions(
 void ObjectMapper::ComputeCentreCovariance(ObjectLandmark* object) const {
   std::vector<const ObjectObservation*> usable;
   for (const ObjectObservation& o : object->observations) {
-    if (!o.truncated) usable.push_back(&o);
+    if (!o.truncated && !o.outlier) usable.push_back(&o);
   }
   // The observations and the centre term of the final refinement.
   std::optional<Eigen::Vector3d> centroid;
@@ -1168,6 +1191,45 @@ bool ObjectMapper::IsDegenerate(const ObjectLandmark& object, bool by_median) co
   if (axes.maxCoeff() > options_.max_axis_ratio * axes.minCoeff()) return true;
   return by_median ? object.relative_median > options_.max_relative_median
                    : object.relative_rms > options_.max_relative_rms;
+}
+
+bool ObjectMapper::MarkOutliers(ObjectLandmark* object) const {
+  if (!object->initialized) return false;
+  // Each usable outline's relative error. A box-like object's outlines are
+  // judged as the box-silhouette passes turn them (an oblique box's
+  // silhouette exceeds the ellipsoid's outline by 20-40%); cut sides are
+  // not widened: the outline of a part seen through a gap is what this
+  // looks for (widened first, the seven test sequences lost 0.005 of
+  // precision and visible recall).
+  const bool box_like = IsBoxLike(*object);
+  std::vector<std::pair<double, ObjectObservation*>> errors;
+  for (ObjectObservation& o : object->observations) {
+    if (o.truncated) continue;
+    const std::vector<ObjectObservation> corrected =
+        box_like ? CorrectedObservations(*object, {&o}, object->ellipsoid, true, false)
+                 : std::vector<ObjectObservation>();
+    const ObjectObservation& judged = corrected.empty() ? o : corrected.front();
+    errors.emplace_back(RelativeWasserstein2(judged, object->ellipsoid), &o);
+  }
+  if (static_cast<int>(errors.size()) < options_.outlier_min_observations) return false;
+  std::vector<double> values;
+  values.reserve(errors.size());
+  for (const auto& [error, o] : errors) values.push_back(std::isnan(error) ? 1e300 : error);
+  const auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+  std::nth_element(values.begin(), middle, values.end());
+  // Squared errors: the limits squared.
+  const double limit = std::max(options_.outlier_factor * options_.outlier_factor * *middle,
+                                options_.outlier_min_error * options_.outlier_min_error);
+  size_t outliers = 0;
+  for (const auto& [error, o] : errors) outliers += !(error <= limit);
+  if (4 * outliers > errors.size()) outliers = 0;  // the estimate is at fault
+  bool changed = false;
+  for (auto& [error, o] : errors) {
+    const bool outlier = outliers > 0 && !(error <= limit);
+    changed |= o->outlier != outlier;
+    o->outlier = outlier;
+  }
+  return changed;
 }
 
 double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {

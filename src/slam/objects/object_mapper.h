@@ -281,6 +281,21 @@ struct ObjectMapperOptions {
   // five false objects; the seven test sequences do not change).
   int merge_ray_max_observations = 40;
   double merge_ray_max_size_ratio = 2.0;
+  // Optimize() sets aside the outlines that the final estimate explains far
+  // worse than the object's others, and estimates the object again without
+  // them (ObjectObservation::outlier): relative Wasserstein error (of a
+  // box-like object's outline as the box-silhouette passes turn it) above
+  // `outlier_factor` times the object's median and above
+  // `outlier_min_error`, for objects with at least
+  // `outlier_min_observations` usable outlines, at most a quarter of them
+  // (more: the estimate, not the outlines, is at fault; 0 = off). These
+  // are mostly far objects' sightings through a gap: a sliver of a bus
+  // passing behind a tree, 6 of its 48 pixels wide, whose centre lies 20
+  // pixels from the bus's. They stay in the object (association, label,
+  // evidence); each Optimize() judges them afresh.
+  double outlier_factor = 3.0;
+  double outlier_min_error = 0.5;
+  int outlier_min_observations = 8;
 
   // Throws InputError naming the field that is out of range.
   void Check() const;
@@ -449,6 +464,9 @@ class ObjectMapper {
   // Estimate() for each of `objects` (distinct), on `threads` threads.
   void EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force, bool widen_cut_sides);
   bool IsDegenerate(const ObjectLandmark& object, bool by_median) const;
+  // Marks the outliers of `object` at its estimate (outlier_factor); true
+  // when any outline changed its mark.
+  bool MarkOutliers(ObjectLandmark* object) const;
   // Prune(final) judging the relative fit error by its median
   // (`by_median`: the estimate from all observations) or its RMS.
   std::vector<ObjectId> Prune(bool final, bool by_median);

@@ -47,6 +47,10 @@ struct ObjectObservation {
   // only (ObjectMapper widens those sides to the prediction when it is
   // larger).
   uint8_t cut_sides = 0;
+  // The final estimate explains this outline far worse than the object's
+  // others (ObjectMapperOptions::outlier_factor): estimation ignores it,
+  // association and the label still use it.
+  bool outlier = false;
   double fit_inlier_ratio = 0.0;
   std::vector<int64_t> point_ids;                // map points inside the detection
   std::vector<Eigen::Vector3d> point_positions;  // their world positions (same order)
