@@ -602,7 +602,13 @@ TEST_F(ObjectMapperStreamTest, PoseUpdatesMoveObjectsAndGraphExport) {
     ASSERT_NE(landmark, nullptr);
     EXPECT_EQ(attributes.label, landmark->label);
     EXPECT_EQ(attributes.observation_count, landmark->observation_count());
-    EXPECT_EQ(node.metadata["observations"].size(), landmark->observations.size());
+    const nlohmann::json& written_observations = node.metadata["observations"];
+    ASSERT_EQ(written_observations.size(), landmark->observations.size());
+    for (size_t k = 0; k < written_observations.size(); ++k) {
+      EXPECT_EQ(written_observations[k]["outlier"].get<bool>(), landmark->observations[k].outlier);
+      EXPECT_EQ(written_observations[k]["truncated"].get<bool>(),
+                landmark->observations[k].truncated);
+    }
     // Optimize() left every written object its centre covariance, and the
     // node carries it with its largest sigma.
     ASSERT_TRUE(landmark->centre_covariance) << object_id;
