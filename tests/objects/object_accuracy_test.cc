@@ -506,6 +506,17 @@ TEST(ObjectAccuracyTest, SetsAsideTheOutlinesOfAPartSeenThroughAGap) {
     EXPECT_LT(error, 0.05);
     ASSERT_TRUE(error_without);
     EXPECT_LT(error, 0.5 * *error_without) << *error_without;
+    // Optimize() again judges every outline afresh, from all of them: the
+    // same three, the same place.
+    mapper.Optimize();
+    ASSERT_EQ(mapper.objects().size(), 1u);
+    const ObjectLandmark& again = mapper.objects().begin()->second;
+    std::set<int64_t> outliers_again;
+    for (const ObjectObservation& o : again.observations) {
+      if (o.outlier) outliers_again.insert(o.keyframe_id);
+    }
+    EXPECT_EQ(outliers_again, gaps);
+    EXPECT_NEAR((again.ellipsoid.center - centre).norm(), error, 0.01);
   }
   ObjectMapperOptions bad;
   bad.outlier_factor = -1.0;

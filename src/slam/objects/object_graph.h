@@ -14,7 +14,8 @@ struct ObjectGraphOptions {
   // Objects with fewer observations (or not initialized) are not written.
   int min_observations = 4;
   // Also write the per-observation list into the node's metadata
-  // ("observations": [{keyframe, camera, timestamp_ns, track_id, label, score}]).
+  // ("observations": [{keyframe, camera, detection, timestamp_ns, track_id,
+  // label, score, truncated, outlier}]).
   bool write_observations = true;
   // Also write the associated map point ids ("point_ids").
   bool write_point_ids = true;

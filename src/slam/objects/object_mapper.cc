@@ -1103,7 +1103,11 @@ void ObjectMapper::EstimateAll(const std::vector<ObjectLandmark*>& objects, bool
 void ObjectMapper::Optimize() {
   std::vector<ObjectLandmark*> all;
   all.reserve(objects_.size());
-  for (auto& [id, object] : objects_) all.push_back(&object);
+  for (auto& [id, object] : objects_) {
+    // Every outline counts until the outlier pass below judges it again.
+    for (ObjectObservation& o : object.observations) o.outlier = false;
+    all.push_back(&object);
+  }
   EstimateAll(all, /*force=*/true, /*widen_cut_sides=*/false);
   MergeDuplicates();
   // The occluded outlines' cut sides widened in a last refinement, after the
@@ -1194,27 +1198,43 @@ bool ObjectMapper::IsDegenerate(const ObjectLandmark& object, bool by_median) co
 }
 
 bool ObjectMapper::MarkOutliers(ObjectLandmark* object) const {
-  if (!object->initialized) return false;
+  // Every outline is judged afresh: the marks are cleared first.
+  std::vector<char> before;
+  before.reserve(object->observations.size());
+  for (ObjectObservation& o : object->observations) {
+    before.push_back(o.outlier ? 1 : 0);
+    o.outlier = false;
+  }
+  const auto changed = [&]() {
+    for (size_t k = 0; k < before.size(); ++k) {
+      if ((before[k] != 0) != object->observations[k].outlier) return true;
+    }
+    return false;
+  };
+  if (!object->initialized) return changed();
   // Each usable outline's relative error. A box-like object's outlines are
   // judged as the box-silhouette passes turn them (an oblique box's
-  // silhouette exceeds the ellipsoid's outline by 20-40%); cut sides are
-  // not widened: the outline of a part seen through a gap is what this
-  // looks for (widened first, the seven test sequences lost 0.005 of
-  // precision and visible recall).
+  // silhouette exceeds the ellipsoid's outline by 20-40%); one that cannot
+  // be turned (a rotated outline fit) as it is, which is how the
+  // refinement fits it. Cut sides are not widened: the outline of a part
+  // seen through a gap is what this looks for (widened first, the seven
+  // test sequences lost 0.005 of precision and visible recall).
   const bool box_like = IsBoxLike(*object);
   std::vector<std::pair<double, ObjectObservation*>> errors;
   for (ObjectObservation& o : object->observations) {
     if (o.truncated) continue;
-    const std::vector<ObjectObservation> corrected =
+    const std::vector<ObjectObservation> turned =
         box_like ? CorrectedObservations(*object, {&o}, object->ellipsoid, true, false)
                  : std::vector<ObjectObservation>();
-    const ObjectObservation& judged = corrected.empty() ? o : corrected.front();
-    errors.emplace_back(RelativeWasserstein2(judged, object->ellipsoid), &o);
+    errors.emplace_back(
+        RelativeWasserstein2(turned.empty() ? o : turned.front(), object->ellipsoid), &o);
   }
-  if (static_cast<int>(errors.size()) < options_.outlier_min_observations) return false;
+  if (static_cast<int>(errors.size()) < options_.outlier_min_observations) return changed();
   std::vector<double> values;
   values.reserve(errors.size());
-  for (const auto& [error, o] : errors) values.push_back(std::isnan(error) ? 1e300 : error);
+  for (const auto& [error, o] : errors) {
+    values.push_back(std::isnan(error) ? std::numeric_limits<double>::infinity() : error);
+  }
   const auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
   std::nth_element(values.begin(), middle, values.end());
   // Squared errors: the limits squared.
@@ -1222,14 +1242,9 @@ bool ObjectMapper::MarkOutliers(ObjectLandmark* object) const {
                                 options_.outlier_min_error * options_.outlier_min_error);
   size_t outliers = 0;
   for (const auto& [error, o] : errors) outliers += !(error <= limit);
-  if (4 * outliers > errors.size()) outliers = 0;  // the estimate is at fault
-  bool changed = false;
-  for (auto& [error, o] : errors) {
-    const bool outlier = outliers > 0 && !(error <= limit);
-    changed |= o->outlier != outlier;
-    o->outlier = outlier;
-  }
-  return changed;
+  if (4 * outliers > errors.size()) return changed();  // the estimate is at fault
+  for (auto& [error, o] : errors) o->outlier = !(error <= limit);
+  return changed();
 }
 
 double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {
