@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <iterator>
+#include <map>
 #include <optional>
 #include <set>
 #include <vector>
@@ -17,9 +18,11 @@
 #include <Eigen/Geometry>
 #include <opencv2/imgproc.hpp>
 
+#include "graph/scene/scene_graph.h"
 #include "graph/util/error.h"
 #include "objects/object_test_util.h"
 #include "slam/objects/ellipsoid.h"
+#include "slam/objects/object_graph.h"
 #include "slam/objects/object_mapper.h"
 #include "slam/objects/object_observation.h"
 #include "slam/rig/rig_presets.h"
@@ -517,6 +520,26 @@ TEST(ObjectAccuracyTest, SetsAsideTheOutlinesOfAPartSeenThroughAGap) {
     }
     EXPECT_EQ(outliers_again, gaps);
     EXPECT_NEAR((again.ellipsoid.center - centre).norm(), error, 0.01);
+    // The map writes the marks with the object's observations.
+    SceneGraph graph;
+    IdGenerator ids(7);
+    std::map<int64_t, NodeId> keyframe_nodes;
+    for (size_t k = 0; k < drive.world_from_body.size(); ++k) {
+      KeyframeAttributes attributes;
+      attributes.map_from_body = drive.world_from_body[k];
+      const NodeId node = graph.NewNodeId(ids);
+      graph.AddNode(Node(node, attributes));
+      keyframe_nodes[static_cast<int64_t>(k)] = node;
+    }
+    ObjectNodeIds object_nodes;
+    ASSERT_EQ(WriteObjectsToSceneGraph(mapper, keyframe_nodes, kInvalidNodeId, ids, &object_nodes,
+                                       &graph),
+              1u);
+    std::set<int64_t> written;
+    for (const auto& entry : graph.GetNode(object_nodes.begin()->second).metadata["observations"]) {
+      if (entry["outlier"].get<bool>()) written.insert(entry["keyframe"].get<int64_t>());
+    }
+    EXPECT_EQ(written, gaps);
   }
   ObjectMapperOptions bad;
   bad.outlier_factor = -1.0;

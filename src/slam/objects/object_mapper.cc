@@ -1123,7 +1123,8 @@ void ObjectMapper::Optimize() {
     EstimateAll(cut, /*force=*/true, /*widen_cut_sides=*/true);
   }
   // The outlines the final estimates explain far worse than their objects'
-  // others set aside, and those objects estimated again.
+  // others set aside (all unmarked since the start), and those objects
+  // estimated again. (The merging erased some of `all`.)
   if (options_.outlier_factor > 0.0) {
     std::vector<ObjectLandmark*> all_objects;
     for (auto& [id, object] : objects_) all_objects.push_back(&object);
@@ -1198,20 +1199,7 @@ bool ObjectMapper::IsDegenerate(const ObjectLandmark& object, bool by_median) co
 }
 
 bool ObjectMapper::MarkOutliers(ObjectLandmark* object) const {
-  // Every outline is judged afresh: the marks are cleared first.
-  std::vector<char> before;
-  before.reserve(object->observations.size());
-  for (ObjectObservation& o : object->observations) {
-    before.push_back(o.outlier ? 1 : 0);
-    o.outlier = false;
-  }
-  const auto changed = [&]() {
-    for (size_t k = 0; k < before.size(); ++k) {
-      if ((before[k] != 0) != object->observations[k].outlier) return true;
-    }
-    return false;
-  };
-  if (!object->initialized) return changed();
+  if (!object->initialized) return false;
   // Each usable outline's relative error. A box-like object's outlines are
   // judged as the box-silhouette passes turn them (an oblique box's
   // silhouette exceeds the ellipsoid's outline by 20-40%); one that cannot
@@ -1229,7 +1217,7 @@ bool ObjectMapper::MarkOutliers(ObjectLandmark* object) const {
     errors.emplace_back(
         RelativeWasserstein2(turned.empty() ? o : turned.front(), object->ellipsoid), &o);
   }
-  if (static_cast<int>(errors.size()) < options_.outlier_min_observations) return changed();
+  if (static_cast<int>(errors.size()) < options_.outlier_min_observations) return false;
   std::vector<double> values;
   values.reserve(errors.size());
   for (const auto& [error, o] : errors) {
@@ -1242,9 +1230,9 @@ bool ObjectMapper::MarkOutliers(ObjectLandmark* object) const {
                                 options_.outlier_min_error * options_.outlier_min_error);
   size_t outliers = 0;
   for (const auto& [error, o] : errors) outliers += !(error <= limit);
-  if (4 * outliers > errors.size()) return changed();  // the estimate is at fault
+  if (4 * outliers > errors.size()) return false;  // the estimate is at fault
   for (auto& [error, o] : errors) o->outlier = !(error <= limit);
-  return changed();
+  return outliers > 0;
 }
 
 double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {

@@ -464,8 +464,9 @@ class ObjectMapper {
   // Estimate() for each of `objects` (distinct), on `threads` threads.
   void EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force, bool widen_cut_sides);
   bool IsDegenerate(const ObjectLandmark& object, bool by_median) const;
-  // Marks the outliers of `object` at its estimate (outlier_factor); true
-  // when any outline changed its mark.
+  // Marks the outliers of `object` at its estimate (outlier_factor), whose
+  // outlines are all unmarked (Optimize() clears the marks first); true
+  // when it marked any.
   bool MarkOutliers(ObjectLandmark* object) const;
   // Prune(final) judging the relative fit error by its median
   // (`by_median`: the estimate from all observations) or its RMS.
