@@ -415,9 +415,10 @@ TEST(ObjectMapperTest, AFewOutlinesOfAFarObjectDoNotTakeTheNearOneTheyExplain) {
   Ellipsoid far_tree;
   far_tree.center = body_from_cam * Eigen::Vector3d(0.0, 0.0, 60.0);
   far_tree.semi_axes = Eigen::Vector3d(5.0, 5.0, 5.0);
-  const auto map_with = [&](double min_reverse_score) {
+  const auto map_with = [&](double min_reverse_score, double max_semi_axis_m) {
     ObjectMapperOptions options = ExactOutlineOptions();
     options.merge_min_reverse_score = min_reverse_score;
+    options.max_semi_axis_m = max_semi_axis_m;
     ObjectMapper mapper(options);
     for (int k = 0; k < 16; ++k) {
       const bool far = k >= 12;
@@ -436,7 +437,7 @@ TEST(ObjectMapperTest, AFewOutlinesOfAFarObjectDoNotTakeTheNearOneTheyExplain) {
     mapper.Optimize();
     return mapper;
   };
-  const ObjectMapper kept_apart = map_with(0.001);
+  const ObjectMapper kept_apart = map_with(0.001, ObjectMapperOptions().max_semi_axis_m);
   ASSERT_EQ(kept_apart.objects().size(), 2u);
   for (const auto& [id, object] : kept_apart.objects()) {
     const bool near = object.observation_count() == 12;
@@ -446,9 +447,18 @@ TEST(ObjectMapperTest, AFewOutlinesOfAFarObjectDoNotTakeTheNearOneTheyExplain) {
     }
   }
   // Without the check the far tree takes the near one's outlines.
-  const ObjectMapper merged = map_with(0.0);
+  const ObjectMapper merged = map_with(0.0, ObjectMapperOptions().max_semi_axis_m);
   ASSERT_EQ(merged.objects().size(), 1u);
   EXPECT_EQ(merged.objects().begin()->second.observation_count(), 16);
+  // A degenerate estimate takes part in no merging: with max_semi_axis_m
+  // below the far tree's 5 m, its estimate is degenerate once all its
+  // outlines are in, and Optimize() removes it before the merging, so the
+  // near tree keeps its own outlines and its place even without the check.
+  const ObjectMapper degenerate_far = map_with(0.0, 4.0);
+  ASSERT_EQ(degenerate_far.objects().size(), 1u);
+  const ObjectLandmark& near = degenerate_far.objects().begin()->second;
+  EXPECT_EQ(near.observation_count(), 12);
+  EXPECT_LT((near.ellipsoid.center - near_tree.center).norm(), 0.2);
 }
 
 TEST(ObjectMapperTest, TheFinalPruneRemovesObjectsBeyondTheRange) {

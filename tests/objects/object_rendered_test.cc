@@ -126,8 +126,9 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   const testing::Evaluation full = testing::Evaluate(stream, widened);
   testing::Print("ground+cuts", full);
   EXPECT_GT(full.median_iou, with.median_iou + 0.05);
-  // (The centre moves less than the extent: 0.27 -> 0.31 m while the IoU
-  // goes 0.43 -> 0.55; before the upright planes 0.39 -> 0.38 m.)
+  // (The centre moves less than the extent: 0.27 -> 0.24 m while the IoU
+  // goes 0.43 -> 0.55; 0.27 -> 0.31 m before degenerate estimates were
+  // removed ahead of the merging, 0.39 -> 0.38 m before the upright planes.)
   EXPECT_LE(full.median_centre_error_m, with.median_centre_error_m + 0.07);
   EXPECT_GE(full.object_recall, with.object_recall - 0.02);
   EXPECT_GE(full.pair_f1, with.pair_f1 - 0.01);
@@ -146,8 +147,9 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   EXPECT_GE(full.pair_f1, tilted.pair_f1 - 0.01);
 
   // The outlier pass on top (the default): outlines the final estimates
-  // explain far worse than their objects' others set aside (median centre
-  // error 0.31 -> 0.25 m, IoU 0.55 -> 0.57).
+  // explain far worse than their objects' others set aside (IoU 0.55 ->
+  // 0.57, median centre error 0.24 -> 0.23 m; 0.31 -> 0.25 m before
+  // degenerate estimates were removed ahead of the merging).
   const ObjectMapper trimmed = testing::RunMapper(stream, ObjectMapperOptions{}, setup);
   int outliers = 0;
   for (const auto& [id, object] : trimmed.objects()) {
@@ -157,7 +159,7 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   const testing::Evaluation all = testing::Evaluate(stream, trimmed);
   testing::Print("+outliers", all);
   EXPECT_GT(all.median_iou, full.median_iou + 0.01);
-  EXPECT_LT(all.median_centre_error_m, full.median_centre_error_m - 0.03);
+  EXPECT_LE(all.median_centre_error_m, full.median_centre_error_m);
   EXPECT_GE(all.object_recall, full.object_recall - 0.02);
   EXPECT_GE(all.pair_f1, full.pair_f1 - 0.01);
 }

@@ -1109,6 +1109,16 @@ void ObjectMapper::Optimize() {
     all.push_back(&object);
   }
   EstimateAll(all, /*force=*/true, /*widen_cut_sides=*/false);
+  // An estimate that is degenerate from all its observations (an axis over
+  // max_semi_axis_m, a needle, a fit off by max_relative_median) is
+  // removed before the merging: it explains any outline along its rays, so
+  // it took well-fitted neighbours in (four far trees of the default drive
+  // in one blob, itself pruned at the end).
+  std::vector<ObjectId> degenerate;
+  for (const auto& [id, object] : objects_) {
+    if (IsDegenerate(object, /*by_median=*/true)) degenerate.push_back(id);
+  }
+  for (const ObjectId id : degenerate) RemoveObject(id);
   MergeDuplicates();
   // The occluded outlines' cut sides widened in a last refinement, after the
   // merging: the association and the merging see the outlines as they are.

@@ -400,8 +400,10 @@ class ObjectMapper {
   void UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>& positions);
 
   // Re-estimates every object from all its observations (initializing those
-  // that can be), merges duplicates and prunes; call after poses change and
-  // at the end of a run.
+  // that can be), removes those whose estimate is then degenerate (before
+  // the merging: such an estimate explains any outline along its rays),
+  // merges duplicates and prunes; call after poses change and at the end of
+  // a run.
   void Optimize();
 
   // Removes under-observed objects and resets degenerate ones (see the
