@@ -350,6 +350,17 @@ void PrintObjectsHuman(std::ostream& out, const EvalObjectsFlags& flags,
         << false_causes[FalseCause::kMislabelled] << " mislabelled, "
         << false_causes[FalseCause::kFalseDetections] << " of false detections only\n";
   }
+  if (!result.by_min_frames.empty()) {
+    // matched / detected in at least that many observed frames.
+    out << "by frames     ";
+    for (size_t k = 0; k < result.by_min_frames.size(); ++k) {
+      const FramesBin& bin = result.by_min_frames[k];
+      out << (k > 0 ? ", " : "") << ">= " << bin.min_frames << " " << bin.matched << "/"
+          << bin.gt_objects;
+      if (bin.recall) out << " (" << Fixed(*bin.recall, 3) << ")";
+    }
+    out << " objects matched, by the observed frames detecting them\n";
+  }
   if (!result.by_range.empty()) {
     // matched / visible (or / all, without perception) per bin.
     out << "by range      ";

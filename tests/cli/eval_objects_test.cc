@@ -286,6 +286,12 @@ TEST_F(EvalObjectsTest, MeasuresTheMapInTheGroundTruthFrame) {
   EXPECT_EQ(j["visible"]["gt_objects"], 3);
   EXPECT_EQ(j["visible"]["matched"], 3);
   EXPECT_NEAR(j["visible"]["recall"].get<double>(), 1.0, 1e-12);
+  // Detected in at least one observed frame: the visible objects.
+  ASSERT_GE(j["visible"]["by_min_frames"].size(), 3u);
+  EXPECT_EQ(j["visible"]["by_min_frames"][0]["min_frames"], 1);
+  EXPECT_EQ(j["visible"]["by_min_frames"][0]["gt_objects"], 3);
+  EXPECT_EQ(j["visible"]["by_min_frames"][0]["matched"], 3);
+  EXPECT_NEAR(j["visible"]["by_min_frames"][0]["recall"].get<double>(), 1.0, 1e-12);
   EXPECT_NEAR(j["centre_error_m"]["median"].get<double>(), 0.2, 1e-6);
   EXPECT_NEAR(j["centre_error_m"]["rmse"].get<double>(), std::sqrt((0.04 + 0.09 + 0.01) / 3), 1e-6);
 
@@ -414,6 +420,7 @@ TEST_F(EvalObjectsTest, PrintsAReadableTable) {
   EXPECT_TRUE(Contains(result.out, "recall 0.750 (3/4)")) << result.out;
   EXPECT_TRUE(Contains(result.out, "visible recall 1.000 (3/3)")) << result.out;
   EXPECT_TRUE(Contains(result.out, "missed visible 0: 0 unmapped")) << result.out;
+  EXPECT_TRUE(Contains(result.out, "by frames     >= 1 3/3 (1.000), >= 2 ")) << result.out;
   const CliResult tight = Eval({"--session", "drive", "--max-distance", "0.25"});
   ASSERT_EQ(tight.code, 0) << tight.err;
   EXPECT_TRUE(Contains(tight.out,

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <functional>
+#include <iterator>
 #include <limits>
 #include <map>
 #include <optional>
@@ -418,9 +419,33 @@ TEST(ObjectEvalTest, PairwiseAssociationOnAHandCountedCase) {
   EXPECT_EQ(*seen_twice.visible_gt, 2u);
   EXPECT_EQ(*seen_twice.recall_visible, 1.0);
 
+  // The recall by the frames detecting each object, whatever
+  // min_visible_frames says: instances 1 and 2 (matched) in two frames,
+  // instance 3 (missed) in one.
+  for (const ObjectEvaluation* evaluation : {&result, &seen_twice}) {
+    const std::vector<FramesBin>& bins = evaluation->by_min_frames;
+    ASSERT_EQ(bins.size(), std::size(kMinFramesSteps));
+    EXPECT_EQ(bins[0].min_frames, 1);
+    EXPECT_EQ(bins[0].gt_objects, 3u);
+    EXPECT_EQ(bins[0].matched, 2u);
+    EXPECT_NEAR(*bins[0].recall, 2.0 / 3.0, 1e-12);
+    EXPECT_EQ(bins[1].min_frames, 2);
+    EXPECT_EQ(bins[1].gt_objects, 2u);
+    EXPECT_EQ(*bins[1].recall, 1.0);
+    EXPECT_EQ(bins[2].min_frames, 3);
+    EXPECT_EQ(bins[2].gt_objects, 0u);
+    EXPECT_FALSE(bins[2].recall);
+  }
+
   const nlohmann::json json = result.ToJson(gt, est);
   EXPECT_EQ(json["association"]["pairs_both"], 1.0);
   EXPECT_EQ(json["visible"]["gt_objects"], 3);
+  const nlohmann::json& bins = json["visible"]["by_min_frames"];
+  ASSERT_EQ(bins.size(), std::size(kMinFramesSteps));
+  EXPECT_EQ(bins[1]["min_frames"], 2);
+  EXPECT_EQ(bins[1]["matched"], 2);
+  EXPECT_EQ(bins[1]["recall"], 1.0);
+  EXPECT_TRUE(bins[2]["recall"].is_null());
 }
 
 // Why each visible object was missed, from the estimate holding most of its

@@ -509,6 +509,19 @@ ObjectEvaluation EvaluateObjects(const std::vector<GroundTruthObject>& gt,
     }
     result.visible_gt = visible_count;
     result.matched_visible_gt = matched_visible;
+    for (const int min_frames : kMinFramesSteps) {
+      FramesBin bin;
+      bin.min_frames = min_frames;
+      for (size_t i = 0; i < gt.size(); ++i) {
+        if (frames_of_gt[i].size() < static_cast<size_t>(min_frames)) continue;
+        ++bin.gt_objects;
+        if (match_of_gt[i] >= 0) ++bin.matched;
+      }
+      if (bin.gt_objects > 0) {
+        bin.recall = static_cast<double>(bin.matched) / static_cast<double>(bin.gt_objects);
+      }
+      result.by_min_frames.push_back(bin);
+    }
     // The missed ones, by who holds their detections.
     for (size_t i = 0; i < gt.size(); ++i) {
       if (!visible[i] || match_of_gt[i] >= 0) continue;
@@ -656,6 +669,14 @@ Json ObjectEvaluation::ToJson(const std::vector<GroundTruthObject>& gt,
   if (visible_gt) {
     json["visible"] = {
         {"gt_objects", *visible_gt}, {"matched", *matched_visible_gt}, {"recall", *recall_visible}};
+    Json bins = Json::array();
+    for (const FramesBin& bin : by_min_frames) {
+      bins.push_back({{"min_frames", bin.min_frames},
+                      {"gt_objects", bin.gt_objects},
+                      {"matched", bin.matched},
+                      {"recall", bin.recall ? Json(*bin.recall) : Json(nullptr)}});
+    }
+    json["visible"]["by_min_frames"] = std::move(bins);
   } else {
     json["visible"] = nullptr;
   }

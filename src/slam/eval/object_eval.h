@@ -222,6 +222,20 @@ struct RangeBin {
   std::optional<size_t> matched_visible_gt;
 };
 
+// The recall over the ground-truth objects that detections show in at least
+// `min_frames` observed frames (ObjectEvaluation::by_min_frames): how much
+// of the visible recall is lost to objects sighted once or twice, too few
+// for an ellipsoid.
+struct FramesBin {
+  int min_frames = 1;
+  size_t gt_objects = 0;
+  size_t matched = 0;
+  std::optional<double> recall;  // none when no object is seen that often
+};
+
+// The thresholds of ObjectEvaluation::by_min_frames.
+inline constexpr int kMinFramesSteps[] = {1, 2, 3, 5, 10};
+
 // How the estimates' centre covariances relate to their centre errors.
 struct UncertaintyEvaluation {
   // Spearman rank correlation between the centre sigma (the square root of
@@ -278,6 +292,9 @@ struct ObjectEvaluation {
   std::optional<size_t> visible_gt;
   std::optional<size_t> matched_visible_gt;
   std::optional<double> recall_visible;
+  // With detections: the recall over the objects detected in at least each
+  // of kMinFramesSteps observed frames (whatever min_visible_frames says).
+  std::vector<FramesBin> by_min_frames;
   // With detections: the visible ground-truth objects without a match, by
   // ground-truth index.
   std::vector<MissedObject> missed_visible;
