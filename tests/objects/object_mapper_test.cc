@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <map>
 #include <random>
 #include <set>
@@ -922,6 +923,21 @@ TEST(ObjectMapperTest, OptionsAndBadInput) {
   EXPECT_NE(message(options).find("max_relative_median"), std::string::npos);
   options.max_relative_median = 0.0;
   EXPECT_NE(message(options).find("max_relative_median"), std::string::npos);
+  options = ObjectMapperOptions{};
+  options.point_min_views = 0;
+  EXPECT_NE(message(options).find("point_min_views"), std::string::npos);
+  options = ObjectMapperOptions{};
+  options.point_min_inside_share = 1.5;
+  EXPECT_NE(message(options).find("point_min_inside_share"), std::string::npos);
+  options = ObjectMapperOptions{};
+  options.merge_centre_factor = std::numeric_limits<double>::infinity();
+  EXPECT_NE(message(options).find("merge_centre_factor"), std::string::npos);
+  // The memory horizon becomes integer nanoseconds: an unbounded one is refused.
+  options = ObjectMapperOptions{};
+  options.association.memory_horizon_s = std::numeric_limits<double>::infinity();
+  EXPECT_NE(message(options).find("association.memory_horizon_s"), std::string::npos);
+  options.association.memory_horizon_s = 1e9;
+  EXPECT_EQ(message(options), "no error");
   // The default size priors are valid and plausible (a car is larger than
   // a bench, a truck than a car); a bad one names its label.
   options = ObjectMapperOptions{};

@@ -61,8 +61,27 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
       " observation: {min_box_coverage: 0.5, upright_plane: false}, merge_ray_max_observations: 6,"
       " threads: 1, body_up: [0, -1, 0], refine_always_below: 4, refine_interval: 3,"
       " max_refine_observations: 36, incremental_iterations: 8, merge_min_reverse_score: 0.01,"
-      " refine: {max_iterations: 20, sigma: 0.02, relative_sigma: 0.2}}\n",
+      " refine: {max_iterations: 20, sigma: 0.02, relative_sigma: 0.2},"
+      " min_init_keyframes: 3, prune_after_keyframes: 12, reset_degenerate: false,"
+      " max_semi_axis_m: 10, max_axis_ratio: 50, point_min_views: 2, point_min_inside_share: 0.7,"
+      " merge_centre_factor: 2, merge_score_observations: 8, box_passes: 1,"
+      " association: {cross_label_factor: 0.5, min_detection_score: 0.3,"
+      " max_candidate_distance_m: 60, memory_horizon_s: 30}}\n",
       "ground.yaml", &options);
+  EXPECT_EQ(options.objects.min_init_keyframes, 3);
+  EXPECT_EQ(options.objects.prune_after_keyframes, 12);
+  EXPECT_FALSE(options.objects.reset_degenerate);
+  EXPECT_DOUBLE_EQ(options.objects.max_semi_axis_m, 10.0);
+  EXPECT_DOUBLE_EQ(options.objects.max_axis_ratio, 50.0);
+  EXPECT_EQ(options.objects.point_min_views, 2);
+  EXPECT_DOUBLE_EQ(options.objects.point_min_inside_share, 0.7);
+  EXPECT_DOUBLE_EQ(options.objects.merge_centre_factor, 2.0);
+  EXPECT_EQ(options.objects.merge_score_observations, 8);
+  EXPECT_EQ(options.objects.box_passes, 1);
+  EXPECT_DOUBLE_EQ(options.objects.association.cross_label_factor, 0.5);
+  EXPECT_DOUBLE_EQ(options.objects.association.min_detection_score, 0.3);
+  EXPECT_DOUBLE_EQ(options.objects.association.max_candidate_distance_m, 60.0);
+  EXPECT_DOUBLE_EQ(options.objects.association.memory_horizon_s, 30.0);
   EXPECT_EQ(options.objects.body_up, Eigen::Vector3d(0.0, -1.0, 0.0));
   EXPECT_DOUBLE_EQ(options.objects.observation.min_box_coverage, 0.5);
   EXPECT_EQ(options.objects.merge_ray_max_observations, 6);
@@ -191,6 +210,11 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {refine: {relative_sigma: -0.1}}", "refine.relative_sigma");
   ExpectConfigError("objects: {merge_min_reverse_score: 1.5}", "merge_min_reverse_score");
   ExpectConfigError("objects: {max_range_m: -1}", "max_range_m");
+  ExpectConfigError("objects: {max_semi_axis_m: 0}", "max_semi_axis_m");
+  ExpectConfigError("objects: {max_axis_ratio: 0.5}", "max_axis_ratio");
+  ExpectConfigError("objects: {point_min_inside_share: 2}", "point_min_inside_share");
+  ExpectConfigError("objects: {reset_degenerate: maybe}", "objects.reset_degenerate");
+  ExpectConfigError("objects: {association: {memory_horizon_s: .inf}}", "memory_horizon_s");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {

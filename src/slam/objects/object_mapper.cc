@@ -39,7 +39,10 @@ void AssociationOptions::Check() const {
   if (!(max_candidate_distance_m > 0.0)) {
     ThrowInputError("association.max_candidate_distance_m", "must be > 0");
   }
-  if (!(memory_horizon_s > 0.0)) ThrowInputError("association.memory_horizon_s", "must be > 0");
+  // (Finite: it becomes integer nanoseconds.)
+  if (!(memory_horizon_s > 0.0 && memory_horizon_s <= 1e9)) {
+    ThrowInputError("association.memory_horizon_s", "must be in (0, 1e9] seconds");
+  }
 }
 
 std::map<std::string, ObjectSizePrior> DefaultObjectSizePriors() {
@@ -108,7 +111,13 @@ void ObjectMapperOptions::Check() const {
   if (!(max_relative_rms > 0.0)) ThrowInputError("max_relative_rms", "must be > 0");
   if (!(max_relative_median > 0.0)) ThrowInputError("max_relative_median", "must be > 0");
   if (!(merge_iou > 0.0 && merge_iou <= 1.0)) ThrowInputError("merge_iou", "must be in (0, 1]");
-  if (!(merge_centre_factor >= 0.0)) ThrowInputError("merge_centre_factor", "must be >= 0");
+  if (!(merge_centre_factor >= 0.0) || !std::isfinite(merge_centre_factor)) {
+    ThrowInputError("merge_centre_factor", "must be finite and >= 0");
+  }
+  if (point_min_views < 1) ThrowInputError("point_min_views", "must be at least 1");
+  if (!(point_min_inside_share >= 0.0 && point_min_inside_share <= 1.0)) {
+    ThrowInputError("point_min_inside_share", "must be in [0, 1]");
+  }
   if (box_passes < 0) ThrowInputError("box_passes", "must be >= 0");
   if (!(box_silhouette_weight >= 0.0 && box_silhouette_weight <= 1.0)) {
     ThrowInputError("box_silhouette_weight", "must be in [0, 1]");
