@@ -82,6 +82,20 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_DOUBLE_EQ(options.objects.association.min_detection_score, 0.3);
   EXPECT_DOUBLE_EQ(options.objects.association.max_candidate_distance_m, 60.0);
   EXPECT_DOUBLE_EQ(options.objects.association.memory_horizon_s, 30.0);
+  ParseSlamConfig(
+      "objects: {observation: {ellipse_model: outline_fit, contour_samples: 48,"
+      " border_margin_px: 3, max_dropped_fraction: 0.2, inlier_distance_px: 1}}\n",
+      "observation.yaml", &options);
+  EXPECT_EQ(options.objects.observation.ellipse_model, objects::EllipseModel::kOutlineFit);
+  EXPECT_EQ(options.objects.observation.contour_samples, 48);
+  EXPECT_DOUBLE_EQ(options.objects.observation.border_margin_px, 3.0);
+  EXPECT_DOUBLE_EQ(options.objects.observation.max_dropped_fraction, 0.2);
+  EXPECT_DOUBLE_EQ(options.objects.observation.inlier_distance_px, 1.0);
+  for (const objects::EllipseModel model :
+       {objects::EllipseModel::kExtent, objects::EllipseModel::kMoments,
+        objects::EllipseModel::kOutlineFit}) {
+    EXPECT_EQ(objects::ParseEllipseModel(objects::EllipseModelName(model)), model);
+  }
   EXPECT_EQ(options.objects.body_up, Eigen::Vector3d(0.0, -1.0, 0.0));
   EXPECT_DOUBLE_EQ(options.objects.observation.min_box_coverage, 0.5);
   EXPECT_EQ(options.objects.merge_ray_max_observations, 6);
@@ -112,6 +126,7 @@ TEST(SlamOptions, EffectiveConfigRoundTrips) {
   options.objects.ground_labels = {"tree", "say \"cheese\"", "back\\slash"};
   options.objects.refine.ground_sigma_m = 0.25;
   options.objects.body_up = Eigen::Vector3d(0.1, -0.3, 1.0 / 3.0);
+  options.objects.observation.ellipse_model = objects::EllipseModel::kMoments;
   options.threshold_pixel_deg = 5e-324;  // a subnormal writes and reads back too
   const std::string yaml = SlamConfigToYaml(options);
   SlamOptions read;
@@ -124,6 +139,7 @@ TEST(SlamOptions, EffectiveConfigRoundTrips) {
   EXPECT_EQ(read.objects.box_labels, options.objects.box_labels);
   EXPECT_DOUBLE_EQ(read.objects.refine.ground_sigma_m, 0.25);
   EXPECT_EQ(read.objects.body_up, options.objects.body_up);  // bit-exact
+  EXPECT_EQ(read.objects.observation.ellipse_model, objects::EllipseModel::kMoments);
   EXPECT_EQ(read.threshold_pixel_deg, 5e-324);
   EXPECT_EQ(SlamConfigToYaml(read), yaml);
 
@@ -215,6 +231,9 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {point_min_inside_share: 2}", "point_min_inside_share");
   ExpectConfigError("objects: {reset_degenerate: maybe}", "objects.reset_degenerate");
   ExpectConfigError("objects: {association: {memory_horizon_s: .inf}}", "memory_horizon_s");
+  ExpectConfigError("objects: {observation: {ellipse_model: circle}}",
+                    "objects.observation.ellipse_model: expected extent, moments or outline_fit");
+  ExpectConfigError("objects: {observation: {contour_samples: 4}}", "contour_samples");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {

@@ -110,6 +110,26 @@ std::optional<EllipseFitResult> MomentEllipse(const std::vector<Eigen::Vector2d>
 
 }  // namespace
 
+std::string EllipseModelName(EllipseModel model) {
+  switch (model) {
+    case EllipseModel::kExtent:
+      return "extent";
+    case EllipseModel::kMoments:
+      return "moments";
+    case EllipseModel::kOutlineFit:
+      return "outline_fit";
+  }
+  return "extent";
+}
+
+std::optional<EllipseModel> ParseEllipseModel(const std::string& name) {
+  for (const EllipseModel model :
+       {EllipseModel::kExtent, EllipseModel::kMoments, EllipseModel::kOutlineFit}) {
+    if (name == EllipseModelName(model)) return model;
+  }
+  return std::nullopt;
+}
+
 Eigen::Vector3d CameraCentre(const LocalPlane& plane) {
   return plane.plane_from_world.Inverse().translation;
 }

@@ -72,6 +72,8 @@ enum class EllipseModel {
   // A robust (RANSAC) ellipse fit to the outline points.
   kOutlineFit,
 };
+std::string EllipseModelName(EllipseModel model);  // "extent", "moments", "outline_fit"
+std::optional<EllipseModel> ParseEllipseModel(const std::string& name);
 
 struct ObservationOptions {
   EllipseModel ellipse_model = EllipseModel::kExtent;

@@ -28,8 +28,9 @@ void RequireRange(double value, double low, double high, const char* field) {
 
 // One configurable field: its dotted key and where it lives.
 using LabelSet = std::set<std::string>;
-using FieldPointer = std::variant<int*, double*, bool*, RobustLoss*, objects::AssociationScore*,
-                                  LabelSet*, std::optional<Eigen::Vector3d>*>;
+using FieldPointer =
+    std::variant<int*, double*, bool*, RobustLoss*, objects::AssociationScore*,
+                 objects::EllipseModel*, LabelSet*, std::optional<Eigen::Vector3d>*>;
 struct Field {
   std::string key;
   FieldPointer pointer;
@@ -150,6 +151,11 @@ std::vector<Field> Fields(SlamOptions* o) {
       {"objects.observation.min_box_coverage", &ob.observation.min_box_coverage},
       {"objects.observation.upright_plane", &ob.observation.upright_plane},
       {"objects.observation.outline_offset_px", &ob.observation.outline_offset_px},
+      {"objects.observation.ellipse_model", &ob.observation.ellipse_model},
+      {"objects.observation.contour_samples", &ob.observation.contour_samples},
+      {"objects.observation.border_margin_px", &ob.observation.border_margin_px},
+      {"objects.observation.max_dropped_fraction", &ob.observation.max_dropped_fraction},
+      {"objects.observation.inlier_distance_px", &ob.observation.inlier_distance_px},
       {"objects.association.score", &ob.association.score},
       {"objects.association.wasserstein_scale", &ob.association.wasserstein_scale},
       {"objects.association.relative_wasserstein_scale",
@@ -242,6 +248,10 @@ void SetField(const Field& field, const YAML::Node& value, const std::string& so
           const auto score = objects::ParseAssociationScore(value.Scalar());
           if (!score) fail("weighted, iou or wasserstein");
           *pointer = *score;
+        } else if constexpr (std::is_same_v<T, objects::EllipseModel>) {
+          const auto model = objects::ParseEllipseModel(value.Scalar());
+          if (!model) fail("extent, moments or outline_fit");
+          *pointer = *model;
         } else {
           try {
             *pointer = value.as<T>();
@@ -446,6 +456,8 @@ std::string SlamConfigToYaml(const SlamOptions& options) {
             out << RobustLossName(*pointer);
           } else if constexpr (std::is_same_v<T, objects::AssociationScore>) {
             out << objects::AssociationScoreName(*pointer);
+          } else if constexpr (std::is_same_v<T, objects::EllipseModel>) {
+            out << objects::EllipseModelName(*pointer);
           } else if constexpr (std::is_same_v<T, bool>) {
             out << (*pointer ? "true" : "false");
           } else if constexpr (std::is_same_v<T, double>) {
