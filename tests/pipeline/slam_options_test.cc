@@ -84,8 +84,16 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_DOUBLE_EQ(options.objects.association.memory_horizon_s, 30.0);
   ParseSlamConfig(
       "objects: {observation: {ellipse_model: outline_fit, contour_samples: 48,"
-      " border_margin_px: 3, max_dropped_fraction: 0.2, inlier_distance_px: 1}}\n",
+      " border_margin_px: 3, max_dropped_fraction: 0.2, inlier_distance_px: 1,"
+      " fit: {ransac_iterations: 50, inlier_threshold: 0.05, min_inlier_ratio: 0.6}},"
+      " refine: {huber_scale: 2, min_semi_axis_m: 0.02, max_semi_axis_m: 40}}\n",
       "observation.yaml", &options);
+  EXPECT_EQ(options.objects.observation.fit.ransac_iterations, 50);
+  EXPECT_DOUBLE_EQ(options.objects.observation.fit.inlier_threshold, 0.05);
+  EXPECT_DOUBLE_EQ(options.objects.observation.fit.min_inlier_ratio, 0.6);
+  EXPECT_DOUBLE_EQ(options.objects.refine.huber_scale, 2.0);
+  EXPECT_DOUBLE_EQ(options.objects.refine.min_semi_axis_m, 0.02);
+  EXPECT_DOUBLE_EQ(options.objects.refine.max_semi_axis_m, 40.0);
   EXPECT_EQ(options.objects.observation.ellipse_model, objects::EllipseModel::kOutlineFit);
   EXPECT_EQ(options.objects.observation.contour_samples, 48);
   EXPECT_DOUBLE_EQ(options.objects.observation.border_margin_px, 3.0);
@@ -234,6 +242,8 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {observation: {ellipse_model: circle}}",
                     "objects.observation.ellipse_model: expected extent, moments or outline_fit");
   ExpectConfigError("objects: {observation: {contour_samples: 4}}", "contour_samples");
+  ExpectConfigError("objects: {observation: {fit: {inlier_threshold: 1.5}}}", "inlier_threshold");
+  ExpectConfigError("objects: {refine: {min_semi_axis_m: 50}}", "refine.max_semi_axis_m");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {
