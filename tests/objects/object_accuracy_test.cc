@@ -485,6 +485,13 @@ TEST(ObjectAccuracyTest, SetsAsideTheOutlinesOfAPartSeenThroughAGap) {
   const std::set<int64_t> gaps = {2, 6, 10};
   std::vector<Sighting> sightings;
   for (int k = 0; k < 14; ++k) sightings.push_back({gaps.count(k) ? part : whole, 1, k, k});
+  const auto outlier_keyframes = [](const ObjectLandmark& object) {
+    std::set<int64_t> keyframes;
+    for (const ObjectObservation& o : object.observations) {
+      if (o.outlier) keyframes.insert(o.keyframe_id);
+    }
+    return keyframes;
+  };
   std::optional<double> error_without;
   for (const double factor : {0.0, 3.0}) {
     ObjectMapperOptions options = SplitOptions(0.0);
@@ -495,10 +502,7 @@ TEST(ObjectAccuracyTest, SetsAsideTheOutlinesOfAPartSeenThroughAGap) {
     ASSERT_EQ(mapper.objects().size(), 1u) << factor;
     const ObjectLandmark& object = mapper.objects().begin()->second;
     EXPECT_EQ(object.observation_count(), 14) << factor;
-    std::set<int64_t> outliers;
-    for (const ObjectObservation& o : object.observations) {
-      if (o.outlier) outliers.insert(o.keyframe_id);
-    }
+    const std::set<int64_t> outliers = outlier_keyframes(object);
     const double error = (object.ellipsoid.center - centre).norm();
     if (factor == 0.0) {
       EXPECT_TRUE(outliers.empty());
@@ -514,11 +518,7 @@ TEST(ObjectAccuracyTest, SetsAsideTheOutlinesOfAPartSeenThroughAGap) {
     mapper.Optimize();
     ASSERT_EQ(mapper.objects().size(), 1u);
     const ObjectLandmark& again = mapper.objects().begin()->second;
-    std::set<int64_t> outliers_again;
-    for (const ObjectObservation& o : again.observations) {
-      if (o.outlier) outliers_again.insert(o.keyframe_id);
-    }
-    EXPECT_EQ(outliers_again, gaps);
+    EXPECT_EQ(outlier_keyframes(again), gaps);
     EXPECT_NEAR((again.ellipsoid.center - centre).norm(), error, 0.01);
     // The map writes the marks with the object's observations.
     SceneGraph graph;

@@ -82,6 +82,26 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_DOUBLE_EQ(options.objects.association.min_detection_score, 0.3);
   EXPECT_DOUBLE_EQ(options.objects.association.max_candidate_distance_m, 60.0);
   EXPECT_DOUBLE_EQ(options.objects.association.memory_horizon_s, 30.0);
+  EXPECT_EQ(options.objects.body_up, Eigen::Vector3d(0.0, -1.0, 0.0));
+  EXPECT_DOUBLE_EQ(options.objects.observation.min_box_coverage, 0.5);
+  EXPECT_EQ(options.objects.merge_ray_max_observations, 6);
+  EXPECT_EQ(options.objects.threads, 1);
+  EXPECT_EQ(options.objects.refine_always_below, 4);
+  EXPECT_EQ(options.objects.refine_interval, 3);
+  EXPECT_EQ(options.objects.max_refine_observations, 36);
+  EXPECT_EQ(options.objects.incremental_iterations, 8);
+  EXPECT_EQ(options.objects.refine.max_iterations, 20);
+  EXPECT_FALSE(options.objects.observation.upright_plane);
+  EXPECT_DOUBLE_EQ(options.objects.merge_min_reverse_score, 0.01);
+  EXPECT_DOUBLE_EQ(options.objects.refine.sigma, 0.02);
+  EXPECT_DOUBLE_EQ(options.objects.refine.relative_sigma, 0.2);
+  EXPECT_EQ(options.objects.ground_labels, (std::set<std::string>{"car", "street lamp"}));
+  EXPECT_DOUBLE_EQ(options.objects.body_height_m, 1.2);
+  EXPECT_EQ(options.features.max_features, 640);  // kept from the first file
+  const SlamOptions defaults;
+  EXPECT_EQ(options.tracking.min_inliers, defaults.tracking.min_inliers);
+  EXPECT_EQ(options.features.grid_cols, defaults.features.grid_cols);
+  // A third file: the observation's and the refinement's keys, the rest kept.
   ParseSlamConfig(
       "objects: {observation: {ellipse_model: outline_fit, contour_samples: 48,"
       " border_margin_px: 3, max_dropped_fraction: 0.2, inlier_distance_px: 1,"
@@ -104,25 +124,8 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
         objects::EllipseModel::kOutlineFit}) {
     EXPECT_EQ(objects::ParseEllipseModel(objects::EllipseModelName(model)), model);
   }
-  EXPECT_EQ(options.objects.body_up, Eigen::Vector3d(0.0, -1.0, 0.0));
-  EXPECT_DOUBLE_EQ(options.objects.observation.min_box_coverage, 0.5);
-  EXPECT_EQ(options.objects.merge_ray_max_observations, 6);
-  EXPECT_EQ(options.objects.threads, 1);
-  EXPECT_EQ(options.objects.refine_always_below, 4);
-  EXPECT_EQ(options.objects.refine_interval, 3);
-  EXPECT_EQ(options.objects.max_refine_observations, 36);
-  EXPECT_EQ(options.objects.incremental_iterations, 8);
-  EXPECT_EQ(options.objects.refine.max_iterations, 20);
-  EXPECT_FALSE(options.objects.observation.upright_plane);
-  EXPECT_DOUBLE_EQ(options.objects.merge_min_reverse_score, 0.01);
-  EXPECT_DOUBLE_EQ(options.objects.refine.sigma, 0.02);
-  EXPECT_DOUBLE_EQ(options.objects.refine.relative_sigma, 0.2);
-  EXPECT_EQ(options.objects.ground_labels, (std::set<std::string>{"car", "street lamp"}));
-  EXPECT_DOUBLE_EQ(options.objects.body_height_m, 1.2);
-  EXPECT_EQ(options.features.max_features, 640);  // kept from the first file
-  const SlamOptions defaults;
-  EXPECT_EQ(options.tracking.min_inliers, defaults.tracking.min_inliers);
-  EXPECT_EQ(options.features.grid_cols, defaults.features.grid_cols);
+  EXPECT_FALSE(options.objects.observation.upright_plane);       // kept from the second file
+  EXPECT_DOUBLE_EQ(options.objects.refine.relative_sigma, 0.2);  // ... this one too
 }
 
 TEST(SlamOptions, EffectiveConfigRoundTrips) {
@@ -238,7 +241,7 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {max_axis_ratio: 0.5}", "max_axis_ratio");
   ExpectConfigError("objects: {point_min_inside_share: 2}", "point_min_inside_share");
   ExpectConfigError("objects: {reset_degenerate: maybe}", "objects.reset_degenerate");
-  ExpectConfigError("objects: {association: {memory_horizon_s: .inf}}", "memory_horizon_s");
+  ExpectConfigError("objects: {association: {memory_horizon_s: 2e9}}", "memory_horizon_s");
   ExpectConfigError("objects: {observation: {ellipse_model: circle}}",
                     "objects.observation.ellipse_model: expected extent, moments or outline_fit");
   ExpectConfigError("objects: {observation: {contour_samples: 4}}", "contour_samples");
