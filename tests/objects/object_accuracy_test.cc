@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <iterator>
+#include <limits>
 #include <map>
 #include <optional>
 #include <set>
@@ -551,6 +552,18 @@ TEST(ObjectAccuracyTest, SetsAsideTheOutlinesOfAPartSeenThroughAGap) {
   EXPECT_THROW(bad.Check(), InputError);
   bad = ObjectMapperOptions{};
   bad.outlier_min_observations = 0;
+  EXPECT_THROW(bad.Check(), InputError);
+  bad = ObjectMapperOptions{};
+  bad.gather_min_observations = 0;
+  EXPECT_THROW(bad.Check(), InputError);
+  bad = ObjectMapperOptions{};
+  bad.gather_max_offset = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(bad.Check(), InputError);
+  bad = ObjectMapperOptions{};
+  bad.gather_max_size_ratio = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(bad.Check(), InputError);
+  bad = ObjectMapperOptions{};
+  bad.gather_min_parallax_deg = -1.0;
   EXPECT_THROW(bad.Check(), InputError);
 }
 

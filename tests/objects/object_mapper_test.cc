@@ -462,6 +462,136 @@ TEST(ObjectMapperTest, AFewOutlinesOfAFarObjectDoNotTakeTheNearOneTheyExplain) {
   EXPECT_LT((near.ellipsoid.center - near_tree.center).norm(), 0.2);
 }
 
+TEST(ObjectMapperTest, FragmentsUnderNewTrackIdsAreGathered) {
+  // Trees 30 m ahead seen while the camera moves 0.25 m to the side per
+  // keyframe, under a new track id every second sighting: pieces of 2
+  // outlines each, none with an ellipsoid (3 outlines start one), so the
+  // association never joins them and the prune drops each. Gathered by
+  // their meeting rays, each tree is one object again.
+  RigPresetOptions preset;
+  preset.preset = "mono";
+  const Rig rig = MakeRigPreset(preset);
+  const Rigid3d& body_from_cam = rig.camera(0).body_from_cam;
+  // `tree_at(k)`: the tree seen in keyframe k (one per keyframe).
+  const auto map_with = [&](const ObjectMapperOptions& options, const auto& tree_at) {
+    ObjectMapper mapper(options);
+    int64_t track = 0;
+    for (int k = 0; k < 32; ++k) {
+      Rigid3d pose = Rigid3d::Identity();
+      pose.translation = body_from_cam.rotation * Eigen::Vector3d(0.25 * k, 0.0, 0.0);
+      std::vector<CameraPerception> cameras(1);
+      cameras[0].camera_index = 0;
+      Detection d =
+          OutlineDetection(tree_at(k), *rig.camera(0).model, pose * body_from_cam, "tree");
+      if (k % 4 < 2) ++track;  // a new id every other sighting of each tree
+      d.track_id = 2 * track + k % 2;
+      cameras[0].detections.push_back(std::move(d));
+      mapper.AddKeyframe(k, k * 100'000'000LL, pose, rig, cameras);
+    }
+    for (const auto& [id, object] : mapper.objects()) {
+      EXPECT_FALSE(object.initialized);
+      EXPECT_LE(object.observation_count(), 2);
+    }
+    mapper.Optimize();
+    mapper.Prune(/*final=*/true);
+    return mapper;
+  };
+  // Two trees 8 m apart, each seen in every other keyframe (7.5 m of
+  // travel, 14 degrees of parallax).
+  std::vector<Ellipsoid> trees(2);
+  trees[0].center = body_from_cam * Eigen::Vector3d(-4.0, 0.0, 30.0);
+  trees[1].center = body_from_cam * Eigen::Vector3d(4.0, 0.0, 30.0);
+  for (Ellipsoid& tree : trees) tree.semi_axes = Eigen::Vector3d(1.5, 1.5, 1.5);
+  const auto alternating = [&](int k) { return trees[static_cast<size_t>(k % 2)]; };
+  ObjectMapperOptions options = ExactOutlineOptions();
+  const ObjectMapper gathered = map_with(options, alternating);
+  ASSERT_EQ(gathered.objects().size(), 2u);
+  std::set<size_t> found;
+  for (const auto& [id, object] : gathered.objects()) {
+    EXPECT_EQ(object.observation_count(), 16);
+    const size_t t = (object.ellipsoid.center - trees[0].center).norm() <
+                             (object.ellipsoid.center - trees[1].center).norm()
+                         ? 0
+                         : 1;
+    found.insert(t);
+    EXPECT_LT((object.ellipsoid.center - trees[t].center).norm(), 1.0);
+    // Every outline is the tree's own (the keyframe's parity tells whose).
+    for (const ObjectObservation& o : object.observations) {
+      EXPECT_EQ(static_cast<size_t>(o.keyframe_id % 2), t);
+    }
+  }
+  EXPECT_EQ(found.size(), 2u);
+  // Off, or with rays that must span more than they do, nothing is left.
+  options.gather_fragments = false;
+  EXPECT_TRUE(map_with(options, alternating).objects().empty());
+  options.gather_fragments = true;
+  options.gather_min_parallax_deg = 20.0;
+  EXPECT_TRUE(map_with(options, alternating).objects().empty());
+  options.gather_min_parallax_deg = ObjectMapperOptions().gather_min_parallax_deg;
+  options.gather_min_observations = 17;
+  EXPECT_TRUE(map_with(options, alternating).objects().empty());
+}
+
+TEST(ObjectMapperTest, SightRaysMeetWhereTheyPoint) {
+  // Rays from cameras 10 m apart on a line towards a point 30 m off it,
+  // each with an outline of 1 m at the point's depth (angular size 1 m /
+  // distance).
+  const Eigen::Vector3d target(2.0, 30.0, 1.0);
+  const auto ray_from = [&](const Eigen::Vector3d& origin, double size_m,
+                            const Eigen::Vector3d& aim) {
+    SightRay r;
+    r.origin = origin;
+    r.direction = (aim - origin).normalized();
+    r.size = size_m / (aim - origin).norm();
+    return r;
+  };
+  std::vector<SightRay> rays;
+  for (int i = 0; i < 5; ++i) {
+    rays.push_back(ray_from(Eigen::Vector3d(2.5 * i - 5.0, 0.0, 0.0), 1.0, target));
+  }
+  ObjectMapperOptions options;
+  const std::optional<RayMeeting> exact = MeetSightRays(rays, options);
+  ASSERT_TRUE(exact.has_value());
+  EXPECT_LT((exact->point - target).norm(), 1e-9);
+  EXPECT_LT(exact->offset, 1e-9);
+  // One ray aimed 0.3 m beside it: within half an outline, and the mean
+  // offset grows.
+  rays[2] = ray_from(rays[2].origin, 1.0, target + Eigen::Vector3d(0.3, 0.0, 0.0));
+  const std::optional<RayMeeting> near = MeetSightRays(rays, options);
+  ASSERT_TRUE(near.has_value());
+  EXPECT_LT((near->point - target).norm(), 0.1);
+  EXPECT_GT(near->offset, 0.03);
+  EXPECT_LT(near->offset, 0.1);
+  // ... 1 m beside it: more than half an outline off.
+  rays[2] = ray_from(rays[2].origin, 1.0, target + Eigen::Vector3d(1.0, 0.0, 0.0));
+  EXPECT_FALSE(MeetSightRays(rays, options).has_value());
+  options.gather_max_offset = 2.0;
+  EXPECT_TRUE(MeetSightRays(rays, options).has_value());
+  options = ObjectMapperOptions();
+  rays[2] = ray_from(rays[2].origin, 1.0, target);
+  // An outline three times the others' size at that depth: another object.
+  rays[4] = ray_from(rays[4].origin, 3.0, target);
+  EXPECT_FALSE(MeetSightRays(rays, options).has_value());
+  options.gather_max_size_ratio = 3.5;
+  EXPECT_TRUE(MeetSightRays(rays, options).has_value());
+  rays[4] = ray_from(rays[4].origin, 1.0, target);
+  // The rays span 18.8 degrees; asked for more, they are too parallel.
+  options.gather_min_parallax_deg = 19.5;
+  EXPECT_FALSE(MeetSightRays(rays, options).has_value());
+  options.gather_min_parallax_deg = 18.5;
+  EXPECT_TRUE(MeetSightRays(rays, options).has_value());
+  // Beyond max_range_m of a camera, or behind them: no meeting.
+  options = ObjectMapperOptions();
+  options.max_range_m = 30.0;
+  EXPECT_FALSE(MeetSightRays(rays, options).has_value());
+  std::vector<SightRay> behind = rays;
+  for (SightRay& r : behind) r.direction = -r.direction;
+  EXPECT_FALSE(MeetSightRays(behind, ObjectMapperOptions()).has_value());
+  // One ray or none: nothing to meet.
+  EXPECT_FALSE(MeetSightRays({rays[0]}, ObjectMapperOptions()).has_value());
+  EXPECT_FALSE(MeetSightRays({}, ObjectMapperOptions()).has_value());
+}
+
 TEST(ObjectMapperTest, TheFinalPruneRemovesObjectsBeyondTheRange) {
   // Two trees 50 and 100 m ahead, each seen in 8 keyframes while the camera
   // moves 7 m to the side: exact outlines place both. The final prune keeps

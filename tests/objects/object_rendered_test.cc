@@ -95,8 +95,11 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   const testing::Evaluation with = testing::Evaluate(stream, mapper);
   testing::Print("ground", with);
   // Ground support moves objects to the right place (median centre error
-  // 0.46 -> 0.27 m, median IoU 0.37 -> 0.43; before the upright local
-  // planes 0.47 -> 0.39 m and 0.36 -> 0.39).
+  // 0.46 -> 0.33 m, median IoU 0.37 -> 0.43; before the upright local
+  // planes 0.47 -> 0.39 m and 0.36 -> 0.39). (0.27 m before fragments
+  // were gathered: one tree, 0.09 m off, takes six more outlines and is
+  // 0.41 m off until the outlier pass below, 0.08 m after it; the median
+  // sits in a gap of the errors.)
   EXPECT_GE(with.median_iou, without.median_iou - 0.01);
   EXPECT_LT(with.median_centre_error_m, without.median_centre_error_m - 0.03);
   EXPECT_GE(with.object_recall, without.object_recall - 0.02);
@@ -126,9 +129,10 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
   const testing::Evaluation full = testing::Evaluate(stream, widened);
   testing::Print("ground+cuts", full);
   EXPECT_GT(full.median_iou, with.median_iou + 0.05);
-  // (The centre moves less than the extent: 0.27 -> 0.24 m while the IoU
-  // goes 0.43 -> 0.55; 0.27 -> 0.31 m before degenerate estimates were
-  // removed ahead of the merging, 0.39 -> 0.38 m before the upright planes.)
+  // (The centre moves less than the extent: 0.33 -> 0.31 m while the IoU
+  // goes 0.43 -> 0.55; 0.27 -> 0.24 m before fragments were gathered,
+  // 0.27 -> 0.31 m before degenerate estimates were removed ahead of the
+  // merging, 0.39 -> 0.38 m before the upright planes.)
   EXPECT_LE(full.median_centre_error_m, with.median_centre_error_m + 0.07);
   EXPECT_GE(full.object_recall, with.object_recall - 0.02);
   EXPECT_GE(full.pair_f1, with.pair_f1 - 0.01);
@@ -148,8 +152,9 @@ TEST(ObjectRenderedTest, GroundSupportPlacesObjectsBetter) {
 
   // The outlier pass on top (the default): outlines the final estimates
   // explain far worse than their objects' others set aside (IoU 0.55 ->
-  // 0.57, median centre error 0.24 -> 0.23 m; 0.31 -> 0.25 m before
-  // degenerate estimates were removed ahead of the merging).
+  // 0.57, median centre error 0.31 -> 0.23 m; 0.24 -> 0.23 m before
+  // fragments were gathered, 0.31 -> 0.25 m before degenerate estimates
+  // were removed ahead of the merging).
   const ObjectMapper trimmed = testing::RunMapper(stream, ObjectMapperOptions{}, setup);
   int outliers = 0;
   for (const auto& [id, object] : trimmed.objects()) {

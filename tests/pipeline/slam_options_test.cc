@@ -65,6 +65,8 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
       " min_init_keyframes: 3, prune_after_keyframes: 12, reset_degenerate: false,"
       " max_semi_axis_m: 10, max_axis_ratio: 50, point_min_views: 2, point_min_inside_share: 0.7,"
       " merge_centre_factor: 2, merge_score_observations: 8, box_passes: 1,"
+      " gather_fragments: false, gather_min_observations: 7, gather_max_offset: 0.4,"
+      " gather_max_size_ratio: 3, gather_min_parallax_deg: 8,"
       " association: {cross_label_factor: 0.5, min_detection_score: 0.3,"
       " max_candidate_distance_m: 60, memory_horizon_s: 30}}\n",
       "ground.yaml", &options);
@@ -78,6 +80,11 @@ TEST(SlamOptions, YamlOverridesOnlyTheNamedFields) {
   EXPECT_DOUBLE_EQ(options.objects.merge_centre_factor, 2.0);
   EXPECT_EQ(options.objects.merge_score_observations, 8);
   EXPECT_EQ(options.objects.box_passes, 1);
+  EXPECT_FALSE(options.objects.gather_fragments);
+  EXPECT_EQ(options.objects.gather_min_observations, 7);
+  EXPECT_DOUBLE_EQ(options.objects.gather_max_offset, 0.4);
+  EXPECT_DOUBLE_EQ(options.objects.gather_max_size_ratio, 3.0);
+  EXPECT_DOUBLE_EQ(options.objects.gather_min_parallax_deg, 8.0);
   EXPECT_DOUBLE_EQ(options.objects.association.cross_label_factor, 0.5);
   EXPECT_DOUBLE_EQ(options.objects.association.min_detection_score, 0.3);
   EXPECT_DOUBLE_EQ(options.objects.association.max_candidate_distance_m, 60.0);
@@ -247,6 +254,11 @@ TEST(SlamOptions, BadConfigsNameTheKeyAndTheProblem) {
   ExpectConfigError("objects: {observation: {contour_samples: 4}}", "contour_samples");
   ExpectConfigError("objects: {observation: {fit: {inlier_threshold: 1.5}}}", "inlier_threshold");
   ExpectConfigError("objects: {refine: {min_semi_axis_m: 50}}", "refine.max_semi_axis_m");
+  ExpectConfigError("objects: {gather_min_observations: 0}", "objects.gather_min_observations");
+  ExpectConfigError("objects: {gather_max_offset: 0}", "objects.gather_max_offset");
+  ExpectConfigError("objects: {gather_max_size_ratio: 0.5}", "objects.gather_max_size_ratio");
+  ExpectConfigError("objects: {gather_min_parallax_deg: 180}", "objects.gather_min_parallax_deg");
+  ExpectConfigError("objects: {gather_fragments: sometimes}", "objects.gather_fragments");
 }
 
 TEST(SlamOptions, ReadsAFileAndRefusesAMissingOne) {

@@ -1,11 +1,14 @@
 #include "slam/objects/object_mapper.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
+#include <queue>
 #include <tuple>
 
 #include <spdlog/spdlog.h>
+#include <Eigen/Cholesky>
 
 #include "graph/util/error.h"
 #include "graph/util/parallel.h"
@@ -165,6 +168,16 @@ void ObjectMapperOptions::Check() const {
   }
   if (outlier_min_observations < 1) {
     ThrowInputError("outlier_min_observations", "must be at least 1");
+  }
+  if (gather_min_observations < 1) ThrowInputError("gather_min_observations", "must be at least 1");
+  if (!(gather_max_offset > 0.0) || !std::isfinite(gather_max_offset)) {
+    ThrowInputError("gather_max_offset", "must be finite and > 0");
+  }
+  if (!(gather_max_size_ratio >= 1.0) || !std::isfinite(gather_max_size_ratio)) {
+    ThrowInputError("gather_max_size_ratio", "must be finite and >= 1");
+  }
+  if (!(gather_min_parallax_deg >= 0.0 && gather_min_parallax_deg < 180.0)) {
+    ThrowInputError("gather_min_parallax_deg", "must be in [0, 180)");
   }
 }
 
@@ -355,7 +368,72 @@ std::optional<ObjectObservation> BoxToEllipsoidObservation(const ObjectObservati
   return corrected;
 }
 
+// Fragments kept for GatherFragments() (between kMaxFragments and twice
+// that, the newest).
+constexpr size_t kMaxFragments = 20000;
+
+SightRay SightRayOf(const ObjectObservation& o) {
+  // Plane units grow by 1 + r^2 (1 / cos^2) off the plane's axis.
+  const double off_axis = 1.0 + o.ellipse.center.squaredNorm();
+  return {CameraCentre(o.plane), CentreRay(o), std::sqrt(o.ellipse.semi_axes.prod()) / off_axis};
+}
+
 }  // namespace
+
+std::optional<RayMeeting> MeetSightRays(const std::vector<SightRay>& rays,
+                                        const ObjectMapperOptions& options) {
+  if (rays.size() < 2) return std::nullopt;
+  double min_cos = 1.0;
+  for (size_t i = 0; i < rays.size(); ++i) {
+    for (size_t j = i + 1; j < rays.size(); ++j) {
+      min_cos = std::min(min_cos, rays[i].direction.dot(rays[j].direction));
+    }
+  }
+  if (std::acos(std::clamp(min_cos, -1.0, 1.0)) * 180.0 / 3.14159265358979323846 <
+      options.gather_min_parallax_deg) {
+    return std::nullopt;
+  }
+  // Least squares on the perpendicular offsets; then again with each
+  // weighted by its outline's size at the first depth (angular offsets in
+  // units of the outline's size).
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();
+  for (int pass = 0; pass < 2; ++pass) {
+    Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d b = Eigen::Vector3d::Zero();
+    for (const SightRay& r : rays) {
+      double weight = 1.0;
+      if (pass == 1) {
+        const double depth = (point - r.origin).dot(r.direction);
+        if (!(depth > 0.0)) return std::nullopt;
+        weight = 1.0 / std::pow(std::max(r.size * depth, 1e-6), 2);
+      }
+      const Eigen::Matrix3d p =
+          weight * (Eigen::Matrix3d::Identity() - r.direction * r.direction.transpose());
+      a += p;
+      b += p * r.origin;
+    }
+    Eigen::LDLT<Eigen::Matrix3d> ldlt(a);
+    if (ldlt.info() != Eigen::Success) return std::nullopt;
+    point = ldlt.solve(b);
+    if (!point.allFinite()) return std::nullopt;
+  }
+  double min_size = std::numeric_limits<double>::infinity();
+  double max_size = 0.0;
+  double offsets = 0.0;
+  for (const SightRay& r : rays) {
+    const Eigen::Vector3d to_point = point - r.origin;
+    const double depth = to_point.dot(r.direction);
+    if (!(depth > 0.5)) return std::nullopt;
+    if (options.max_range_m > 0.0 && depth > options.max_range_m) return std::nullopt;
+    const double offset = (to_point - depth * r.direction).norm() / depth / r.size;
+    if (!(offset <= options.gather_max_offset)) return std::nullopt;
+    offsets += offset;
+    min_size = std::min(min_size, r.size * depth);
+    max_size = std::max(max_size, r.size * depth);
+  }
+  if (!(max_size <= options.gather_max_size_ratio * min_size)) return std::nullopt;
+  return RayMeeting{point, offsets / static_cast<double>(rays.size())};
+}
 
 ObjectMapper::ObjectMapper(const ObjectMapperOptions& options) : options_(options) {
   options_.Check();
@@ -1081,24 +1159,32 @@ void ObjectMapper::UpdateKeyframePoses(const std::map<int64_t, Rigid3d>& world_f
     if (it != keyframe_poses_.end()) it->second = pose;
   }
   const std::map<int64_t, Rigid3d>& poses = keyframe_poses_;
-  for (auto& [id, object] : objects_) {
-    object.centre_covariance.reset();  // until the next Optimize()
+  auto move_planes = [&](ObjectLandmark& object) {
     for (ObjectObservation& o : object.observations) {
       const auto it = poses.find(o.keyframe_id);
       if (it == poses.end()) continue;
       o.plane.plane_from_world = o.plane_from_body * it->second.Inverse();
     }
+  };
+  for (auto& [id, object] : objects_) {
+    object.centre_covariance.reset();  // until the next Optimize()
+    move_planes(object);
   }
+  for (ObjectLandmark& fragment : fragments_) move_planes(fragment);
 }
 
 void ObjectMapper::UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>& positions) {
-  for (auto& [id, object] : objects_) {
-    object.centre_covariance.reset();  // until the next Optimize()
+  auto move_points = [&](ObjectLandmark& object) {
     for (auto& [point, position] : object.points) {
       const auto it = positions.find(point);
       if (it != positions.end()) position = it->second;
     }
+  };
+  for (auto& [id, object] : objects_) {
+    object.centre_covariance.reset();  // until the next Optimize()
+    move_points(object);
   }
+  for (ObjectLandmark& fragment : fragments_) move_points(fragment);
 }
 
 void ObjectMapper::EstimateAll(const std::vector<ObjectLandmark*>& objects, bool force,
@@ -1110,6 +1196,7 @@ void ObjectMapper::EstimateAll(const std::vector<ObjectLandmark*>& objects, bool
 }
 
 void ObjectMapper::Optimize() {
+  GatherFragments();
   std::vector<ObjectLandmark*> all;
   all.reserve(objects_.size());
   for (auto& [id, object] : objects_) {
@@ -1271,6 +1358,159 @@ double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {
   return std::acos(std::clamp(min_cos, -1.0, 1.0)) * 180.0 / 3.14159265358979323846;
 }
 
+void ObjectMapper::GatherFragments() {
+  std::vector<ObjectLandmark> stashed = std::move(fragments_);
+  fragments_.clear();
+  if (!options_.gather_fragments) return;
+  // The pieces: stashed fragments and under-observed live objects, oldest first.
+  struct Piece {
+    ObjectLandmark* object = nullptr;
+    bool live = false;
+    std::vector<SightRay> rays;  // of its usable outlines
+  };
+  std::vector<Piece> pieces;
+  auto add = [&](ObjectLandmark* object, bool live) {
+    Piece piece{object, live, {}};
+    for (const ObjectObservation& o : object->observations) {
+      if (!o.truncated && o.ellipse.semi_axes.minCoeff() > 0.0) piece.rays.push_back(SightRayOf(o));
+    }
+    if (!piece.rays.empty()) pieces.push_back(std::move(piece));
+  };
+  for (ObjectLandmark& f : stashed) add(&f, false);
+  for (auto& [id, object] : objects_) {
+    if (object.observation_count() < options_.min_observations) add(&object, true);
+  }
+  std::sort(pieces.begin(), pieces.end(), [](const Piece& a, const Piece& b) {
+    return a.object->first_seen_ns < b.object->first_seen_ns;
+  });
+  // Agglomerative: each piece starts a cluster; the pair of same-label
+  // clusters never seen in one image whose rays meet best (lowest mean
+  // offset) merges, until no pair meets. Single pieces rarely span the
+  // parallax alone, so pairs far apart in time join first.
+  struct Cluster {
+    std::string label;
+    std::vector<size_t> members;  // into pieces
+    std::vector<SightRay> rays;
+    std::set<std::pair<int64_t, int>> views;
+    int version = 0;  // bumped on each merge: queued pairs with an older one are stale
+    bool alive = true;
+  };
+  std::vector<Cluster> clusters;
+  clusters.reserve(pieces.size());
+  for (size_t p = 0; p < pieces.size(); ++p) {
+    Cluster cluster;
+    cluster.label = pieces[p].object->label;
+    cluster.members = {p};
+    cluster.rays = pieces[p].rays;
+    for (const ObjectObservation& o : pieces[p].object->observations) {
+      cluster.views.insert({o.keyframe_id, o.camera});
+    }
+    clusters.push_back(std::move(cluster));
+  }
+  struct Pair {
+    double offset;
+    size_t a, b;
+    int version_a, version_b;
+    bool operator>(const Pair& other) const { return offset > other.offset; }
+  };
+  std::priority_queue<Pair, std::vector<Pair>, std::greater<Pair>> queue;
+  auto consider = [&](size_t a, size_t b) {
+    const Cluster& ca = clusters[a];
+    const Cluster& cb = clusters[b];
+    if (ca.label != cb.label) return;
+    for (const auto& v : cb.views) {
+      if (ca.views.count(v) != 0) return;  // seen together in one image: two objects
+    }
+    std::vector<SightRay> rays = ca.rays;
+    rays.insert(rays.end(), cb.rays.begin(), cb.rays.end());
+    if (const auto meeting = MeetSightRays(rays, options_)) {
+      queue.push({meeting->offset, a, b, ca.version, cb.version});
+    }
+  };
+  // Rays that meet do so within max_range_m of every camera, so two
+  // clusters whose first cameras lie farther apart than twice that cannot
+  // meet: a grid of that cell size on the first camera (kept when a
+  // cluster grows) pairs neighbours only. No range: one cell.
+  const double cell = options_.max_range_m > 0.0 ? 2.0 * options_.max_range_m : 0.0;
+  auto cell_of = [&](const Cluster& c) -> std::array<int64_t, 3> {
+    if (cell <= 0.0) return {0, 0, 0};
+    const Eigen::Vector3d& o = c.rays.front().origin;
+    return {static_cast<int64_t>(std::floor(o.x() / cell)),
+            static_cast<int64_t>(std::floor(o.y() / cell)),
+            static_cast<int64_t>(std::floor(o.z() / cell))};
+  };
+  std::map<std::array<int64_t, 3>, std::vector<size_t>> grid;
+  for (size_t c = 0; c < clusters.size(); ++c) grid[cell_of(clusters[c])].push_back(c);
+  auto neighbours = [&](size_t a, const auto& visit) {
+    const std::array<int64_t, 3> key = cell_of(clusters[a]);
+    const int64_t reach = cell > 0.0 ? 1 : 0;
+    for (int64_t dx = -reach; dx <= reach; ++dx) {
+      for (int64_t dy = -reach; dy <= reach; ++dy) {
+        for (int64_t dz = -reach; dz <= reach; ++dz) {
+          const auto it = grid.find({key[0] + dx, key[1] + dy, key[2] + dz});
+          if (it == grid.end()) continue;
+          for (const size_t b : it->second) {
+            if (b != a && clusters[b].alive) visit(b);
+          }
+        }
+      }
+    }
+  };
+  for (size_t a = 0; a < clusters.size(); ++a) {
+    neighbours(a, [&](size_t b) {
+      if (a < b) consider(a, b);
+    });
+  }
+  while (!queue.empty()) {
+    const Pair pair = queue.top();
+    queue.pop();
+    Cluster& ca = clusters[pair.a];
+    Cluster& cb = clusters[pair.b];
+    if (!ca.alive || !cb.alive || ca.version != pair.version_a || cb.version != pair.version_b) {
+      continue;
+    }
+    ca.members.insert(ca.members.end(), cb.members.begin(), cb.members.end());
+    ca.rays.insert(ca.rays.end(), cb.rays.begin(), cb.rays.end());
+    ca.views.insert(cb.views.begin(), cb.views.end());
+    ++ca.version;
+    cb.alive = false;
+    neighbours(pair.a, [&](size_t c) { consider(std::min(c, pair.a), std::max(c, pair.a)); });
+  }
+  // Each cluster of several pieces with enough observations becomes an object.
+  std::vector<ObjectId> gathered_live;
+  for (const Cluster& cluster : clusters) {
+    if (!cluster.alive || cluster.members.size() < 2) continue;
+    int64_t count = 0;
+    for (const size_t p : cluster.members) count += pieces[p].object->observation_count();
+    if (count < std::max(options_.min_observations, options_.gather_min_observations)) continue;
+    // Pieces of an object the map holds are left to the merging.
+    ObjectLandmark probe;
+    for (const size_t p : cluster.members) {
+      for (const ObjectObservation& o : pieces[p].object->observations) {
+        if (!o.truncated && o.ellipse.semi_axes.minCoeff() > 0.0) probe.observations.push_back(o);
+      }
+    }
+    const bool known = std::any_of(objects_.begin(), objects_.end(), [&](const auto& entry) {
+      const ObjectLandmark& other = entry.second;
+      return other.initialized && other.label == cluster.label && RaysPointAt(probe, other);
+    });
+    if (known) continue;
+    ObjectLandmark& object = objects_.at(NewObject());
+    for (const size_t p : cluster.members) {
+      ObjectLandmark* piece = pieces[p].object;
+      for (ObjectObservation& o : piece->observations) AddObservation(&object, std::move(o));
+      piece->observations.clear();
+      for (const auto& [point, position] : piece->points) object.points[point] = position;
+      if (pieces[p].live) gathered_live.push_back(piece->id);
+    }
+    std::sort(object.observations.begin(), object.observations.end(),
+              [](const ObjectObservation& a, const ObjectObservation& b) {
+                return a.timestamp_ns < b.timestamp_ns;
+              });
+  }
+  for (const ObjectId id : gathered_live) RemoveObject(id);
+}
+
 void ObjectMapper::RemoveObject(ObjectId id) {
   objects_.erase(id);
   for (auto it = track_memory_.begin(); it != track_memory_.end();) {
@@ -1312,7 +1552,16 @@ std::vector<ObjectId> ObjectMapper::Prune(bool final, bool by_median) {
     }
     if (remove) removed.push_back(id);
   }
-  for (const ObjectId id : removed) RemoveObject(id);
+  for (const ObjectId id : removed) {
+    // Under-observed during the run: kept aside for GatherFragments().
+    if (!final && options_.gather_fragments) fragments_.push_back(std::move(objects_.at(id)));
+    // Bounded: a long drive keeps its newest fragments.
+    if (fragments_.size() > 2 * kMaxFragments) {
+      fragments_.erase(fragments_.begin(), fragments_.end() - kMaxFragments);
+    }
+    RemoveObject(id);
+  }
+  if (final) fragments_.clear();
   return removed;
 }
 

@@ -296,6 +296,22 @@ struct ObjectMapperOptions {
   double outlier_factor = 3.0;
   double outlier_min_error = 0.5;
   int outlier_min_observations = 8;
+  // Fragments: an object pruned as under-observed during the run (a far
+  // object's sightings, each under a new track id, each alone too few) is
+  // kept aside, and Optimize() gathers same-label fragments, never seen in
+  // one image, whose outlines' centre rays meet: at one point in front of
+  // every camera (within max_range_m), each ray passing it within
+  // `gather_max_offset` times its outline's angular size (the geometric
+  // mean of the semi-axes), the outlines' sizes at that depth within
+  // `gather_max_size_ratio` of each other, and the rays spanning at least
+  // `gather_min_parallax_deg`. Each gathered set of at least
+  // `min_observations` becomes an object; the final prune judges it as any
+  // other. Objects still under-observed at the end count as fragments.
+  bool gather_fragments = true;
+  int gather_min_observations = 5;
+  double gather_max_offset = 0.5;
+  double gather_max_size_ratio = 2.5;
+  double gather_min_parallax_deg = 5.0;
 
   // Throws InputError naming the field that is out of range.
   void Check() const;
@@ -399,7 +415,8 @@ class ObjectMapper {
   // New map point positions (ids unknown to an object are ignored).
   void UpdatePointPositions(const std::map<int64_t, Eigen::Vector3d>& positions);
 
-  // Re-estimates every object from all its observations (initializing those
+  // Gathers the fragments whose rays meet into objects (gather_fragments),
+  // re-estimates every object from all its observations (initializing those
   // that can be), removes those whose estimate is then degenerate (before
   // the merging: such an estimate explains any outline along its rays),
   // merges duplicates and prunes; call after poses change and at the end of
@@ -407,9 +424,10 @@ class ObjectMapper {
   void Optimize();
 
   // Removes under-observed objects and resets degenerate ones (see the
-  // options); with `final` degenerate (by the median fit error),
-  // never-initialized and under-observed objects go regardless of when they
-  // were seen. Returns the removed ids.
+  // options; without `final`, gather_fragments keeps the removed ones
+  // aside for Optimize()); with `final` degenerate (by the median fit
+  // error), never-initialized and under-observed objects go regardless of
+  // when they were seen, and so do the fragments. Returns the removed ids.
   std::vector<ObjectId> Prune(bool final = false);
 
   // Merges same-label objects never seen in one image whose ellipsoids
@@ -497,6 +515,10 @@ class ObjectMapper {
   // the object's centre (over a spread subset of its observations).
   double ParallaxSpanDeg(const ObjectLandmark& object) const;
   void RemoveObject(ObjectId id);
+  // Optimize()'s first step: the fragments (fragments_ and the objects
+  // with fewer than min_observations) whose rays meet become objects
+  // (gather_fragments); fragments_ is emptied.
+  void GatherFragments();
   void MergeInto(ObjectLandmark* kept, ObjectLandmark* merged);
   // Whether `piece`'s outlines look at `object` (merge_ray_max_observations).
   bool RaysPointAt(const ObjectLandmark& piece, const ObjectLandmark& object) const;
@@ -520,6 +542,9 @@ class ObjectMapper {
 
   ObjectMapperOptions options_;
   std::map<ObjectId, ObjectLandmark> objects_;
+  // Objects pruned as under-observed during the run (gather_fragments),
+  // oldest first; at most the newest 40000 (see kMaxFragments).
+  std::vector<ObjectLandmark> fragments_;
   // Temporal memory, reverse index: (camera, track id) -> object and when seen.
   std::map<std::pair<int, int64_t>, std::pair<ObjectId, int64_t>> track_memory_;
   std::map<int64_t, Rigid3d> keyframe_poses_;  // world_from_body
@@ -531,6 +556,24 @@ class ObjectMapper {
   int embedding_dimension_ = 0;
   int64_t embedding_mismatches_ = 0;
 };
+
+// An outline's centre ray in the world and its angular size.
+struct SightRay {
+  Eigen::Vector3d origin;
+  Eigen::Vector3d direction;  // unit
+  double size = 0.0;          // radians: the geometric mean of the outline's semi-axes
+};
+struct RayMeeting {
+  Eigen::Vector3d point;
+  double offset = 0.0;  // mean of the rays' angular offsets from it, in outline sizes
+};
+// Where `rays` meet by the tests of ObjectMapperOptions::gather_fragments
+// (gather_max_offset, gather_max_size_ratio, gather_min_parallax_deg, in
+// front of each ray within max_range_m): the least-squares point of the
+// rays' offsets, each weighted by its outline's size at the depth of a
+// first unweighted solve. nullopt when they do not meet (fewer than two).
+std::optional<RayMeeting> MeetSightRays(const std::vector<SightRay>& rays,
+                                        const ObjectMapperOptions& options);
 
 std::string AssociationScoreName(AssociationScore score);  // "weighted", "iou", "wasserstein"
 std::optional<AssociationScore> ParseAssociationScore(const std::string& name);
