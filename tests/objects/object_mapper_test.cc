@@ -472,11 +472,14 @@ TEST(ObjectMapperTest, FragmentsUnderNewTrackIdsAreGathered) {
   preset.preset = "mono";
   const Rig rig = MakeRigPreset(preset);
   const Rigid3d& body_from_cam = rig.camera(0).body_from_cam;
-  // `tree_at(k)`: the tree seen in keyframe k (one per keyframe).
-  const auto map_with = [&](const ObjectMapperOptions& options, const auto& tree_at) {
+  // `tree_at(k)`: the tree seen in keyframe k (one per keyframe);
+  // `optimize_at`: also Optimize() after that keyframe (-1: at the end only).
+  const auto map_with = [&](const ObjectMapperOptions& options, const auto& tree_at,
+                            int optimize_at = -1) {
     ObjectMapper mapper(options);
     int64_t track = 0;
     for (int k = 0; k < 32; ++k) {
+      if (k == optimize_at + 1) mapper.Optimize();
       Rigid3d pose = Rigid3d::Identity();
       pose.translation = body_from_cam.rotation * Eigen::Vector3d(0.25 * k, 0.0, 0.0);
       std::vector<CameraPerception> cameras(1);
@@ -530,6 +533,15 @@ TEST(ObjectMapperTest, FragmentsUnderNewTrackIdsAreGathered) {
   options.gather_min_parallax_deg = ObjectMapperOptions().gather_min_parallax_deg;
   options.gather_min_observations = 17;
   EXPECT_TRUE(map_with(options, alternating).objects().empty());
+  // Optimize() mid-run (after keyframe 15, when the first fragments have
+  // been pruned and the rays so far span 7 degrees, short of the 10
+  // asked): the fragments that do not meet yet are kept for the end,
+  // where the rays span 14 degrees and all 16 outlines of each tree meet.
+  options = ExactOutlineOptions();
+  options.gather_min_parallax_deg = 10.0;
+  const ObjectMapper twice = map_with(options, alternating, 15);
+  ASSERT_EQ(twice.objects().size(), 2u);
+  for (const auto& [id, object] : twice.objects()) EXPECT_EQ(object.observation_count(), 16);
 }
 
 TEST(ObjectMapperTest, SightRaysMeetWhereTheyPoint) {

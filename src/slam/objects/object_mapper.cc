@@ -1359,9 +1359,12 @@ double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {
 }
 
 void ObjectMapper::GatherFragments() {
+  if (!options_.gather_fragments) {
+    fragments_.clear();
+    return;
+  }
   std::vector<ObjectLandmark> stashed = std::move(fragments_);
   fragments_.clear();
-  if (!options_.gather_fragments) return;
   // The pieces: stashed fragments and under-observed live objects, oldest first.
   struct Piece {
     ObjectLandmark* object = nullptr;
@@ -1509,6 +1512,11 @@ void ObjectMapper::GatherFragments() {
               });
   }
   for (const ObjectId id : gathered_live) RemoveObject(id);
+  // The others wait for a later Optimize() (called mid-run, their rays may
+  // meet later ones).
+  for (ObjectLandmark& f : stashed) {
+    if (!f.observations.empty()) fragments_.push_back(std::move(f));
+  }
 }
 
 void ObjectMapper::RemoveObject(ObjectId id) {

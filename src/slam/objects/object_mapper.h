@@ -517,7 +517,7 @@ class ObjectMapper {
   void RemoveObject(ObjectId id);
   // Optimize()'s first step: the fragments (fragments_ and the objects
   // with fewer than min_observations) whose rays meet become objects
-  // (gather_fragments); fragments_ is emptied.
+  // (gather_fragments); the stashed ones that do not stay in fragments_.
   void GatherFragments();
   void MergeInto(ObjectLandmark* kept, ObjectLandmark* merged);
   // Whether `piece`'s outlines look at `object` (merge_ray_max_observations).
