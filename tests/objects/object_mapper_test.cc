@@ -472,12 +472,12 @@ TEST(ObjectMapperTest, FragmentsUnderNewTrackIdsAreGathered) {
   preset.preset = "mono";
   const Rig rig = MakeRigPreset(preset);
   const Rigid3d& body_from_cam = rig.camera(0).body_from_cam;
+  OptimizeReport last_report;  // of the last map_with's final Optimize()
   // `tree_at(k)`: the tree seen in keyframe k (one per keyframe);
   // `optimize_at`: also Optimize() after that keyframe (-1: at the end only).
   const auto map_with = [&](const ObjectMapperOptions& options, const auto& tree_at,
                             int optimize_at = -1) {
     ObjectMapper mapper(options);
-    int64_t track = 0;
     for (int k = 0; k < 32; ++k) {
       if (k == optimize_at + 1) mapper.Optimize();
       Rigid3d pose = Rigid3d::Identity();
@@ -486,8 +486,9 @@ TEST(ObjectMapperTest, FragmentsUnderNewTrackIdsAreGathered) {
       cameras[0].camera_index = 0;
       Detection d =
           OutlineDetection(tree_at(k), *rig.camera(0).model, pose * body_from_cam, "tree");
-      if (k % 4 < 2) ++track;  // a new id every other sighting of each tree
-      d.track_id = 2 * track + k % 2;
+      // A new id every other sighting of each tree (the tree of keyframe k
+      // is seen in every other keyframe).
+      d.track_id = 2 * (k / 4) + k % 2;
       cameras[0].detections.push_back(std::move(d));
       mapper.AddKeyframe(k, k * 100'000'000LL, pose, rig, cameras);
     }
@@ -495,7 +496,7 @@ TEST(ObjectMapperTest, FragmentsUnderNewTrackIdsAreGathered) {
       EXPECT_FALSE(object.initialized);
       EXPECT_LE(object.observation_count(), 2);
     }
-    mapper.Optimize();
+    last_report = mapper.Optimize();
     mapper.Prune(/*final=*/true);
     return mapper;
   };
@@ -509,6 +510,12 @@ TEST(ObjectMapperTest, FragmentsUnderNewTrackIdsAreGathered) {
   ObjectMapperOptions options = ExactOutlineOptions();
   const ObjectMapper gathered = map_with(options, alternating);
   ASSERT_EQ(gathered.objects().size(), 2u);
+  // 16 pieces (8 per tree; those of the last 8 keyframes still live), all
+  // gathered, into the two objects.
+  EXPECT_EQ(last_report.fragments, 16);
+  EXPECT_EQ(last_report.gathered_fragments, 16);
+  EXPECT_EQ(last_report.gathered_objects, 2);
+  EXPECT_EQ(last_report.degenerate_removed, 0);
   std::set<size_t> found;
   for (const auto& [id, object] : gathered.objects()) {
     EXPECT_EQ(object.observation_count(), 16);
@@ -527,6 +534,8 @@ TEST(ObjectMapperTest, FragmentsUnderNewTrackIdsAreGathered) {
   // Off, or with rays that must span more than they do, nothing is left.
   options.gather_fragments = false;
   EXPECT_TRUE(map_with(options, alternating).objects().empty());
+  EXPECT_EQ(last_report.fragments, 0);
+  EXPECT_EQ(last_report.gathered_objects, 0);
   options.gather_fragments = true;
   options.gather_min_parallax_deg = 20.0;
   EXPECT_TRUE(map_with(options, alternating).objects().empty());

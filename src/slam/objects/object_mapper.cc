@@ -1195,8 +1195,9 @@ void ObjectMapper::EstimateAll(const std::vector<ObjectLandmark*>& objects, bool
               [&](size_t i) { Estimate(objects[i], force, widen_cut_sides); });
 }
 
-void ObjectMapper::Optimize() {
-  GatherFragments();
+OptimizeReport ObjectMapper::Optimize() {
+  OptimizeReport report;
+  GatherFragments(&report);
   std::vector<ObjectLandmark*> all;
   all.reserve(objects_.size());
   for (auto& [id, object] : objects_) {
@@ -1215,7 +1216,8 @@ void ObjectMapper::Optimize() {
     if (IsDegenerate(object, /*by_median=*/true)) degenerate.push_back(id);
   }
   for (const ObjectId id : degenerate) RemoveObject(id);
-  MergeDuplicates();
+  report.degenerate_removed = static_cast<int>(degenerate.size());
+  report.merges = static_cast<int>(MergeDuplicates().size());
   // The occluded outlines' cut sides widened in a last refinement, after the
   // merging: the association and the merging see the outlines as they are.
   if (options_.occlusion_passes > 0) {
@@ -1252,6 +1254,7 @@ void ObjectMapper::Optimize() {
   }
   ParallelFor(estimated.size(), static_cast<size_t>(WorkerCount(options_.threads)),
               [&](size_t i) { ComputeCentreCovariance(estimated[i]); });
+  return report;
 }
 
 std::vector<Eigen::Vector3d> ObjectMapper::ConsistentPositions(
@@ -1358,7 +1361,7 @@ double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {
   return std::acos(std::clamp(min_cos, -1.0, 1.0)) * 180.0 / 3.14159265358979323846;
 }
 
-void ObjectMapper::GatherFragments() {
+void ObjectMapper::GatherFragments(OptimizeReport* report) {
   if (!options_.gather_fragments) {
     fragments_.clear();
     return;
@@ -1386,6 +1389,7 @@ void ObjectMapper::GatherFragments() {
   std::sort(pieces.begin(), pieces.end(), [](const Piece& a, const Piece& b) {
     return a.object->first_seen_ns < b.object->first_seen_ns;
   });
+  report->fragments = static_cast<int>(pieces.size());
   // Agglomerative: each piece starts a cluster; the pair of same-label
   // clusters never seen in one image whose rays meet best (lowest mean
   // offset) merges, until no pair meets. Single pieces rarely span the
@@ -1499,6 +1503,8 @@ void ObjectMapper::GatherFragments() {
     });
     if (known) continue;
     ObjectLandmark& object = objects_.at(NewObject());
+    ++report->gathered_objects;
+    report->gathered_fragments += static_cast<int>(cluster.members.size());
     for (const size_t p : cluster.members) {
       ObjectLandmark* piece = pieces[p].object;
       for (ObjectObservation& o : piece->observations) AddObservation(&object, std::move(o));

@@ -378,6 +378,15 @@ struct KeyframeObjectsReport {
   int reassigned = 0;
 };
 
+// What one ObjectMapper::Optimize() did.
+struct OptimizeReport {
+  int fragments = 0;           // pieces the gathering considered (kept aside and under-observed)
+  int gathered_objects = 0;    // objects it made of them
+  int gathered_fragments = 0;  // ... from this many pieces
+  int degenerate_removed = 0;  // estimates degenerate from all their observations, removed
+  int merges = 0;              // duplicate pairs merged
+};
+
 class ObjectMapper {
  public:
   explicit ObjectMapper(const ObjectMapperOptions& options = {});
@@ -420,8 +429,8 @@ class ObjectMapper {
   // that can be), removes those whose estimate is then degenerate (before
   // the merging: such an estimate explains any outline along its rays),
   // merges duplicates and prunes; call after poses change and at the end of
-  // a run.
-  void Optimize();
+  // a run. Returns what it did.
+  OptimizeReport Optimize();
 
   // Removes under-observed objects and resets degenerate ones (see the
   // options; without `final`, gather_fragments keeps the removed ones
@@ -518,7 +527,8 @@ class ObjectMapper {
   // Optimize()'s first step: the fragments (fragments_ and the objects
   // with fewer than min_observations) whose rays meet become objects
   // (gather_fragments); the stashed ones that do not stay in fragments_.
-  void GatherFragments();
+  // Fills the report's fragment counts.
+  void GatherFragments(OptimizeReport* report);
   void MergeInto(ObjectLandmark* kept, ObjectLandmark* merged);
   // Whether `piece`'s outlines look at `object` (merge_ray_max_observations).
   bool RaysPointAt(const ObjectLandmark& piece, const ObjectLandmark& object) const;

@@ -947,7 +947,7 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
     }
   }
   const Clock::time_point optimize_start = Clock::now();
-  mapper.Optimize();
+  const objects::OptimizeReport optimized = mapper.Optimize();
   mapper.Prune(/*final=*/true);
   if (timer != nullptr) {
     timer->Record("objects_ground", 1e3 * ground_s);
@@ -957,6 +957,11 @@ objects::ObjectMapper SlamSystem::MapObjects(const objects::ObjectMapperOptions&
       "objects: ground {:.2f} s, points in detections {:.2f} s, association and incremental "
       "estimation {:.2f} s ({} keyframes), final optimization {:.2f} s",
       ground_s, points_s, keyframes_s, ordered.size(), seconds_since(optimize_start));
+  spdlog::debug(
+      "objects: final optimization: {} fragments ({} gathered into {} new objects), {} "
+      "degenerate estimates removed, {} duplicate pairs merged",
+      optimized.fragments, optimized.gathered_fragments, optimized.gathered_objects,
+      optimized.degenerate_removed, optimized.merges);
   return mapper;
 }
 
