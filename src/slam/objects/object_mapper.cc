@@ -372,6 +372,23 @@ std::optional<ObjectObservation> BoxToEllipsoidObservation(const ObjectObservati
 // that, the newest).
 constexpr size_t kMaxFragments = 20000;
 
+// The largest angle (degrees) between two of the unit `directions` (0 for
+// fewer than two).
+double LargestAngleDeg(const std::vector<Eigen::Vector3d>& directions) {
+  double min_cos = 1.0;
+  for (size_t i = 0; i < directions.size(); ++i) {
+    for (size_t j = i + 1; j < directions.size(); ++j) {
+      min_cos = std::min(min_cos, directions[i].dot(directions[j]));
+    }
+  }
+  return std::acos(std::clamp(min_cos, -1.0, 1.0)) * 180.0 / 3.14159265358979323846;
+}
+
+// Outlines that give a sight ray: not truncated, a proper ellipse.
+bool GivesSightRay(const ObjectObservation& o) {
+  return !o.truncated && o.ellipse.semi_axes.minCoeff() > 0.0;
+}
+
 SightRay SightRayOf(const ObjectObservation& o) {
   // Plane units grow by 1 + r^2 (1 / cos^2) off the plane's axis.
   const double off_axis = 1.0 + o.ellipse.center.squaredNorm();
@@ -383,16 +400,10 @@ SightRay SightRayOf(const ObjectObservation& o) {
 std::optional<RayMeeting> MeetSightRays(const std::vector<SightRay>& rays,
                                         const ObjectMapperOptions& options) {
   if (rays.size() < 2) return std::nullopt;
-  double min_cos = 1.0;
-  for (size_t i = 0; i < rays.size(); ++i) {
-    for (size_t j = i + 1; j < rays.size(); ++j) {
-      min_cos = std::min(min_cos, rays[i].direction.dot(rays[j].direction));
-    }
-  }
-  if (std::acos(std::clamp(min_cos, -1.0, 1.0)) * 180.0 / 3.14159265358979323846 <
-      options.gather_min_parallax_deg) {
-    return std::nullopt;
-  }
+  std::vector<Eigen::Vector3d> directions;
+  directions.reserve(rays.size());
+  for (const SightRay& r : rays) directions.push_back(r.direction);
+  if (LargestAngleDeg(directions) < options.gather_min_parallax_deg) return std::nullopt;
   // Least squares on the perpendicular offsets; then again with each
   // weighted by its outline's size at the first depth (angular offsets in
   // units of the outline's size).
@@ -424,7 +435,7 @@ std::optional<RayMeeting> MeetSightRays(const std::vector<SightRay>& rays,
     const Eigen::Vector3d to_point = point - r.origin;
     const double depth = to_point.dot(r.direction);
     if (!(depth > 0.5)) return std::nullopt;
-    if (options.max_range_m > 0.0 && depth > options.max_range_m) return std::nullopt;
+    if (options.max_range_m > 0.0 && to_point.norm() > options.max_range_m) return std::nullopt;
     const double offset = (to_point - depth * r.direction).norm() / depth / r.size;
     if (!(offset <= options.gather_max_offset)) return std::nullopt;
     offsets += offset;
@@ -1354,11 +1365,7 @@ double ObjectMapper::ParallaxSpanDeg(const ObjectLandmark& object) const {
     const Eigen::Vector3d ray = object.ellipsoid.center - camera;
     if (ray.norm() > 1e-9) rays.push_back(ray.normalized());
   }
-  double min_cos = 1.0;
-  for (size_t i = 0; i < rays.size(); ++i) {
-    for (size_t j = i + 1; j < rays.size(); ++j) min_cos = std::min(min_cos, rays[i].dot(rays[j]));
-  }
-  return std::acos(std::clamp(min_cos, -1.0, 1.0)) * 180.0 / 3.14159265358979323846;
+  return LargestAngleDeg(rays);
 }
 
 void ObjectMapper::GatherFragments(OptimizeReport* report) {
@@ -1368,7 +1375,7 @@ void ObjectMapper::GatherFragments(OptimizeReport* report) {
   }
   std::vector<ObjectLandmark> stashed = std::move(fragments_);
   fragments_.clear();
-  // The pieces: stashed fragments and under-observed live objects, oldest first.
+  // The pieces: stashed fragments and under-observed live objects.
   struct Piece {
     ObjectLandmark* object = nullptr;
     bool live = false;
@@ -1378,7 +1385,7 @@ void ObjectMapper::GatherFragments(OptimizeReport* report) {
   auto add = [&](ObjectLandmark* object, bool live) {
     Piece piece{object, live, {}};
     for (const ObjectObservation& o : object->observations) {
-      if (!o.truncated && o.ellipse.semi_axes.minCoeff() > 0.0) piece.rays.push_back(SightRayOf(o));
+      if (GivesSightRay(o)) piece.rays.push_back(SightRayOf(o));
     }
     if (!piece.rays.empty()) pieces.push_back(std::move(piece));
   };
@@ -1386,9 +1393,6 @@ void ObjectMapper::GatherFragments(OptimizeReport* report) {
   for (auto& [id, object] : objects_) {
     if (object.observation_count() < options_.min_observations) add(&object, true);
   }
-  std::sort(pieces.begin(), pieces.end(), [](const Piece& a, const Piece& b) {
-    return a.object->first_seen_ns < b.object->first_seen_ns;
-  });
   report->fragments = static_cast<int>(pieces.size());
   // Agglomerative: each piece starts a cluster; the pair of same-label
   // clusters never seen in one image whose rays meet best (lowest mean
@@ -1434,7 +1438,7 @@ void ObjectMapper::GatherFragments(OptimizeReport* report) {
       queue.push({meeting->offset, a, b, ca.version, cb.version});
     }
   };
-  // Rays that meet do so within max_range_m of every camera, so two
+  // Rays meet within max_range_m of every camera (MeetSightRays), so two
   // clusters whose first cameras lie farther apart than twice that cannot
   // meet: a grid of that cell size on the first camera (kept when a
   // cluster grows) pairs neighbours only. No range: one cell.
@@ -1491,15 +1495,9 @@ void ObjectMapper::GatherFragments(OptimizeReport* report) {
     for (const size_t p : cluster.members) count += pieces[p].object->observation_count();
     if (count < std::max(options_.min_observations, options_.gather_min_observations)) continue;
     // Pieces of an object the map holds are left to the merging.
-    ObjectLandmark probe;
-    for (const size_t p : cluster.members) {
-      for (const ObjectObservation& o : pieces[p].object->observations) {
-        if (!o.truncated && o.ellipse.semi_axes.minCoeff() > 0.0) probe.observations.push_back(o);
-      }
-    }
     const bool known = std::any_of(objects_.begin(), objects_.end(), [&](const auto& entry) {
       const ObjectLandmark& other = entry.second;
-      return other.initialized && other.label == cluster.label && RaysPointAt(probe, other);
+      return other.initialized && other.label == cluster.label && RaysPointAt(cluster.rays, other);
     });
     if (known) continue;
     ObjectLandmark& object = objects_.at(NewObject());
@@ -1595,26 +1593,31 @@ void ObjectMapper::MergeInto(ObjectLandmark* kept, ObjectLandmark* merged) {
 }
 
 bool ObjectMapper::RaysPointAt(const ObjectLandmark& piece, const ObjectLandmark& object) const {
-  if (piece.observations.empty()) return false;
+  std::vector<SightRay> rays;
+  rays.reserve(piece.observations.size());
+  for (const ObjectObservation& o : piece.observations) rays.push_back(SightRayOf(o));
+  return RaysPointAt(rays, object);
+}
+
+bool ObjectMapper::RaysPointAt(const std::vector<SightRay>& rays,
+                               const ObjectLandmark& object) const {
+  if (rays.empty()) return false;
   const Ellipsoid& e = object.ellipsoid;
   const double radius = std::cbrt(e.semi_axes.prod());
   const double reach = e.semi_axes.maxCoeff();
   int pointing = 0;
-  for (const ObjectObservation& o : piece.observations) {
-    const Eigen::Vector3d direction = CentreRay(o);
-    const Eigen::Vector3d to_centre = e.center - CameraCentre(o.plane);
-    const double depth = to_centre.dot(direction);
+  for (const SightRay& r : rays) {
+    const Eigen::Vector3d to_centre = e.center - r.origin;
+    const double depth = to_centre.dot(r.direction);
     if (!(depth > 0.0)) continue;
     // The ray passes through the object ...
-    if ((to_centre - depth * direction).norm() > reach + std::max(1.0, 0.05 * depth)) continue;
+    if ((to_centre - depth * r.direction).norm() > reach + std::max(1.0, 0.05 * depth)) continue;
     // ... and the outline, at its depth, is no larger than the object (a
-    // piece may see part of it). Plane units shrink by cos^2 off the axis.
-    const double off_axis = 1.0 + o.ellipse.center.squaredNorm();
-    const double size = std::sqrt(o.ellipse.semi_axes.prod()) / off_axis * depth;
-    if (size > options_.merge_ray_max_size_ratio * radius) continue;
+    // piece may see part of it).
+    if (r.size * depth > options_.merge_ray_max_size_ratio * radius) continue;
     ++pointing;
   }
-  return pointing >= static_cast<int>(std::ceil(0.8 * piece.observations.size()));
+  return pointing >= static_cast<int>(std::ceil(0.8 * rays.size()));
 }
 
 double ObjectMapper::ExplainScore(const ObjectLandmark& explainer, const ObjectLandmark& explained,

@@ -304,9 +304,11 @@ struct ObjectMapperOptions {
   // `gather_max_offset` times its outline's angular size (the geometric
   // mean of the semi-axes), the outlines' sizes at that depth within
   // `gather_max_size_ratio` of each other, and the rays spanning at least
-  // `gather_min_parallax_deg`. Each gathered set of at least
-  // `min_observations` becomes an object; the final prune judges it as any
-  // other. Objects still under-observed at the end count as fragments.
+  // `gather_min_parallax_deg`. Each gathered set of at least two fragments
+  // and `gather_min_observations` outlines (and min_observations) becomes
+  // an object, unless its rays point at an object the map holds (a piece
+  // of it, left to the merging); the final prune judges it as any other.
+  // Objects still under-observed at the end count as fragments.
   bool gather_fragments = true;
   int gather_min_observations = 5;
   double gather_max_offset = 0.5;
@@ -377,6 +379,24 @@ struct KeyframeObjectsReport {
   int rejected_links = 0;
   int reassigned = 0;
 };
+
+// An outline's centre ray in the world and its angular size.
+struct SightRay {
+  Eigen::Vector3d origin;
+  Eigen::Vector3d direction;  // unit
+  double size = 0.0;          // radians: the geometric mean of the outline's semi-axes
+};
+struct RayMeeting {
+  Eigen::Vector3d point;
+  double offset = 0.0;  // mean of the rays' angular offsets from it, in outline sizes
+};
+// Where `rays` meet by the tests of ObjectMapperOptions::gather_fragments
+// (gather_max_offset, gather_max_size_ratio, gather_min_parallax_deg, in
+// front of each ray, within max_range_m of each camera): the least-squares point of the
+// rays' offsets, each weighted by its outline's size at the depth of a
+// first unweighted solve. nullopt when they do not meet (fewer than two).
+std::optional<RayMeeting> MeetSightRays(const std::vector<SightRay>& rays,
+                                        const ObjectMapperOptions& options);
 
 // What one ObjectMapper::Optimize() did.
 struct OptimizeReport {
@@ -532,6 +552,8 @@ class ObjectMapper {
   void MergeInto(ObjectLandmark* kept, ObjectLandmark* merged);
   // Whether `piece`'s outlines look at `object` (merge_ray_max_observations).
   bool RaysPointAt(const ObjectLandmark& piece, const ObjectLandmark& object) const;
+  // ... given as their sight rays.
+  bool RaysPointAt(const std::vector<SightRay>& rays, const ObjectLandmark& object) const;
   // Mean score of `explained`'s observations (a spread subset) against
   // `explainer`'s ellipsoid; stops early when the first one scores far
   // below `threshold`.
@@ -566,24 +588,6 @@ class ObjectMapper {
   int embedding_dimension_ = 0;
   int64_t embedding_mismatches_ = 0;
 };
-
-// An outline's centre ray in the world and its angular size.
-struct SightRay {
-  Eigen::Vector3d origin;
-  Eigen::Vector3d direction;  // unit
-  double size = 0.0;          // radians: the geometric mean of the outline's semi-axes
-};
-struct RayMeeting {
-  Eigen::Vector3d point;
-  double offset = 0.0;  // mean of the rays' angular offsets from it, in outline sizes
-};
-// Where `rays` meet by the tests of ObjectMapperOptions::gather_fragments
-// (gather_max_offset, gather_max_size_ratio, gather_min_parallax_deg, in
-// front of each ray within max_range_m): the least-squares point of the
-// rays' offsets, each weighted by its outline's size at the depth of a
-// first unweighted solve. nullopt when they do not meet (fewer than two).
-std::optional<RayMeeting> MeetSightRays(const std::vector<SightRay>& rays,
-                                        const ObjectMapperOptions& options);
 
 std::string AssociationScoreName(AssociationScore score);  // "weighted", "iou", "wasserstein"
 std::optional<AssociationScore> ParseAssociationScore(const std::string& name);
